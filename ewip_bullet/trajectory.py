@@ -1,0 +1,107 @@
+"""Reference trajectories for the wheel centre, as data.
+
+A :class:`Trajectory` is a list of waypoints ``(t, x, z)`` joined by straight
+lines (constant velocity between waypoints), held at the last waypoint after the
+end. ``PAPER_TRAJECTORY`` is the paper's hold–move–hold task: x = 0 for 3 s,
+to x = 2 m over 4 s (0.5 m/s), held for 3 s; z at the wheel radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .params import EWIPParams
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Piecewise-linear reference ``x_ref(t), z_ref(t)`` through waypoints.
+
+    Args:
+        times: waypoint times [s], strictly increasing, starting at 0.
+        x: wheel-centre x at each waypoint [m].
+        z: wheel-centre height at each waypoint [m].
+        name: a label for logs and plots.
+    """
+
+    times: tuple[float, ...]
+    x: tuple[float, ...]
+    z: tuple[float, ...]
+    name: str = "trajectory"
+    _t: np.ndarray = field(init=False, repr=False, compare=False)
+    _x: np.ndarray = field(init=False, repr=False, compare=False)
+    _z: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        t, x, z = (np.asarray(v, dtype=float).ravel() for v in (self.times, self.x, self.z))
+        if not (len(t) == len(x) == len(z)):
+            raise ValueError(f"Trajectory: times, x and z must have equal lengths, got {len(t)}, {len(x)}, {len(z)}")
+        if len(t) < 2:
+            raise ValueError("Trajectory: need at least two waypoints")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
+            raise ValueError("Trajectory: waypoints must be finite")
+        if t[0] != 0.0:
+            raise ValueError(f"Trajectory: the first waypoint must be at t = 0, got {t[0]}")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("Trajectory: waypoint times must be strictly increasing")
+        for name, arr in (("times", t), ("x", x), ("z", z)):
+            object.__setattr__(self, name, tuple(float(v) for v in arr))
+            object.__setattr__(self, "_" + ("t" if name == "times" else name), arr)
+            arr.setflags(write=False)
+
+    @classmethod
+    def from_waypoints(cls, waypoints: Sequence[Sequence[float]], name: str = "trajectory") -> "Trajectory":
+        """Build from rows ``(t, x, z)``."""
+        w = np.asarray(waypoints, dtype=float)
+        if w.ndim != 2 or w.shape[1] != 3:
+            raise ValueError(f"Trajectory.from_waypoints: need rows (t, x, z), got shape {w.shape}")
+        return cls(tuple(w[:, 0]), tuple(w[:, 1]), tuple(w[:, 2]), name=name)
+
+    @property
+    def duration(self) -> float:
+        """Time of the last waypoint [s]."""
+        return float(self._t[-1])
+
+    def x_ref(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Reference x [m] at time(s) ``t`` (held beyond the ends)."""
+        return np.interp(t, self._t, self._x)
+
+    def z_ref(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Reference z [m] at time(s) ``t``."""
+        return np.interp(t, self._t, self._z)
+
+    def reference(self, t: float) -> np.ndarray:
+        """``(x_ref, z_ref)`` at time ``t``."""
+        return np.array([np.interp(t, self._t, self._x), np.interp(t, self._t, self._z)])
+
+    def velocity(self, t: float | np.ndarray) -> np.ndarray:
+        """Reference ``(ẋ_ref, ż_ref)`` [m/s] at time(s) ``t`` (right-continuous)."""
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, len(self._t) - 2)
+        dt = np.diff(self._t)[k]
+        vx = np.where((t >= self._t[0]) & (t < self._t[-1]), np.diff(self._x)[k] / dt, 0.0)
+        vz = np.where((t >= self._t[0]) & (t < self._t[-1]), np.diff(self._z)[k] / dt, 0.0)
+        return np.stack([vx, vz], axis=-1)
+
+    def preview(self, t: float, dt: float, horizon: int) -> np.ndarray:
+        """References at ``t + dt, t + 2 dt, …, t + horizon·dt``: array ``(horizon, 2)`` of (x, z)."""
+        if horizon < 1 or not dt > 0:
+            raise ValueError(f"preview needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
+        ts = t + dt * np.arange(1, horizon + 1)
+        return np.stack([np.interp(ts, self._t, self._x), np.interp(ts, self._t, self._z)], axis=1)
+
+
+def paper_trajectory(params: EWIPParams = EWIPParams(), hold: float = 3.0, move: float = 4.0,
+                     distance: float = 2.0, name: str = "paper") -> Trajectory:
+    """The paper's hold–move–hold task (defaults: 3 s, 2 m in 4 s, 3 s), z at the wheel radius."""
+    r = params.wheel_radius
+    return Trajectory.from_waypoints(
+        [(0.0, 0.0, r), (hold, 0.0, r), (hold + move, distance, r), (2 * hold + move, distance, r)], name=name
+    )
+
+
+#: The paper's reference: hold x = 0 for 3 s, move to 2 m over 4 s, hold 3 s.
+PAPER_TRAJECTORY = paper_trajectory()
