@@ -11,6 +11,7 @@ import sys
 
 COMMANDS = {
     "validate": ("ewip_bullet.validation", "main", "compare PyBullet with the analytic model (table + PNG)"),
+    "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),
 }
 
 

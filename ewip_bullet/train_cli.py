@@ -1,0 +1,47 @@
+"""``ewip train``: train an RL agent from a YAML config, or export a run's model.
+
+    ewip train CONFIG --seed 0 --out runs/NAME [--n-envs N] [--total-timesteps N] [--resume]
+               [--max-minutes M] [--progress-bar | --no-progress-bar]
+    ewip train export RUN_DIR policies/VARIANT [--which best_success|first_success|best_model|final_model]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "export":
+        from .training.export import main as export_main
+
+        return export_main(argv[1:])
+    p = argparse.ArgumentParser(prog="ewip train", description="Train an RL agent (DDPG/PPO) from a YAML config. "
+                                "'ewip train export RUN DEST' copies a trained model into policies/.")
+    p.add_argument("config", help="YAML config, e.g. train/configs/ddpg_eh.yaml")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run folder (e.g. runs/ddpg_eh_s0)")
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (overrides the config)")
+    p.add_argument("--total-timesteps", type=int, default=None, help="env steps (overrides n_timesteps)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop after this much total wall-clock time")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress-bar", dest="progress_bar", action="store_true", default=None)
+    bar.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
+    args = p.parse_args(argv)
+
+    from .training.config import ConfigError
+    from .training.trainer import train
+
+    try:
+        train(args.config, seed=args.seed, out=args.out, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
+              resume=args.resume, progress_bar=args.progress_bar, max_minutes=args.max_minutes)
+    except (ConfigError, FileExistsError) as e:
+        print(f"ewip train: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Atomic checkpoints: everything a run needs to continue after ``kill -9``.
+
+A checkpoint is a folder ``checkpoints/step_<N>/`` holding
+
+* ``model.zip`` — the SB3 model (weights, optimiser states, counters);
+* ``replay_buffer.npz`` — the filled part of the replay buffer (off-policy only);
+* ``vecnormalize.pkl`` — the observation/return normalisation statistics (if used);
+* ``state.json`` — env steps, episodes, wall-clock time, best evaluations.
+
+It is written as ``step_<N>.tmp/`` and renamed into place only when complete, and
+``checkpoints/latest.json`` (replaced atomically with ``os.replace``) names the
+newest complete one; a kill at any moment leaves the previous checkpoint usable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .callbacks import RunState, write_json_atomic
+
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def _write_model_files(model, folder: Path) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    model.save(folder / "model.zip")
+    env = model.get_env()
+    if isinstance(env, VecNormalize):
+        env.save(str(folder / "vecnormalize.pkl"))
+
+
+def save_model_dir(model, folder: Path) -> None:
+    """Save ``model.zip`` (+ ``vecnormalize.pkl``) into ``folder``, replacing it whole."""
+    folder = Path(folder)
+    tmp = folder.with_name(folder.name + ".tmp")
+    old = folder.with_name(folder.name + ".old")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    _write_model_files(model, tmp)
+    if folder.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(folder, old)
+    os.replace(tmp, folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def save_replay_buffer(buffer, path: Path) -> None:
+    """Save the filled rows of an SB3 ``ReplayBuffer`` (uncompressed ``.npz``)."""
+    size = buffer.buffer_size if buffer.full else buffer.pos
+    arrays = {k: getattr(buffer, k)[:size] for k in _BUFFER_ARRAYS if getattr(buffer, k, None) is not None}
+    with open(path, "wb") as f:
+        np.savez(f, pos=np.int64(buffer.pos), full=np.bool_(buffer.full), **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def load_replay_buffer(buffer, path: Path) -> None:
+    """Fill an SB3 ``ReplayBuffer`` (same size and shapes) from :func:`save_replay_buffer`'s file."""
+    with np.load(path) as data:
+        for k in _BUFFER_ARRAYS:
+            if k in data and getattr(buffer, k, None) is not None:
+                arr = data[k]
+                target = getattr(buffer, k)
+                if arr.shape[1:] != target.shape[1:]:
+                    raise ValueError(f"replay buffer {k}: saved shape {arr.shape[1:]} != model's {target.shape[1:]}")
+                target[: len(arr)] = arr
+        buffer.pos = int(data["pos"])
+        buffer.full = bool(data["full"])
+
+
+def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
+                    extra: dict[str, Any] | None = None) -> Path:
+    """Write a complete checkpoint atomically; returns its folder."""
+    ckdir = Path(run_dir) / "checkpoints"
+    ckdir.mkdir(parents=True, exist_ok=True)
+    name = f"step_{model.num_timesteps:010d}"
+    final, tmp = ckdir / name, ckdir / (name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    _write_model_files(model, tmp)
+    if getattr(model, "replay_buffer", None) is not None:
+        save_replay_buffer(model.replay_buffer, tmp / "replay_buffer.npz")
+    write_json_atomic(tmp / "state.json", {"num_timesteps": int(model.num_timesteps), **state.to_dict(),
+                                           **(extra or {})})
+    _fsync_dir(tmp)
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    _fsync_dir(ckdir)
+    write_json_atomic(ckdir / "latest.json", {"checkpoint": name, "num_timesteps": int(model.num_timesteps)})
+    _fsync_dir(ckdir)
+    complete = sorted(p for p in ckdir.glob("step_*") if p.is_dir() and not p.name.endswith(".tmp"))
+    for p in complete[:-keep]:
+        if p != final:
+            shutil.rmtree(p, ignore_errors=True)
+    for p in ckdir.glob("step_*.tmp"):
+        shutil.rmtree(p, ignore_errors=True)
+    return final
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    """The newest complete checkpoint of a run, or None."""
+    ckdir = Path(run_dir) / "checkpoints"
+    try:
+        name = json.loads((ckdir / "latest.json").read_text())["checkpoint"]
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):
+        return None
+    path = ckdir / name
+    return path if (path / "model.zip").exists() and (path / "state.json").exists() else None

@@ -1,0 +1,216 @@
+"""Training configs: RL-Zoo-like YAML, one file per variant, keyed by algorithm.
+
+A config file holds exactly one top-level key, the algorithm (``ddpg`` or ``ppo``),
+mapping to its settings::
+
+    ddpg:
+      env_id: EWIP-EH-v0
+      env_kwargs: {control_dt: 0.05}
+      n_timesteps: 1.0e6
+      learning_rate_actor: 1.0e-5
+      learning_rate_critic: 1.0e-4
+      buffer_size: 1000000
+      gamma: 0.99
+      noise_type: normal
+      noise_std: 0.1
+
+Keys are checked strictly: every key must be either one of the run settings
+below (:data:`RUN_KEYS`) or a constructor argument of the Stable-Baselines3
+algorithm; anything else is an error that names the key (a typo never falls back
+silently to a default).
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: Settings of the run itself (not passed to the SB3 constructor), with their defaults.
+RUN_KEYS: dict[str, Any] = {
+    "env_id": None,                # gymnasium id, e.g. EWIP-v0 / EWIP-EH-v0 (required)
+    "env_kwargs": {},              # passed to gymnasium.make (control_dt, error_history, ...)
+    "n_timesteps": None,           # total env steps (required)
+    "n_envs": 1,                   # parallel environments
+    "vec_env": "subproc",          # "subproc" (SubprocVecEnv) or "dummy" (in-process) when n_envs > 1
+    "policy": "MlpPolicy",
+    "normalize": False,            # VecNormalize: false, true, or a dict of VecNormalize kwargs
+    "noise_type": None,            # off-policy exploration: null, "normal" or "ornstein-uhlenbeck"
+    "noise_std": 0.1,              # its standard deviation, in normalised action units ([-1, 1])
+    "eval_freq": 10_000,           # env steps between evaluations on the paper trajectory
+    "checkpoint_freq": 50_000,     # env steps between checkpoints
+    "stop_on_success": False,      # stop once an evaluation completes the paper trajectory
+    "torch_threads": 1,            # torch intra-op threads (1: the machine has 2 cores for everything)
+}
+
+#: DDPG takes separate actor and critic learning rates instead of SB3's single one.
+DDPG_KEYS: dict[str, Any] = {"learning_rate_actor": 1e-3, "learning_rate_critic": 1e-3}
+
+#: Constructor arguments that the runner sets itself and a config may not.
+_RESERVED = {"self", "policy", "env", "tensorboard_log", "verbose", "seed", "device",
+             "_init_setup_model", "action_noise", "kwargs"}
+
+ALGORITHMS = ("ddpg", "ppo")
+
+_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
+
+
+class ConfigError(ValueError):
+    """A training config is malformed (unknown key, wrong type, missing value)."""
+
+
+def algorithm_class(algo: str):
+    """The SB3 class trained for ``algo`` (our split-learning-rate DDPG for ``ddpg``)."""
+    if algo == "ddpg":
+        from .ddpg import SplitLRDDPG
+
+        return SplitLRDDPG
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    raise ConfigError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
+
+
+def hyperparameter_keys(algo: str) -> set[str]:
+    """The SB3 constructor arguments a config may set for ``algo``."""
+    cls = algorithm_class(algo)
+    if algo == "ddpg":
+        from stable_baselines3 import DDPG
+
+        names = set(inspect.signature(DDPG.__init__).parameters) - {"learning_rate"}
+    else:
+        names = set(inspect.signature(cls.__init__).parameters)
+    return names - _RESERVED
+
+
+@dataclass
+class TrainConfig:
+    """A parsed, checked config. ``hyperparams`` go to the SB3 constructor."""
+
+    algo: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+    n_timesteps: int
+    n_envs: int
+    vec_env: str
+    policy: str
+    normalize: dict[str, Any] | None
+    noise_type: str | None
+    noise_std: float
+    eval_freq: int
+    checkpoint_freq: int
+    stop_on_success: bool
+    torch_threads: int
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as written (a YAML-able dict keyed by algorithm)."""
+        return copy.deepcopy(self.raw)
+
+
+def load_config(path: str | Path) -> TrainConfig:
+    """Read and check a YAML config file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    return parse_config(data, source=str(path))
+
+
+def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
+    """Check a config dict ``{algo: {key: value}}`` and build a :class:`TrainConfig`."""
+    if not isinstance(data, dict) or len(data) != 1:
+        raise ConfigError(f"{source}: a config has exactly one top-level key, the algorithm "
+                          f"({' or '.join(ALGORITHMS)}); got {list(data) if isinstance(data, dict) else data!r}")
+    (algo, body), = data.items()
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"{source}: unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
+    if not isinstance(body, dict):
+        raise ConfigError(f"{source}: {algo}: expected a mapping of settings, got {body!r}")
+
+    allowed_hp = hyperparameter_keys(algo)
+    extra = DDPG_KEYS if algo == "ddpg" else {}
+    unknown = [k for k in body if k not in RUN_KEYS and k not in allowed_hp and k not in extra]
+    if unknown:
+        raise ConfigError(f"{source}: unknown key(s) for {algo}: {', '.join(map(repr, unknown))}")
+
+    run = {k: copy.deepcopy(v) for k, v in RUN_KEYS.items()}
+    hp: dict[str, Any] = {}
+    for k, v in body.items():
+        if k in RUN_KEYS:
+            run[k] = v
+        else:
+            hp[k] = v
+    for k, v in extra.items():
+        hp.setdefault(k, v)
+
+    def need(cond: bool, msg: str) -> None:
+        if not cond:
+            raise ConfigError(f"{source}: {algo}: {msg}")
+
+    need(isinstance(run["env_id"], str) and run["env_id"], "env_id is required (e.g. EWIP-EH-v0)")
+    need(isinstance(run["env_kwargs"], dict), f"env_kwargs must be a mapping, got {run['env_kwargs']!r}")
+    need(run["n_timesteps"] is not None, "n_timesteps is required")
+    for k in ("n_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads"):
+        v = run[k]
+        need(isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer() and v >= 1,
+             f"{k} must be a positive integer, got {v!r}")
+        run[k] = int(v)
+    need(run["vec_env"] in ("subproc", "dummy"), f"vec_env must be 'subproc' or 'dummy', got {run['vec_env']!r}")
+    need(run["noise_type"] in (None, "normal", "ornstein-uhlenbeck"),
+         f"noise_type must be null, 'normal' or 'ornstein-uhlenbeck', got {run['noise_type']!r}")
+    need(isinstance(run["noise_std"], (int, float)) and run["noise_std"] >= 0, "noise_std must be >= 0")
+    need(isinstance(run["stop_on_success"], bool), "stop_on_success must be true or false")
+    norm = run["normalize"]
+    if norm is True:
+        norm = {}
+    elif norm is False or norm is None:
+        norm = None
+    else:
+        need(isinstance(norm, dict), f"normalize must be a bool or a mapping, got {norm!r}")
+        bad = set(norm) - {"norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"}
+        need(not bad, f"unknown normalize key(s): {', '.join(sorted(bad))}")
+    if algo == "ppo":
+        need(run["noise_type"] is None, "noise_type is for DDPG (PPO explores with its own Gaussian policy)")
+
+    # Values that YAML cannot express directly.
+    for k in ("buffer_size", "learning_starts", "batch_size", "n_steps", "n_epochs", "gradient_steps"):
+        if k in hp and isinstance(hp[k], float) and hp[k].is_integer():
+            hp[k] = int(hp[k])
+    if isinstance(hp.get("train_freq"), list):
+        hp["train_freq"] = tuple(hp["train_freq"])
+    if "policy_kwargs" in hp:
+        need(isinstance(hp["policy_kwargs"], dict), "policy_kwargs must be a mapping")
+        act = hp["policy_kwargs"].get("activation_fn")
+        if act is not None:
+            need(act in _ACTIVATIONS, f"policy_kwargs.activation_fn must be one of {_ACTIVATIONS}, got {act!r}")
+
+    return TrainConfig(
+        algo=algo, env_id=run["env_id"], env_kwargs=dict(run["env_kwargs"]), n_timesteps=run["n_timesteps"],
+        n_envs=run["n_envs"], vec_env=run["vec_env"], policy=run["policy"], normalize=norm,
+        noise_type=run["noise_type"], noise_std=float(run["noise_std"]), eval_freq=run["eval_freq"],
+        checkpoint_freq=run["checkpoint_freq"], stop_on_success=run["stop_on_success"],
+        torch_threads=run["torch_threads"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
+    )
+
+
+def build_policy_kwargs(policy_kwargs: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Turn YAML policy_kwargs into SB3's (activation names into torch classes)."""
+    if policy_kwargs is None:
+        return None
+    import torch.nn as nn
+
+    out = dict(policy_kwargs)
+    names = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU,
+             "silu": nn.SiLU, "gelu": nn.GELU}
+    if "activation_fn" in out:
+        out["activation_fn"] = names[out["activation_fn"]]
+    return out

@@ -1,0 +1,299 @@
+"""Run one training job: build envs and model from a config, learn with logging,
+evaluation and checkpoints, write the run folder's metadata and summary.
+
+Run folder layout::
+
+    run.json              config, git commit, seed, steps, episodes, wall-clock, status
+    summary.json / .md    the paper's Table 2 columns (sample time, episodes, mean max reward) and more
+    config.yaml           the config as given
+    episodes.csv          one row per training episode (return, length, tracking error, reward terms)
+    evaluations.csv       one row per evaluation on the paper trajectory
+    logs/segment_<k>/     SB3 progress.csv + TensorBoard events (one segment per start/resume)
+    checkpoints/          atomic checkpoints (see checkpoint.py), latest.json
+    best_model/ first_success/ best_success/ final_model/   model.zip (+ vecnormalize.pkl)
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import functools
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .callbacks import (Checkpointer, EpisodeLogger, PaperEval, RunState, WallClockLimit, truncate_csv,
+                        write_json_atomic)
+from .checkpoint import latest_checkpoint, load_replay_buffer
+from .config import TrainConfig, algorithm_class, build_policy_kwargs, load_config
+
+#: Episodes averaged for the "mean max reward" column (MATLAB RL Toolbox's default
+#: ScoreAveragingWindowLength, which the paper's Simulink training most likely used).
+SCORE_WINDOW = 5
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
+    """Create one env (module-level, so SubprocVecEnv workers can pickle it)."""
+    import gymnasium as gym
+
+    import ewip_bullet  # noqa: F401  (registers EWIP-v0 / EWIP-EH-v0)
+
+    return gym.make(env_id, **(env_kwargs or {}))
+
+
+def make_eval_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
+    """The evaluation env: the paper trajectory from rest, no reset noise."""
+    kwargs = dict(env_kwargs or {})
+    if env_id.startswith("EWIP"):
+        from ..trajectory import PAPER_TRAJECTORY
+
+        kwargs["reset_noise_scale"] = 0.0
+        kwargs["trajectory"] = PAPER_TRAJECTORY
+    return make_env(env_id, kwargs)
+
+
+def git_commit() -> str:
+    """HEAD of the repository this package lives in (``+dirty`` when tracked files changed)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                             check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True).stdout.strip()
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _action_noise(cfg: TrainConfig, n_actions: int):
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    if cfg.noise_type is None or cfg.noise_std == 0:
+        return None
+    mean, sigma = np.zeros(n_actions), cfg.noise_std * np.ones(n_actions)
+    if cfg.noise_type == "normal":
+        return NormalActionNoise(mean, sigma)
+    return OrnsteinUhlenbeckActionNoise(mean, sigma)
+
+
+def _env_info(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Control period and error-history length of the env a config trains on."""
+    env = make_env(env_id, env_kwargs)
+    try:
+        u = env.unwrapped
+        info = {"observation_dim": int(np.prod(env.observation_space.shape)),
+                "action_dim": int(np.prod(env.action_space.shape))}
+        for k in ("control_dt", "error_history", "physics_dt"):
+            if hasattr(u, k):
+                info[k] = float(getattr(u, k)) if k != "error_history" else int(getattr(u, k))
+        if "control_dt" not in info and "control_dt" in env_kwargs:
+            info["control_dt"] = float(env_kwargs["control_dt"])
+        return info
+    finally:
+        env.close()
+
+
+def mean_max_reward(returns: list[float], window: int = SCORE_WINDOW) -> float:
+    """The highest mean return over ``window`` consecutive episodes (nan with no episodes)."""
+    r = np.asarray([x for x in returns if math.isfinite(x)], dtype=float)
+    if len(r) == 0:
+        return math.nan
+    w = min(window, len(r))
+    c = np.convolve(r, np.ones(w) / w, mode="valid")
+    return float(c.max())
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def write_summary(run_dir: Path) -> dict[str, Any]:
+    """Summarise a run folder (Table 2 columns + timing + evaluation results)."""
+    run_dir = Path(run_dir)
+    meta = _load_json(run_dir / "run.json")
+    eps = _read_csv(run_dir / "episodes.csv")
+    evals = _read_csv(run_dir / "evaluations.csv")
+    returns = [float(r["return"]) for r in eps]
+    first = next((e for e in evals if int(e["success"])), None)
+    successes = [e for e in evals if int(e["success"])]
+    best_success = min(successes, key=lambda e: float(e["tracking_rms_x"])) if successes else None
+    best_eval = max(evals, key=lambda e: float(e["return"])) if evals else None
+    summary = {
+        "variant": meta.get("variant"), "algo": meta.get("algo"), "config": meta.get("config_path"),
+        "seed": meta.get("seed"),
+        "sample_time_s": meta.get("env", {}).get("control_dt"),
+        "episodes": meta.get("episodes"),
+        "mean_max_reward": mean_max_reward(returns),
+        "mean_max_reward_window": SCORE_WINDOW,
+        "env_steps": meta.get("num_timesteps"),
+        "wall_clock_min": round(meta.get("wall_s", 0.0) / 60, 2),
+        "best_eval_return": float(best_eval["return"]) if best_eval else None,
+        "first_success": None if first is None else {
+            "env_steps": int(first["timesteps"]), "episodes": int(first["episodes"]),
+            "wall_clock_min": round(float(first["wall_s"]) / 60, 2),
+            "tracking_rms_x": float(first["tracking_rms_x"]), "final_error_x": float(first["final_error_x"])},
+        "best_success": None if best_success is None else {
+            "env_steps": int(best_success["timesteps"]), "tracking_rms_x": float(best_success["tracking_rms_x"]),
+            "final_error_x": float(best_success["final_error_x"])},
+        "status": meta.get("status"),
+    }
+    write_json_atomic(run_dir / "summary.json", summary)
+    fs = summary["first_success"]
+    lines = [
+        f"# {summary['variant']} (seed {summary['seed']})", "",
+        "| Sample time [s] | Episodes | Mean max reward | Env steps | Wall-clock [min] | First success (steps / episodes / min) |",
+        "|---|---|---|---|---|---|",
+        f"| {summary['sample_time_s']} | {summary['episodes']} | {summary['mean_max_reward']:.2f} | "
+        f"{summary['env_steps']} | {summary['wall_clock_min']} | "
+        + (f"{fs['env_steps']} / {fs['episodes']} / {fs['wall_clock_min']}" if fs else "none") + " |", "",
+        f"Mean max reward: the best mean return over {SCORE_WINDOW} consecutive training episodes.",
+    ]
+    (run_dir / "summary.md").write_text("\n".join(lines) + "\n")
+    return summary
+
+
+def _load_json(path: Path) -> dict[str, Any]:
+    import json
+
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        return {}
+
+
+def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
+          total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
+          max_minutes: float | None = None, verbose: int = 1) -> dict[str, Any]:
+    """Train one variant; returns the run summary. See the module docstring for the outputs."""
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    cfg = load_config(config_path)
+    if n_envs is not None:
+        cfg.n_envs = int(n_envs)
+    if total_timesteps is not None:
+        cfg.n_timesteps = int(total_timesteps)
+    out = Path(out)
+    ckpt = latest_checkpoint(out) if resume else None
+    if not resume and (out / "run.json").exists():
+        raise FileExistsError(f"{out} already holds a run; use --resume to continue it or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+
+    meta = _load_json(out / "run.json") if ckpt is not None else {}
+    if ckpt is not None:
+        st = _load_json(ckpt / "state.json")
+        state = RunState.from_dict(st)
+        done_steps = int(st["num_timesteps"])
+        # Drop log rows written after the checkpoint: that work is redone.
+        truncate_csv(out / "episodes.csv", lambda r: int(r["episode"]) <= state.episodes)
+        truncate_csv(out / "evaluations.csv", lambda r: int(r["timesteps"]) <= done_steps)
+        segment = len(meta.get("segments", [])) + 1
+        print(f"[resume] from {ckpt.name}: {done_steps} steps, {state.episodes} episodes, "
+              f"{state.wall_s / 60:.1f} min", flush=True)
+    else:
+        if resume:
+            print(f"[resume] no checkpoint in {out}: starting a new run", flush=True)
+            for name in ("episodes.csv", "evaluations.csv"):
+                (out / name).unlink(missing_ok=True)
+        state, done_steps, segment = RunState(), 0, 1
+        meta = {}
+
+    env_info = _env_info(cfg.env_id, cfg.env_kwargs)
+    variant = Path(config_path).stem
+    meta.update({
+        "variant": meta.get("variant", variant), "algo": cfg.algo, "config_path": str(config_path),
+        "config": cfg.to_dict(), "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs, "env": env_info,
+        "seed": int(seed), "n_envs": cfg.n_envs, "n_timesteps": cfg.n_timesteps,
+        "git_commit": meta.get("git_commit", git_commit()), "python": sys.version.split()[0],
+        "started": meta.get("started", _now()), "status": "running",
+    })
+    meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps, "git_commit": git_commit()})
+    meta.update({"num_timesteps": done_steps, "episodes": state.episodes, "wall_s": state.wall_s})
+    write_json_atomic(out / "run.json", meta)
+    (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+
+    # Seeds: env k of segment s gets seed + k + 1000 s, so a resumed run does not replay
+    # the first segment's episodes; the model (torch, numpy, action noise) gets ``seed``.
+    env_seed = int(seed) + 1000 * (segment - 1)
+    set_random_seed(env_seed)
+    vec_cls = SubprocVecEnv if (cfg.n_envs > 1 and cfg.vec_env == "subproc") else DummyVecEnv
+    venv = make_vec_env(functools.partial(make_env, cfg.env_id), n_envs=cfg.n_envs, seed=env_seed,
+                        env_kwargs={"env_kwargs": cfg.env_kwargs}, vec_env_cls=vec_cls)
+    if cfg.normalize is not None:
+        if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
+            venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
+            venv.training = True
+        else:
+            venv = VecNormalize(venv, gamma=cfg.hyperparams.get("gamma", 0.99), **cfg.normalize)
+
+    algo_cls = algorithm_class(cfg.algo)
+    if ckpt is not None:
+        model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu", print_system_info=False)
+        if cfg.algo == "ddpg" and (ckpt / "replay_buffer.npz").exists():
+            load_replay_buffer(model.replay_buffer, ckpt / "replay_buffer.npz")
+        model.action_noise = _action_noise(cfg, venv.action_space.shape[0])
+        model._last_obs = None  # saved in the zip; the fresh envs must be reset instead
+    else:
+        hp = dict(cfg.hyperparams)
+        if "policy_kwargs" in hp:
+            hp["policy_kwargs"] = build_policy_kwargs(hp["policy_kwargs"])
+        extra = {"action_noise": _action_noise(cfg, venv.action_space.shape[0])} if cfg.algo == "ddpg" else {}
+        model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
+    model.set_logger(configure(str(out / "logs" / f"segment_{segment}"), ["csv", "tensorboard"]))
+
+    episode_logger = EpisodeLogger(out / "episodes.csv", state)
+    evaluator = PaperEval(functools.partial(make_eval_env, cfg.env_id, cfg.env_kwargs), out, state,
+                          cfg.eval_freq, episode_logger, stop_on_success=cfg.stop_on_success, verbose=verbose)
+    checkpointer = Checkpointer(out, state, cfg.checkpoint_freq, episode_logger)
+    callbacks = [episode_logger, evaluator, checkpointer]
+    if max_minutes is not None:
+        callbacks.append(WallClockLimit(state, max_minutes))
+    if progress_bar is None:
+        progress_bar = sys.stderr.isatty()
+
+    remaining = cfg.n_timesteps - done_steps
+    status = "finished"
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=ckpt is None,
+                        progress_bar=progress_bar, log_interval=1 if cfg.algo == "ppo" else 10)
+        if model.num_timesteps < cfg.n_timesteps:
+            status = "stopped"   # stop_on_success or the wall-clock limit
+    except KeyboardInterrupt:
+        status = "interrupted"
+        print("[train] interrupted: saving a checkpoint", flush=True)
+    finally:
+        episode_logger.flush()
+        checkpointer.save()
+        from .checkpoint import save_model_dir
+
+        save_model_dir(model, out / "final_model")
+        meta.update({"num_timesteps": int(model.num_timesteps), "episodes": state.episodes, "wall_s": state.wall_s,
+                     "ended": _now(), "status": status, "first_success": state.first_success,
+                     "best_eval": state.best_eval, "best_success": state.best_success})
+        meta["segments"][-1].update({"ended": _now(), "to_steps": int(model.num_timesteps)})
+        write_json_atomic(out / "run.json", meta)
+        venv.close()
+    summary = write_summary(out)
+    if verbose:
+        print(f"[train] {status}: {summary['env_steps']} steps, {summary['episodes']} episodes, "
+              f"{summary['wall_clock_min']} min; mean max reward {summary['mean_max_reward']:.2f}; "
+              f"first success: {summary['first_success']}", flush=True)
+    return summary
