@@ -7,6 +7,13 @@ Data flows one way: :class:`EWIPParams` → URDF → :class:`EWIPSim` (checked a
 from .params import EWIPParams
 from .sim import ACTION_NAMES, STATE_NAMES, EWIPSim
 from .trajectory import PAPER_TRAJECTORY, Trajectory
+from .runner import EpisodeLog, run_episode
 
-__all__ = ["EWIPParams", "EWIPSim", "STATE_NAMES", "ACTION_NAMES", "Trajectory", "PAPER_TRAJECTORY"]
+__all__ = ["EWIPParams", "EWIPSim", "STATE_NAMES", "ACTION_NAMES", "Trajectory", "PAPER_TRAJECTORY",
+           "run_episode", "EpisodeLog"]
 __version__ = "0.1.0"
+
+# Gymnasium environments: importing registers EWIP-v0 and EWIP-EH-v0.
+from .envs import ENV_IDS, EWIPEnv  # noqa: E402
+
+__all__ += ["EWIPEnv", "ENV_IDS"]

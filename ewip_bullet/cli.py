@@ -11,6 +11,7 @@ import sys
 
 COMMANDS = {
     "validate": ("ewip_bullet.validation", "main", "compare PyBullet with the analytic model (table + PNG)"),
+    "mpc": ("ewip_bullet.mpc_cli", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),
 }
 

@@ -62,9 +62,9 @@ class EWIPParams:
     """Link length [m] of the upright rest the controllers linearise about:
     the middle of the travel, so that the link can extend as far as retract."""
     tau_max: float = 0.5
-    """Wheel-motor torque limit |tau| [N·m]. Commands beyond it are clipped. About
-    the torque at which the wheel starts to slip when the robot stands still
-    (see docs/model.md), so more would only spin the wheel."""
+    """Wheel-motor torque limit |tau| [N·m]. Commands beyond it are clipped. A
+    little above the 0.42 N·m at which the wheel of the robot standing upright
+    at rest starts to slip (docs/model.md): more would mostly spin the wheel."""
     f_in_max: float = 5.0
     """Link-actuator force limit |F_in| [N]. Commands beyond it are clipped; four
     times the bob's weight, so the link can hold the bob and still accelerate it."""

@@ -127,7 +127,7 @@ class EWIPSim:
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(
-                f"state {STATE_NAMES[i]}={state[i]!r} is outside the joint limits "
+                f"state {STATE_NAMES[i]}={float(state[i])!r} is outside the joint limits "
                 f"[{self._lower[i]}, {self._upper[i]}]"
             )
         c = self._require_client()

@@ -1,5 +1,7 @@
 """Controllers sharing one interface: ``reset()`` and ``act(state, t) -> (tau, f_in)``."""
 
 from .base import Controller
+from .lqr import LQRController
+from .mpc import MPCController
 
-__all__ = ["Controller"]
+__all__ = ["Controller", "LQRController", "MPCController"]

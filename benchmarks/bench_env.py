@@ -1,0 +1,219 @@
+"""Benchmark: EWIPEnv steps per second beside the bare PyBullet stepping it does, and render time.
+
+Usage::
+
+    python benchmarks/bench_env.py            # print the table
+    python benchmarks/bench_env.py --write    # also write it into benchmarks/RESULTS.md
+
+For each control period (0.05 s and 0.01 s at a 1 kHz physics step) it times, on one
+process and one physics client each:
+
+- ``env``: ``EWIPEnv.step`` (error_history 0 and 6) with a constant action, resetting
+  on termination/truncation (no rendering);
+- ``EWIPSim``: ``EWIPSim.step(tau, f_in, n_substeps)`` + one ``EWIPSim.state()``;
+- ``bare``: the raw PyBullet calls the env step makes: per substep
+  ``setJointMotorControlArray`` (torque) + ``stepSimulation``, then one
+  ``getJointStates`` into a 10-vector; no env logic.
+
+The bare loops reset the robot where the env would (a fall past π/4 or the end of the
+trajectory), so every variant simulates the same motion. Each variant has its own env
+and physics client; they are interleaved step by step (so load from other processes
+slows all alike) over several rounds, and the best round is kept. The render
+time is the mean over frames of ``render_mode="rgb_array"`` at 640×480.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import math
+import os
+import platform
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pybullet
+
+from ewip_bullet import EWIPEnv
+
+RESULTS = Path(__file__).with_name("RESULTS.md")
+SECTION = "## Environment speed"
+HOLD = np.array([0.0, 0.245], np.float32)  # zero torque, link force ≈ the bob's weight
+
+
+def _env_stepper(env: EWIPEnv):
+    """One control step of the env (reset on termination/truncation)."""
+    env.reset(seed=0)
+    step, reset = env.step, env.reset
+
+    def one() -> None:
+        _, _, term, trunc, _ = step(HOLD)
+        if term or trunc:
+            reset()
+
+    return one
+
+
+def _sim_stepper(env: EWIPEnv):
+    """EWIPSim.step + one state(), resetting where the env would."""
+    sim = env.sim
+    env.reset(seed=0)
+    start = sim.state()
+    tau, f_in = float(HOLD[0]) * env.params.tau_max, float(HOLD[1]) * env.params.f_in_max
+    n, max_steps, limit = env.n_substeps, env.max_steps, env.max_abs_theta
+    k = [0]
+
+    def one() -> None:
+        sim.step(tau, f_in, n)
+        s = sim.state()
+        k[0] += 1
+        if abs(s[2]) > limit or k[0] >= max_steps:
+            sim.reset(start)
+            k[0] = 0
+
+    return one
+
+
+def _bare_stepper(env: EWIPEnv):
+    """The raw PyBullet calls of one env step, resetting where the env would."""
+    sim = env.sim
+    env.reset(seed=0)
+    start = sim.state()
+    cid, robot, joints, state_joints = sim.client_id, sim.robot_id, sim._actuated_joints, sim._joint_ids
+    tau, f_in = float(HOLD[0]) * env.params.tau_max, float(HOLD[1]) * env.params.f_in_max
+    forces = [tau, -tau, f_in]
+    control, step_sim, get = pybullet.setJointMotorControlArray, pybullet.stepSimulation, pybullet.getJointStates
+    torque = pybullet.TORQUE_CONTROL
+    n, max_steps, limit = env.n_substeps, env.max_steps, env.max_abs_theta
+    k = [0]
+
+    def one() -> None:
+        for _ in range(n):
+            control(robot, joints, torque, forces=forces, physicsClientId=cid)
+            step_sim(physicsClientId=cid)
+        out = np.empty(10)
+        for j, (q, qd, _, _) in enumerate(get(robot, state_joints, physicsClientId=cid)):
+            out[j], out[j + 5] = q, qd
+        k[0] += 1
+        if abs(out[2]) > limit or k[0] >= max_steps:
+            sim.reset(start)
+            k[0] = 0
+
+    return one
+
+
+def _render_ms(frames: int) -> float | None:
+    try:
+        import ewip_bullet.render  # noqa: F401
+    except ImportError:
+        return None
+    env = EWIPEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.render()  # first frame builds the scene
+    total = 0.0
+    for _ in range(frames):
+        env.step(HOLD)
+        t0 = time.perf_counter()
+        env.render()
+        total += time.perf_counter() - t0
+    env.close()
+    return 1e3 * total / frames
+
+
+def machine() -> str:
+    cpu = "unknown"
+    try:
+        m = re.search(r"^model name\s*:\s*(.+)$", Path("/proc/cpuinfo").read_text(), re.M)
+        cpu = m.group(1).strip() if m else cpu
+    except OSError:
+        pass
+    v = importlib.metadata.version
+    return (
+        f"{os.cpu_count()} CPUs (`nproc`: {len(os.sched_getaffinity(0))}), {cpu}; "
+        f"Python {platform.python_version()}, pybullet {v('pybullet')}, numpy {v('numpy')}, "
+        f"gymnasium {v('gymnasium')}; {platform.system()} {platform.release()}"
+    )
+
+
+def run(rounds: int, seconds: float) -> tuple[list[dict], float | None]:
+    rows = []
+    clock = time.perf_counter
+    for control_dt in (0.05, 0.01):
+        envs = {name: EWIPEnv(control_dt=control_dt, error_history=6 if name == "env_eh" else 0)
+                for name in ("bare", "sim", "env", "env_eh")}
+        steppers = {"bare": _bare_stepper(envs["bare"]), "sim": _sim_stepper(envs["sim"]),
+                    "env": _env_stepper(envs["env"]), "env_eh": _env_stepper(envs["env_eh"])}
+        steps = max(50, int(seconds * 4000 * 0.01 / control_dt))  # about `seconds` per variant and round
+        best = dict.fromkeys(steppers, 0.0)
+        for _ in range(rounds):
+            # Interleave the variants step by step, so that a load spike from another
+            # process slows them all alike; time each variant's own steps.
+            spent = dict.fromkeys(steppers, 0.0)
+            for _ in range(steps):
+                for name, one in steppers.items():
+                    t0 = clock()
+                    one()
+                    spent[name] += clock() - t0
+            for name in steppers:
+                best[name] = max(best[name], steps / spent[name])
+        for e in envs.values():
+            e.close()
+        rows.append({"control_dt": control_dt, "substeps": round(control_dt / 1e-3), "steps": steps, **best})
+    return rows, _render_ms(20)
+
+
+def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
+    lines = [
+        SECTION,
+        "",
+        f"`python benchmarks/bench_env.py --write` (interleaved step by step, best of {rounds} rounds; one process, no rendering).",
+        f"Machine: {machine()}.",
+        "",
+        "| control_dt [s] | substeps | bare PyBullet [steps/s] | EWIPSim.step+state [steps/s] "
+        "| EWIP-v0 [steps/s] | EWIP-EH-v0 [steps/s] | env / bare |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['control_dt']:.2f} | {r['substeps']} | {r['bare']:,.0f} | {r['sim']:,.0f} | {r['env']:,.0f} "
+            f"| {r['env_eh']:,.0f} | {r['env'] / r['bare']:.0%} / {r['env_eh'] / r['bare']:.0%} |"
+        )
+    lines += [
+        "",
+        "A step is one control step (`substeps` physics steps of 1 ms). Simulated seconds per wall second = "
+        "steps/s × control_dt.",
+        "",
+        "Render (`render_mode=\"rgb_array\"`, 640×480, TinyRenderer): "
+        + (f"{render_ms:.1f} ms per frame (mean of 20)." if render_ms is not None else "not measured (no ewip_bullet.render)."),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_section(text: str, path: Path = RESULTS) -> None:
+    """Replace (or append) the "Environment speed" section of RESULTS.md, keeping other sections."""
+    old = path.read_text() if path.exists() else "# Benchmark results\n\n"
+    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.M | re.S)
+    new = pattern.sub(lambda _: text + "\n", old, count=1) if pattern.search(old) else old.rstrip("\n") + "\n\n" + text + "\n"
+    path.write_text(new.rstrip("\n") + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=0.25, help="approximate seconds per variant and round")
+    ap.add_argument("--write", action="store_true", help="write the table into benchmarks/RESULTS.md")
+    args = ap.parse_args()
+    rows, render_ms = run(args.rounds, args.seconds)
+    text = table(rows, render_ms, args.rounds)
+    print(text)
+    if args.write:
+        write_section(text)
+        print(f"written to {RESULTS}")
+    assert all(math.isfinite(r["env"]) for r in rows)
+
+
+if __name__ == "__main__":
+    main()

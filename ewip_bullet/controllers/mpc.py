@@ -1,0 +1,266 @@
+"""Linear MPC of the E-WIP as the paper specifies it, in CVXPY, condensed, in real time.
+
+The paper (section "Model Predictive Control"): a linear MPC on the model linearised about the upright rest,
+sample time 0.01 s, prediction horizon 100, control horizon 15, outputs x and z tracked, θ constrained to
+±π/6, weights 0.0210 on τ, 0.2101 on F_in and 0.4759 on the rate of each, built with MATLAB's MPC Designer.
+This module reads those numbers the way MATLAB's MPC does (docs/paper-notes.md, "MPC"): the cost is
+
+    J = Σ_{i=1..p} (w_y (x_ref,i − x_i))²                    output tracking (x; z is a no-op, see below)
+      + Σ_{i=0..p−1} Σ_j (w_u,j (u_j,i − u_eq,j))²            input deviation from the nominal input
+      + Σ_{i=0..p−1} Σ_j (w_Δu,j (u_j,i − u_j,i−1))²          input rate (u_·,−1 = the previous input)
+      + ρ (ε_θ² + ε_l²) + ρ₁ (ε_θ + ε_l)                       soft-constraint slacks
+
+with the weights squared, in engineering units (MATLAB's default scale factors of 1), and the moves after
+the control horizon held at the last one (MATLAB's blocking), subject to the actuator limits (hard), and
+|θ_i| ≤ θ_max and l_min + margin ≤ l_i ≤ l_max − margin for i = 1..p (soft, as MATLAB's output constraints).
+
+The rolling constraint keeps z at the wheel radius, so z's predicted error does not depend on the moves: its
+term is a constant and is left out. The link length is not tracked in the paper; here a small optional weight
+``link_weight`` on l − l_nominal (default 0, i.e. the paper's: only the constraint keeps l in range).
+
+Condensed formulation: the only decision variables are the 15 × 2 moves and the two slacks. The predicted
+states are affine in the measured state and the moves, through matrices precomputed once, so the cost is a
+constant 30 × 30 Hessian plus a linear term, and the θ and l constraints over the horizon are linear
+inequalities in the moves. The CVXPY problem is built once with Parameters for the state, the reference
+preview and the previous input; it is DPP, so CVXPY compiles it once and each step only substitutes them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Mapping, Sequence
+
+import cvxpy as cp
+import numpy as np
+
+from .. import model
+from ..params import EWIPParams
+from ..trajectory import PAPER_TRAJECTORY, Trajectory
+from .base import Controller
+from .lqr import LQRController, check_state, reduced_model, reduced_state
+
+__all__ = ["MPCController", "condensed_matrices"]
+
+_ACCEPTED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+def condensed_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int, control_horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Prediction matrices of the blocked input sequence.
+
+    Returns ``(Phi, G)`` such that the stacked predicted states ``X = (x_1, …, x_p)`` (shape ``p·n``) are
+    ``X = Phi x_0 + G U`` with ``U = (u_0, …, u_{m−1})`` the ``m`` free moves, ``u_i = u_{m−1}`` for i ≥ m.
+    """
+    n, nu = Bd.shape
+    p, m = int(horizon), int(control_horizon)
+    powers = [np.eye(n)]
+    for _ in range(p):
+        powers.append(Ad @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    # Response of x_i to a unit input applied at step j: A^{i-1-j} B (zero for j ≥ i).
+    impulse = [P @ Bd for P in powers[:p]]
+    G = np.zeros((p * n, m * nu))
+    for i in range(1, p + 1):
+        for j in range(i):
+            k = min(j, m - 1)  # blocked: steps ≥ m reuse the last move
+            G[(i - 1) * n:i * n, k * nu:(k + 1) * nu] += impulse[i - 1 - j]
+    return Phi, G
+
+
+class MPCController(Controller):
+    """The paper's linear MPC (condensed QP in CVXPY, re-solved every ``control_dt``).
+
+    Args:
+        trajectory: the reference; the MPC sees its preview over the prediction horizon.
+        params: the robot the model is linearised for.
+        control_dt: sample time [s] (paper: 0.01).
+        prediction_horizon: p (paper: 100).
+        control_horizon: m, the number of free moves (paper: 15).
+        input_weights: weights on (τ, F_in) deviations from the equilibrium input (paper: 0.0210, 0.2101).
+        input_rate_weights: weights on the rates Δτ, ΔF_in (paper: 0.4759 each).
+        output_weight: weight on the x error (MATLAB's default 1; the paper gives none).
+        link_weight: weight on l − l_nominal over the horizon (not in the paper; 0 = off).
+        theta_max: bound on |θ| [rad] over the horizon (paper: π/6), soft.
+        link_margin: margin [m] kept inside [link_length_min, link_length_max] (soft). ``None`` drops it.
+        slack_weight: ρ, the quadratic weight on each slack (the linear weight is ρ/100).
+        preview: use the trajectory's preview; False holds the current reference over the horizon
+            (MATLAB's default without look-ahead).
+        solver: a CVXPY QP solver name (``"DAQP"`` default; ``"OSQP"``, ``"CLARABEL"`` work too).
+        solver_options: extra keyword arguments for ``problem.solve``.
+        max_plan_age: after a failed solve, the previous plan is used (shifted) for at most this many
+            steps since the last good solve; beyond it, or without a plan, the LQR fallback acts.
+        compile: compile the problem now (one solve at rest) and record its time in ``compile_time``.
+
+    Attributes (after each :meth:`act`): ``last_status`` (the solver's status, with ``/plan`` or ``/lqr``
+    appended when a fallback acted), ``last_plan`` (p × 2 physical inputs planned, moves after m held),
+    ``last_prediction`` (p × 6 predicted (x, θ, l, ẋ, θ̇, l̇), absolute), ``last_slack`` (ε_θ, ε_l),
+    ``last_solve_time`` (the solver's own time, s).
+    """
+
+    name = "mpc"
+
+    #: The paper's weights.
+    PAPER_INPUT_WEIGHTS = (0.0210, 0.2101)
+    PAPER_INPUT_RATE_WEIGHTS = (0.4759, 0.4759)
+
+    def __init__(self, trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(), *,
+                 control_dt: float = 0.01, prediction_horizon: int = 100, control_horizon: int = 15,
+                 input_weights: Sequence[float] = PAPER_INPUT_WEIGHTS,
+                 input_rate_weights: Sequence[float] = PAPER_INPUT_RATE_WEIGHTS,
+                 output_weight: float = 1.0, link_weight: float = 1.0,
+                 theta_max: float = math.pi / 6, link_margin: float | None = 0.02,
+                 slack_weight: float = 1e5, preview: bool = True,
+                 solver: str = "DAQP", solver_options: Mapping[str, Any] | None = None,
+                 max_plan_age: int = 5, compile: bool = True) -> None:
+        super().__init__(trajectory, params, control_dt)
+        p, m = int(prediction_horizon), int(control_horizon)
+        if not (p >= 1 and 1 <= m <= p):
+            raise ValueError(f"need 1 <= control_horizon <= prediction_horizon, got {m}, {p}")
+        wu = np.asarray(input_weights, dtype=float)
+        wdu = np.asarray(input_rate_weights, dtype=float)
+        if wu.shape != (2,) or wdu.shape != (2,) or np.any(wu < 0) or np.any(wdu < 0):
+            raise ValueError("input_weights and input_rate_weights must be two non-negative numbers each")
+        for label, v in (("output_weight", output_weight), ("link_weight", link_weight),
+                         ("slack_weight", slack_weight)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{label} must be finite and non-negative, got {v!r}")
+        if not (theta_max > 0):
+            raise ValueError(f"theta_max must be positive, got {theta_max!r}")
+        if solver not in cp.installed_solvers():
+            raise ValueError(f"solver {solver!r} is not installed; CVXPY has {cp.installed_solvers()}")
+        self.p, self.m = p, m
+        self.input_weights, self.input_rate_weights = tuple(wu), tuple(wdu)
+        self.output_weight, self.link_weight = float(output_weight), float(link_weight)
+        self.theta_max, self.link_margin = float(theta_max), link_margin
+        self.preview = bool(preview)
+        self.solver = solver
+        self.solver_options = dict(solver_options or {})
+        self.max_plan_age = int(max_plan_age)
+
+        self.l0 = params.link_length_nominal
+        self.u_eq = model.equilibrium_action(params)
+        self.Ad, self.Bd = reduced_model(params, self.control_dt, self.l0)
+        n, nu = self.Bd.shape
+        Phi, G = condensed_matrices(self.Ad, self.Bd, p, m)
+        self._Phi, self._G = Phi, G
+        rows = lambda k: np.arange(p) * n + k  # noqa: E731 — predicted state k over the horizon
+        Sx, Px = G[rows(0)], Phi[rows(0)]
+        St, Pt = G[rows(1)], Phi[rows(1)]
+        Sl, Pl = G[rows(2)], Phi[rows(2)]
+
+        # Blocking T: full sequence (p·nu) from the moves (m·nu); differencing D: Δu = D U − E u_prev.
+        T = np.zeros((p * nu, m * nu))
+        for i in range(p):
+            k = min(i, m - 1)
+            T[i * nu:(i + 1) * nu, k * nu:(k + 1) * nu] = np.eye(nu)
+        D = np.eye(m * nu) - np.eye(m * nu, k=-nu)
+        E = np.zeros((m * nu, nu))
+        E[:nu] = np.eye(nu)
+        Ru = np.kron(np.eye(p), np.diag(wu**2))
+        Rdu = np.kron(np.eye(m), np.diag(wdu**2))
+        wy2, wl2 = self.output_weight**2, self.link_weight**2
+        H = wy2 * Sx.T @ Sx + wl2 * Sl.T @ Sl + T.T @ Ru @ T + D.T @ Rdu @ D
+        H = 0.5 * (H + H.T)
+        # Linear term q = Fx x0 + Fr r + Fu u_prev (cost Uᵀ H U + qᵀ U + const).
+        Fx = 2 * (wy2 * Sx.T @ Px + wl2 * Sl.T @ Pl)
+        Fr = -2 * wy2 * Sx.T
+        Fu = -2 * D.T @ Rdu @ E
+
+        # Input bounds on the deviations from u_eq.
+        umax = np.array([params.tau_max, params.f_in_max])
+        lo = np.tile(-umax - self.u_eq, m)
+        hi = np.tile(umax - self.u_eq, m)
+
+        self._x0 = cp.Parameter(n, name="x0")
+        self._ref = cp.Parameter(p, name="x_ref")
+        self._u_prev = cp.Parameter(nu, name="u_prev")
+        self._U = cp.Variable(m * nu, name="moves", bounds=[lo, hi])
+        self._eps = cp.Variable(2, name="slack", nonneg=True)
+        q = Fx @ self._x0 + Fr @ self._ref + Fu @ self._u_prev
+        objective = (cp.quad_form(self._U, cp.psd_wrap(H)) + q @ self._U
+                     + slack_weight * cp.sum_squares(self._eps) + 0.01 * slack_weight * cp.sum(self._eps))
+        theta_pred = St @ self._U + Pt @ self._x0
+        constraints = [theta_pred <= self.theta_max + self._eps[0], -theta_pred <= self.theta_max + self._eps[0]]
+        if link_margin is not None:
+            l_pred = Sl @ self._U + Pl @ self._x0  # deviation from l0
+            l_hi = params.link_length_max - link_margin - self.l0
+            l_lo = params.link_length_min + link_margin - self.l0
+            if not l_lo < 0 < l_hi:
+                raise ValueError(f"link_margin {link_margin!r} leaves no room around the nominal link length")
+            constraints += [l_pred <= l_hi + self._eps[1], -l_pred <= -l_lo + self._eps[1]]
+        self.problem = cp.Problem(cp.Minimize(objective), constraints)
+        if not self.problem.is_dpp():  # pragma: no cover - a construction error, not a runtime one
+            raise RuntimeError("MPC problem is not DPP; CVXPY would recompile it every step")
+        # Kept for the benchmark's direct dense solve and for tests: cost UᵀHU + qᵀU, subject to the rows.
+        self.qp = {"H": H, "Fx": Fx, "Fr": Fr, "Fu": Fu, "lo": lo, "hi": hi, "St": St, "Pt": Pt, "Sl": Sl,
+                   "Pl": Pl, "Sx": Sx, "Px": Px, "T": T}
+
+        self._fallback = LQRController(trajectory, params, self.control_dt)
+        self.compile_time: float | None = None
+        self.reset()
+        if compile:
+            t0 = time.perf_counter()
+            self._solve(np.zeros(n), np.zeros(p), np.zeros(nu))
+            self.compile_time = time.perf_counter() - t0
+            self.reset()
+
+    # ------------------------------------------------------------------ API
+    def reset(self) -> None:
+        self._u_prev_value = np.zeros(2)  # previous input, deviation from u_eq
+        self._plan: np.ndarray | None = None  # (p, 2) deviations of the last good solve
+        self._plan_age = 0
+        self.last_status = "none"
+        self.last_plan = None
+        self.last_prediction = None
+        self.last_slack = None
+        self.last_solve_time = None
+
+    def reference_preview(self, t: float) -> np.ndarray:
+        """The x references the QP sees at time ``t``: (p,) at t + dt, …, t + p·dt."""
+        if self.preview:
+            return self.trajectory.preview(t, self.control_dt, self.p)[:, 0]
+        return np.full(self.p, float(self.trajectory.x_ref(t)))
+
+    def act(self, state: np.ndarray, t: float) -> tuple[float, float]:
+        s = check_state(state, t)
+        t = float(t)
+        x0 = reduced_state(s, self.params, self.l0)
+        status, U = self._solve(x0, self.reference_preview(t), self._u_prev_value)
+        if U is not None:
+            seq = (self.qp["T"] @ U).reshape(self.p, 2)
+            self._plan, self._plan_age = seq, 0
+            du = seq[0]
+            self.last_status = status
+            self.last_plan = seq + self.u_eq
+            X = (self._Phi @ x0 + self._G @ U).reshape(self.p, -1)
+            X[:, 2] += self.l0
+            self.last_prediction = X
+        elif self._plan is not None and self._plan_age + 1 < min(self.max_plan_age + 1, self.p):
+            self._plan_age += 1
+            du = self._plan[self._plan_age]
+            self.last_status = f"{status}/plan"
+        else:
+            du = self._fallback.feedback(s, t) - self.u_eq
+            self.last_status = f"{status}/lqr"
+        p = self.params
+        u = np.array([np.clip(du[0] + self.u_eq[0], -p.tau_max, p.tau_max),
+                      np.clip(du[1] + self.u_eq[1], -p.f_in_max, p.f_in_max)])
+        self._u_prev_value = u - self.u_eq
+        return float(u[0]), float(u[1])
+
+    # ------------------------------------------------------------- internals
+    def _solve(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
+        """Solve the QP; returns ``(status, moves)`` with moves None when there is no usable solution."""
+        self._x0.value, self._ref.value, self._u_prev.value = x0, ref, u_prev
+        try:
+            self.problem.solve(solver=self.solver, **self.solver_options)
+        except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
+            return f"error:{type(exc).__name__}", None
+        status = str(self.problem.status)
+        stats = self.problem.solver_stats
+        self.last_solve_time = None if stats is None else stats.solve_time
+        U = self._U.value
+        if status not in _ACCEPTED or U is None or not np.all(np.isfinite(U)):
+            return status, None
+        self.last_slack = None if self._eps.value is None else np.asarray(self._eps.value, dtype=float)
+        return status, np.asarray(U, dtype=float)

@@ -1,0 +1,489 @@
+"""The paper's E-WIP tracking task as a Gymnasium environment.
+
+## Description
+
+An Extendable Wheeled Inverted Pendulum (a wheel, a pendulum rod on its axle, and a
+bob that slides along the rod) balances upright while its wheel centre tracks a
+reference trajectory in x. The default reference is the paper's hold–move–hold task
+(:data:`ewip_bullet.PAPER_TRAJECTORY`): hold x = 0 for 3 s, move to x = 2 m over the
+next 4 s (0.5 m/s), hold for 3 s, with z held at the wheel radius. The physics is
+PyBullet (:class:`ewip_bullet.EWIPSim`, 1 kHz by default); the agent acts every
+``control_dt`` (0.05 s for the paper's DDPG, 0.01 s for its PPO) and the action is
+held in between.
+
+Two registered ids, one class (``error_history`` is the only difference):
+
+=============  ===============  ============  ============================================
+id             error_history    obs size      meaning
+=============  ===============  ============  ============================================
+``EWIP-v0``    0                10            the paper's 10 state observations
+``EWIP-EH-v0`` 6                22            the paper's eq. 28: 10 states + 6 error pairs
+=============  ===============  ============  ============================================
+
+``gymnasium.make("EWIP-v0", error_history=3)`` gives 16 observations.
+
+## Action Space
+
+``Box(-1, 1, (2,), float32)``, mapped linearly to the actuator limits of
+:class:`~ewip_bullet.EWIPParams` (``info["action_scale"] == (tau_max, f_in_max)``).
+Actions outside [-1, 1] are clipped; a NaN or infinite action raises ``ValueError``.
+
+===  ==========================================  ====  ====  ==============================  =====
+Num  Action                                      Min   Max   physical value                  Unit
+===  ==========================================  ====  ====  ==============================  =====
+0    wheel-motor torque (pendulum ↔ wheel)       -1    1     ``tau  = a[0] * tau_max``       N·m
+1    link force along the rod (> 0 extends l)    -1    1     ``f_in = a[1] * f_in_max``      N
+===  ==========================================  ====  ====  ==============================  =====
+
+With the default parameters ``tau_max = 0.5`` N·m and ``f_in_max = 5.0`` N.
+
+## Observation Space
+
+``Box(-inf, inf, (10 + 2·error_history,), float32)``, unscaled SI values (computed in
+float64, returned as float32).
+
+=======  ========================================================  =====
+Num      Observation                                               Unit
+=======  ========================================================  =====
+0        ``x``, wheel-centre position                              m
+1        ``z``, wheel-centre height (= wheel radius on the ground) m
+2        ``theta``, pendulum angle from upward vertical, > 0 to +x  rad
+3        ``phi``, wheel angle, > 0 rolling toward +x               rad
+4        ``l``, link length, wheel centre to bob centre            m
+5        ``x_dot``                                                 m/s
+6        ``z_dot``                                                 m/s
+7        ``theta_dot``                                             rad/s
+8        ``phi_dot``                                               rad/s
+9        ``l_dot``                                                 m/s
+10+2k    ``e_{k+1,x} = x_ref − x`` at ``k`` control steps ago      m
+11+2k    ``e_{k+1,z} = z_ref − z`` at ``k`` control steps ago      m
+=======  ========================================================  =====
+
+The error pairs are most recent first: ``e_1`` is the error at the time of the
+observation itself, ``e_2`` one control step earlier, and so on (``k = 0 …
+error_history − 1``). On reset the whole history is filled with the current error.
+
+## Rewards
+
+Per control step, with ``a`` the normalised (clipped) action, ``e`` the tracking
+error and ``(ẋ_ref, ż_ref)`` the reference velocity (:meth:`Trajectory.velocity`),
+all evaluated on the state after the step:
+
+    cost = theta_weight·θ² + theta_dot_weight·θ̇² + action_weight·(|a0| + |a1|)
+         + x_error_weight·|e_x| + z_error_weight·|e_z|
+         + velocity_error_weight·(|ẋ − ẋ_ref| + |ż − ż_ref|)
+
+    reward = alive_bonus − alive_bonus·tanh(cost / alive_bonus) + penalty   (saturate_cost=True)
+    reward = alive_bonus − cost + penalty                                   (saturate_cost=False)
+
+The saturated form equals the paper's ``0.3 − cost`` for small cost but never drops
+below 0, so every step survived earns ≥ 0 while a fall costs ``−fall_penalty``: with
+the literal form, falling early is the better policy (see ``docs/paper-notes.md``).
+``penalty`` is ``−fall_penalty`` on termination by |θ| > ``max_abs_theta``, else
+``−out_of_bounds_penalty`` on termination by |x| > ``max_abs_x``, else 0.
+
+Every term is in ``info``: ``reward_alive`` (= alive_bonus), ``cost_theta``,
+``cost_theta_dot``, ``cost_action``, ``cost_x_error``, ``cost_z_error``,
+``cost_velocity_error``, ``cost_total`` (their sum), ``cost_saturated`` (the cost
+actually subtracted: ``alive_bonus·tanh(cost_total/alive_bonus)``, or ``cost_total``)
+and ``reward_penalty``, so that ``reward == reward_alive − cost_saturated +
+reward_penalty``. Also: ``tracking_error_x``, ``tracking_error_z``, ``time`` [s],
+``reference`` ``(x_ref, z_ref)``, ``action_physical`` ``(tau, f_in)`` as applied,
+``action_scale``, ``state`` (a float64 copy of the 10-state) and ``physics_error``.
+
+## Starting State
+
+Upright at rest on the ground at x = 0 with the nominal link length
+(:meth:`EWIPSim.rest_state`), plus uniform perturbations drawn from ``self.np_random``:
+θ ± 0.02 rad, θ̇ ± 0.05 rad/s, x ± 0.01 m (φ = x / R_w, rolled there), each amplitude
+times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-state
+``s`` instead (shape (10,), finite, within the joint limits: |θ| ≤ π/2 and l in
+[link_length_min, link_length_max]; ``ValueError`` otherwise).
+
+## Episode End
+
+- **Termination**: |θ| > ``max_abs_theta`` (π/4, a fall) or |x| > ``max_abs_x`` (4 m,
+  out of bounds), with the penalty above; or a non-finite simulation state, which
+  sets ``info["physics_error"] = True``, gives the reward ``−max(fall_penalty,
+  out_of_bounds_penalty)``, returns the last finite observation and never raises.
+  The next ``reset`` rebuilds the simulation.
+- **Truncation**: the trajectory ends, ``t ≥ trajectory.duration`` (10 s: 200 steps at
+  ``control_dt`` 0.05, 1000 at 0.01). ``truncated`` is False when the same step
+  terminates.
+
+## Arguments
+
+=========================  =============================  ======================================
+argument                   default                        meaning
+=========================  =============================  ======================================
+``params``                 ``EWIPParams()``               the robot
+``trajectory``             ``PAPER_TRAJECTORY``           the reference (any :class:`Trajectory`)
+``control_dt``             0.05                           control period [s], a positive integer
+                                                          multiple of ``physics_dt``
+``physics_dt``             1e-3                           physics step [s]
+``error_history``          0                              number of (e_x, e_z) pairs observed
+``render_mode``            None                           None, ``"rgb_array"`` or ``"human"``
+``reset_noise_scale``      1.0                            scales the start perturbations
+``theta_weight``           0.2                            weight of θ²
+``theta_dot_weight``       0.25                           weight of θ̇²
+``action_weight``          0.02                           weight of |a0| + |a1|
+``x_error_weight``         0.75                           weight of |e_x|
+``z_error_weight``         0.05                           weight of |e_z|
+``velocity_error_weight``  0.5                            weight of |ẋ−ẋ_ref| + |ż−ż_ref|
+``alive_bonus``            0.3                            per-step constant
+``fall_penalty``           50.0                           magnitude of the fall penalty
+``out_of_bounds_penalty``  100.0                          magnitude of the |x| penalty
+``max_abs_theta``          π/4                            fall threshold [rad]
+``max_abs_x``              4.0                            bounds on x [m]
+``saturate_cost``          True                           tanh-saturate the cost (see Rewards)
+=========================  =============================  ======================================
+
+``render_mode="rgb_array"`` returns 640×480 uint8 frames from PyBullet's TinyRenderer
+(:class:`ewip_bullet.render.Renderer`, imported only when a frame is asked for);
+``"human"`` opens PyBullet's GUI. Rendering never runs unless asked for.
+
+## Version History
+
+- v0: first version (PyBullet physics; the paper's eq. 28–32 as read in
+  ``docs/paper-notes.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pybullet
+from gymnasium import spaces
+
+from ..params import EWIPParams
+from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
+from ..trajectory import PAPER_TRAJECTORY, Trajectory
+
+__all__ = ["EWIPEnv"]
+
+# Start perturbation amplitudes (uniform ±), multiplied by reset_noise_scale.
+_NOISE_THETA = 0.02  # rad
+_NOISE_THETA_DOT = 0.05  # rad/s
+_NOISE_X = 0.01  # m
+
+_WEIGHTS = (
+    "theta_weight", "theta_dot_weight", "action_weight", "x_error_weight", "z_error_weight",
+    "velocity_error_weight", "alive_bonus", "fall_penalty", "out_of_bounds_penalty",
+)
+
+
+class EWIPEnv(gym.Env):
+    """The E-WIP tracking task (see the module docstring for spaces, reward and episode end)."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        params: EWIPParams = EWIPParams(),
+        trajectory: Trajectory = PAPER_TRAJECTORY,
+        control_dt: float = 0.05,
+        physics_dt: float = 1e-3,
+        error_history: int = 0,
+        render_mode: str | None = None,
+        reset_noise_scale: float = 1.0,
+        theta_weight: float = 0.2,
+        theta_dot_weight: float = 0.25,
+        action_weight: float = 0.02,
+        x_error_weight: float = 0.75,
+        z_error_weight: float = 0.05,
+        velocity_error_weight: float = 0.5,
+        alive_bonus: float = 0.3,
+        fall_penalty: float = 50.0,
+        out_of_bounds_penalty: float = 100.0,
+        max_abs_theta: float = math.pi / 4,
+        max_abs_x: float = 4.0,
+        saturate_cost: bool = True,
+    ) -> None:
+        # --- validate everything before a physics client is opened ----------
+        if not isinstance(params, EWIPParams):
+            raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
+        if not isinstance(trajectory, Trajectory):
+            raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
+        if not (_is_real(physics_dt) and 0 < physics_dt <= 0.05):
+            raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
+        if not (_is_real(control_dt) and control_dt > 0):
+            raise ValueError(f"control_dt must be positive, got {control_dt!r}")
+        n_substeps = round(control_dt / physics_dt)
+        if n_substeps < 1 or abs(n_substeps * physics_dt - control_dt) > 1e-9 * control_dt:
+            raise ValueError(
+                f"control_dt ({control_dt!r}) must be a positive integer multiple of physics_dt ({physics_dt!r})"
+            )
+        if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
+            raise ValueError(f"error_history must be a non-negative integer, got {error_history!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if not (_is_real(reset_noise_scale) and reset_noise_scale >= 0):
+            raise ValueError(f"reset_noise_scale must be a non-negative number, got {reset_noise_scale!r}")
+        weights = dict(
+            theta_weight=theta_weight, theta_dot_weight=theta_dot_weight, action_weight=action_weight,
+            x_error_weight=x_error_weight, z_error_weight=z_error_weight,
+            velocity_error_weight=velocity_error_weight, alive_bonus=alive_bonus, fall_penalty=fall_penalty,
+            out_of_bounds_penalty=out_of_bounds_penalty,
+        )
+        for name, value in weights.items():
+            if not (_is_real(value) and value >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+        if saturate_cost and not alive_bonus > 0:
+            raise ValueError("saturate_cost=True needs alive_bonus > 0 (the cost saturates at alive_bonus)")
+        for name, value in (("max_abs_theta", max_abs_theta), ("max_abs_x", max_abs_x)):
+            if not (_is_real(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+
+        self.params = params
+        self.trajectory = trajectory
+        self.control_dt = float(control_dt)
+        self.physics_dt = float(physics_dt)
+        self.n_substeps = int(n_substeps)
+        self.error_history = int(error_history)
+        self.render_mode = render_mode
+        self.reset_noise_scale = float(reset_noise_scale)
+        for name, value in weights.items():
+            setattr(self, name, float(value))
+        self.max_abs_theta = float(max_abs_theta)
+        self.max_abs_x = float(max_abs_x)
+        self.saturate_cost = bool(saturate_cost)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_dt}
+
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.obs_dim = STATE_DIM + 2 * self.error_history
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+        self.action_scale = (float(params.tau_max), float(params.f_in_max))
+
+        # The reference at every control instant t_k = k·control_dt, k = 0 … max_steps,
+        # looked up by index on the hot path (the last entry is the held end point).
+        self.max_steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
+        ts = np.arange(self.max_steps + 1) * self.control_dt
+        vel = trajectory.velocity(ts)
+        self._x_ref = np.asarray(trajectory.x_ref(ts), dtype=float).tolist()
+        self._z_ref = np.asarray(trajectory.z_ref(ts), dtype=float).tolist()
+        self._vx_ref = vel[:, 0].tolist()
+        self._vz_ref = vel[:, 1].tolist()
+
+        self._sim: EWIPSim | None = None
+        self._renderer = None
+        self._sim_broken = False
+        self._k = 0
+        self._obs = np.zeros(self.obs_dim)  # float64 working copy of the observation
+        self._last_render_wall = None
+        self._sim = self._make_sim()
+
+    # ----------------------------------------------------------------- helpers
+    def _make_sim(self) -> EWIPSim:
+        return EWIPSim(self.params, physics_dt=self.physics_dt, gui=self.render_mode == "human")
+
+    @property
+    def sim(self) -> EWIPSim:
+        """The environment's own :class:`EWIPSim` (one physics client per env)."""
+        if self._sim is None:
+            raise RuntimeError("this EWIPEnv is closed")
+        return self._sim
+
+    @property
+    def time(self) -> float:
+        """Trajectory time [s] of the current observation."""
+        return self._k * self.control_dt
+
+    def _ref_index(self) -> int:
+        k = self._k
+        return k if k <= self.max_steps else self.max_steps
+
+    # ------------------------------------------------------------------- reset
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self._sim is None:
+            raise RuntimeError("this EWIPEnv is closed")
+        if self._sim_broken:
+            # After non-finite physics, start from a fresh world rather than trust Bullet's caches.
+            self._close_renderer()
+            self._sim.close()
+            self._sim = self._make_sim()
+            self._sim_broken = False
+        options = {} if options is None else options
+        unknown = set(options) - {"state"}
+        if unknown:
+            raise ValueError(f"EWIPEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
+        sim = self._sim
+        if options.get("state") is not None:
+            start = self._validate_state(options["state"])
+        else:
+            start = sim.rest_state()
+            noise = self.np_random.uniform(-1.0, 1.0, size=3) * self.reset_noise_scale
+            start[0] = _NOISE_X * noise[0]
+            start[3] = start[0] / self.params.wheel_radius
+            start[2] = _NOISE_THETA * noise[1]
+            start[7] = _NOISE_THETA_DOT * noise[2]
+        state = sim.reset(start)
+        self._k = 0
+        x_ref, z_ref = self._x_ref[0], self._z_ref[0]
+        e_x, e_z = x_ref - float(state[0]), z_ref - float(state[1])
+        buf = self._obs
+        buf[:STATE_DIM] = state
+        buf[STATE_DIM::2] = e_x
+        buf[STATE_DIM + 1::2] = e_z
+        info = {
+            "time": 0.0, "reference": (x_ref, z_ref), "tracking_error_x": e_x, "tracking_error_z": e_z,
+            "state": state, "action_scale": self.action_scale, "physics_error": False,
+        }
+        if self.render_mode == "human":
+            self._render_human()
+        return buf.astype(np.float32), info
+
+    def _validate_state(self, state) -> np.ndarray:
+        try:
+            s = np.array(state, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"options['state'] must be a sequence of 10 numbers: {exc}") from None
+        if s.shape != (STATE_DIM,):
+            raise ValueError(f"options['state'] must have shape (10,) in the order {STATE_NAMES}, got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            raise ValueError(f"options['state'] must be finite, got {s}")
+        p = self.params
+        if abs(s[2]) > math.pi / 2:
+            raise ValueError(f"options['state']: theta={s[2]!r} is outside the joint limits [-pi/2, pi/2]")
+        if not p.link_length_min <= s[4] <= p.link_length_max:
+            raise ValueError(
+                f"options['state']: l={s[4]!r} is outside [link_length_min, link_length_max] = "
+                f"[{p.link_length_min}, {p.link_length_max}]"
+            )
+        return s
+
+    # -------------------------------------------------------------------- step
+    def step(self, action):
+        # Read the action as two Python floats (cheap) and check it.
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            a0, a1 = action.tolist()  # the common case (SB3, action_space.sample()), without a copy
+        else:
+            try:
+                a = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"EWIPEnv.step: action must be 2 numbers, got {action!r}: {exc}") from None
+            if a.shape != (2,):
+                raise ValueError(f"EWIPEnv.step: action must have shape (2,), got {a.shape}")
+            a0, a1 = a.tolist()
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"EWIPEnv.step: action must be finite, got {action!r} (NaN or inf)")
+        a0 = -1.0 if a0 < -1.0 else (1.0 if a0 > 1.0 else a0)
+        a1 = -1.0 if a1 < -1.0 else (1.0 if a1 > 1.0 else a1)
+        tau, f_in = a0 * self.action_scale[0], a1 * self.action_scale[1]
+
+        sim = self._sim
+        if sim is None:
+            raise RuntimeError("this EWIPEnv is closed")
+        sim.step(tau, f_in, self.n_substeps)
+        self._k += 1
+        state = sim.state()
+        s = state.tolist()
+        k = self._k if self._k <= self.max_steps else self.max_steps
+        x_ref, z_ref = self._x_ref[k], self._z_ref[k]
+        t = self._k * self.control_dt
+
+        if not math.isfinite(sum(s)):  # NaN or inf anywhere (or an absurd 1e308 state)
+            return self._physics_error(state, t, x_ref, z_ref, tau, f_in)
+
+        x, z, th, _, _, xd, zd, thd, _, _ = s
+        e_x, e_z = x_ref - x, z_ref - z
+        c_th = self.theta_weight * th * th
+        c_thd = self.theta_dot_weight * thd * thd
+        c_a = self.action_weight * (abs(a0) + abs(a1))
+        c_ex = self.x_error_weight * abs(e_x)
+        c_ez = self.z_error_weight * abs(e_z)
+        c_v = self.velocity_error_weight * (abs(xd - self._vx_ref[k]) + abs(zd - self._vz_ref[k]))
+        cost = c_th + c_thd + c_a + c_ex + c_ez + c_v
+        bonus = self.alive_bonus
+        cost_sat = bonus * math.tanh(cost / bonus) if self.saturate_cost else cost
+
+        fell = abs(th) > self.max_abs_theta
+        out = abs(x) > self.max_abs_x
+        terminated = fell or out
+        penalty = -self.fall_penalty if fell else (-self.out_of_bounds_penalty if out else 0.0)
+        truncated = (not terminated) and self._k >= self.max_steps
+        reward = bonus - cost_sat + penalty
+
+        buf = self._obs
+        buf[:STATE_DIM] = state
+        if self.error_history:
+            buf[STATE_DIM + 2:] = buf[STATE_DIM:-2]  # age the history by one step (numpy handles the overlap)
+            buf[STATE_DIM] = e_x
+            buf[STATE_DIM + 1] = e_z
+        info = {
+            "reward_alive": bonus, "cost_theta": c_th, "cost_theta_dot": c_thd, "cost_action": c_a,
+            "cost_x_error": c_ex, "cost_z_error": c_ez, "cost_velocity_error": c_v, "cost_total": cost,
+            "cost_saturated": cost_sat, "reward_penalty": penalty, "tracking_error_x": e_x,
+            "tracking_error_z": e_z, "time": t, "reference": (x_ref, z_ref), "action_physical": (tau, f_in),
+            "action_scale": self.action_scale, "state": state, "physics_error": False,
+        }
+        if self.render_mode == "human":
+            self._render_human()
+        return buf.astype(np.float32), reward, terminated, truncated, info
+
+    def _physics_error(self, state, t, x_ref, z_ref, tau, f_in):
+        """A non-finite simulation state: terminate with a penalty, keep the last finite observation."""
+        self._sim_broken = True
+        penalty = -max(self.fall_penalty, self.out_of_bounds_penalty)
+        info = {
+            "reward_alive": 0.0, "cost_theta": 0.0, "cost_theta_dot": 0.0, "cost_action": 0.0,
+            "cost_x_error": 0.0, "cost_z_error": 0.0, "cost_velocity_error": 0.0, "cost_total": 0.0,
+            "cost_saturated": 0.0, "reward_penalty": penalty, "tracking_error_x": math.nan,
+            "tracking_error_z": math.nan, "time": t, "reference": (x_ref, z_ref), "action_physical": (tau, f_in),
+            "action_scale": self.action_scale, "state": state, "physics_error": True,
+        }
+        return self._obs.astype(np.float32), penalty, True, False, info
+
+    # ------------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "EWIPEnv.render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
+            )
+            return None
+        if self.render_mode == "human":
+            self._render_human()
+            return None
+        if self._renderer is None:
+            from ..render import Renderer  # lazy: only when a frame is asked for
+
+            self._renderer = Renderer(self.sim)
+        return self._renderer.render(reference_x=self._x_ref[self._ref_index()])
+
+    def _render_human(self) -> None:
+        """GUI mode: keep the camera on the robot and pace the simulation at real time."""
+        sim = self._sim
+        if sim is None:
+            return
+        x = float(sim.state()[0])
+        pybullet.resetDebugVisualizerCamera(
+            cameraDistance=1.5, cameraYaw=0.0, cameraPitch=-10.0, cameraTargetPosition=[x, 0.0, 0.25],
+            physicsClientId=sim.client_id,
+        )
+        now = _time.perf_counter()
+        if self._last_render_wall is not None:
+            wait = self.control_dt - (now - self._last_render_wall)
+            if wait > 0:
+                _time.sleep(wait)
+        self._last_render_wall = _time.perf_counter()
+
+    # ------------------------------------------------------------------- close
+    def _close_renderer(self) -> None:
+        renderer, self._renderer = self._renderer, None
+        if renderer is not None and hasattr(renderer, "close"):
+            renderer.close()
+
+    def close(self) -> None:
+        """Release the renderer and the physics client (idempotent)."""
+        self._close_renderer()
+        sim, self._sim = self._sim, None
+        if sim is not None:
+            sim.close()
+
+
+def _is_real(value) -> bool:
+    return (not isinstance(value, bool)) and isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value)

@@ -1,0 +1,82 @@
+"""``ewip mpc``: run the MPC (or the LQR baseline) on the paper's trajectory in PyBullet.
+
+Writes ``<out>/<controller>.npz`` (the :class:`~ewip_bullet.runner.EpisodeLog`) and ``<out>/<controller>.png``
+(x with its reference dashed, ẋ, θ and τ against time), and prints the RMS x error, max |θ|, the final error
+and the median / 99th percentile of the controller's compute time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from .runner import EpisodeLog, run_episode
+
+
+def plot_log(log: EpisodeLog, path: str | Path, title: str | None = None) -> Path:
+    """PNG of x (reference dashed), ẋ, θ (with the ±π/6 bound) and τ against time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    axes[0].plot(log.t, log.state[:, 0], label="x")
+    axes[0].plot(log.t, log.reference[:, 0], "k--", label="x_ref")
+    axes[0].set_ylabel("x [m]")
+    axes[0].legend(loc="upper left")
+    axes[1].plot(log.t, log.state[:, 5])
+    axes[1].set_ylabel("ẋ [m/s]")
+    axes[2].plot(log.t, log.state[:, 2])
+    for sign in (-1, 1):
+        axes[2].axhline(sign * math.pi / 6, color="r", lw=0.8, ls=":")
+    axes[2].set_ylabel("θ [rad]")
+    axes[3].plot(log.t, log.action[:, 0])
+    axes[3].set_ylabel("τ [N·m]")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title or f"{log.controller_name} on the paper trajectory")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ewip mpc", description=__doc__.splitlines()[0])
+    parser.add_argument("--controller", choices=("mpc", "lqr"), default="mpc")
+    parser.add_argument("--out", default="results/mpc", help="output folder (default: results/mpc)")
+    parser.add_argument("--solver", default="DAQP", help="CVXPY QP solver for the MPC (default: DAQP)")
+    parser.add_argument("--physics-dt", type=float, default=1e-3, help="physics step [s] (default: 1e-3)")
+    parser.add_argument("--no-preview", action="store_true",
+                        help="MPC: hold the current reference over the horizon instead of previewing it")
+    args = parser.parse_args(argv)
+
+    from .controllers import LQRController, MPCController
+
+    if args.controller == "mpc":
+        controller = MPCController(solver=args.solver, preview=not args.no_preview)
+    else:
+        controller = LQRController()
+    log = run_episode(controller, physics_dt=args.physics_dt)
+    out = Path(args.out)
+    npz = log.save(out / f"{args.controller}.npz")
+    png = plot_log(log, out / f"{args.controller}.png")
+    s = log.summary()
+    print(f"controller      {controller.name}")
+    if getattr(controller, "compile_time", None) is not None:
+        print(f"compile         {controller.compile_time * 1e3:.1f} ms (first solve, before the episode)")
+    print(f"fell            {s['fell']}")
+    print(f"RMS x error     {s['rms_x_error'] * 100:.2f} cm")
+    print(f"max |theta|     {s['max_abs_theta']:.4f} rad ({math.degrees(s['max_abs_theta']):.1f} deg)")
+    print(f"final x error   {s['final_x_error'] * 100:.2f} cm at t = {log.t[-1]:.2f} s")
+    print(f"act time        median {s['compute_median'] * 1e3:.2f} ms, p99 {s['compute_p99'] * 1e3:.2f} ms")
+    if "solver_status" in log.info:
+        bad = [st for st in log.info["solver_status"] if st not in ("optimal", "optimal_inaccurate")]
+        print(f"solver          {len(log) - len(bad)}/{len(log)} steps solved, {len(bad)} fallbacks")
+    print(f"wrote           {npz}\n                {png}")
+    return 1 if s["fell"] else 0

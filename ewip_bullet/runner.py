@@ -1,0 +1,232 @@
+"""Run any controller through the PyBullet simulation along a trajectory, and log the episode.
+
+:func:`run_episode` resets the controller, then every ``controller.control_dt`` it reads the state, asks the
+controller for ``(tau, f_in)``, clips it to the actuator limits and holds it (zero-order hold) for
+``control_dt / physics_dt`` physics steps. Each row of the :class:`EpisodeLog` is one control step: the
+time, the true state, the reference, the action as applied and the wall time of the ``act`` call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .params import EWIPParams
+from .sim import EWIPSim
+from .trajectory import Trajectory
+
+__all__ = ["EpisodeLog", "run_episode", "FALL_ANGLE"]
+
+#: |θ| beyond which the robot counts as fallen and the episode stops (the paper's done signal, eq. 26).
+FALL_ANGLE = math.pi / 4
+
+
+@dataclass
+class EpisodeLog:
+    """One episode, one row per control step.
+
+    Attributes:
+        t: (N,) trajectory time of each row [s], ``k · control_dt``.
+        state: (N, 10) true state at ``t`` (before the action).
+        reference: (N, 2) ``(x_ref, z_ref)`` at ``t``.
+        action: (N, 2) ``(tau, f_in)`` computed at ``t`` and applied after clipping on ``[t, t + dt)``;
+            the last row's action is computed but the episode ends there.
+        compute_time: (N,) wall time of each ``act`` call [s].
+        controller_name: the controller's ``name``.
+        fell: whether |θ| exceeded :data:`FALL_ANGLE` (the episode then stopped at that row).
+        control_dt, physics_dt: the periods used [s].
+        info: per-step extras, each a length-N list or array (``solver_status`` when the controller has
+            a ``last_status``; ``observed_state`` when an ``observe`` function was given).
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    action: np.ndarray
+    compute_time: np.ndarray
+    controller_name: str = "controller"
+    fell: bool = False
+    control_dt: float = float("nan")
+    physics_dt: float = float("nan")
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, dtype=float)
+        n = len(self.t)
+        shapes = {"state": (n, 10), "reference": (n, 2), "action": (n, 2), "compute_time": (n,)}
+        for name, shape in shapes.items():
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != shape:
+                raise ValueError(f"EpisodeLog.{name} must have shape {shape}, got {value.shape}")
+            setattr(self, name, value)
+        for key, value in self.info.items():
+            if len(value) != n:
+                raise ValueError(f"EpisodeLog.info[{key!r}] must have {n} entries, got {len(value)}")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    # ------------------------------------------------------------- metrics
+    @property
+    def x_error(self) -> np.ndarray:
+        """x − x_ref per row [m]."""
+        return self.state[:, 0] - self.reference[:, 0]
+
+    @property
+    def rms_x_error(self) -> float:
+        """Root-mean-square x tracking error over the episode [m]."""
+        return float(np.sqrt(np.mean(self.x_error**2)))
+
+    @property
+    def max_abs_theta(self) -> float:
+        """Largest |θ| over the episode [rad]."""
+        return float(np.max(np.abs(self.state[:, 2])))
+
+    @property
+    def final_x_error(self) -> float:
+        """|x − x_ref| at the last row [m]."""
+        return float(abs(self.x_error[-1]))
+
+    def summary(self) -> dict[str, float]:
+        """The headline figures: RMS/final x error, max |θ|, and act time median / p99 (s)."""
+        return {
+            "rms_x_error": self.rms_x_error,
+            "max_abs_theta": self.max_abs_theta,
+            "final_x_error": self.final_x_error,
+            "compute_median": float(np.median(self.compute_time)),
+            "compute_p99": float(np.percentile(self.compute_time, 99)),
+            "fell": bool(self.fell),
+        }
+
+    # ------------------------------------------------------------------ IO
+    def save(self, path: str | Path) -> Path:
+        """Write the log as a ``.npz`` file (numpy only, no pickles); returns the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "info"}
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        for key, value in self.info.items():
+            arrays["info__" + key] = np.asarray(value)
+        with open(path, "wb") as fh:
+            np.savez(fh, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "EpisodeLog":
+        """Read a log written by :meth:`save`."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            kwargs: dict[str, Any] = {}
+            info: dict[str, Any] = {}
+            for key in data.files:
+                value = data[key]
+                if key.startswith("info__"):
+                    info[key[6:]] = value.tolist() if value.dtype.kind == "U" else value
+                else:
+                    kwargs[key] = value
+        kwargs["controller_name"] = str(kwargs["controller_name"])
+        kwargs["fell"] = bool(kwargs["fell"])
+        kwargs["control_dt"] = float(kwargs["control_dt"])
+        kwargs["physics_dt"] = float(kwargs["physics_dt"])
+        return cls(info=info, **kwargs)
+
+
+def run_episode(
+    controller,
+    trajectory: Trajectory | None = None,
+    params: EWIPParams | None = None,
+    physics_dt: float = 1e-3,
+    initial_state: np.ndarray | None = None,
+    duration: float | None = None,
+    hook: Callable[[EWIPSim, float], None] | None = None,
+    observe: Callable[[np.ndarray, np.random.Generator], np.ndarray] | None = None,
+    seed: int | None = None,
+    stop_on_fall: bool = True,
+) -> EpisodeLog:
+    """Drive ``controller`` through a fresh :class:`EWIPSim` and log every control step.
+
+    Args:
+        controller: anything with ``reset()``, ``act(state, t) -> (tau, f_in)``, ``control_dt`` and
+            ``name`` (a :class:`~ewip_bullet.controllers.Controller`).
+        trajectory: the reference to log; defaults to the controller's own ``trajectory`` (the paper's
+            for the default controllers). A different one than the controller tracks is an error.
+        params: the simulated robot; defaults to the controller's ``params`` (``EWIPParams()`` for the
+            default controllers). Pass other values to test a controller against a mismatched plant.
+        physics_dt: physics step [s]; ``controller.control_dt`` must be a whole multiple of it.
+        initial_state: the 10-state to start from (default: upright at rest, nominal link length).
+        duration: episode length [s] (default: the trajectory's duration). Rows run at
+            t = 0, dt, …, duration inclusive, so the last row holds the state at ``duration``.
+        hook: ``hook(sim, t)`` called at every control step before the state is read — for pushes
+            (``sim.apply_impulse_to_bob``) or other disturbances.
+        observe: ``observe(state, rng) -> state`` applied to what the controller sees (sensor noise);
+            the log keeps the true state and puts the observed one in ``info["observed_state"]``.
+        seed: seed of the ``rng`` passed to ``observe``.
+        stop_on_fall: stop at the first row with |θ| > :data:`FALL_ANGLE` (``fell`` is set either way).
+    """
+    dt = float(controller.control_dt)
+    if trajectory is None:
+        trajectory = getattr(controller, "trajectory", None)
+        if trajectory is None:
+            raise ValueError("the controller has no trajectory; pass trajectory=")
+    elif getattr(controller, "trajectory", trajectory) != trajectory:
+        raise ValueError("trajectory differs from the one the controller tracks; build the controller with it")
+    if params is None:
+        params = getattr(controller, "params", None) or EWIPParams()
+    if not (np.isfinite(physics_dt) and physics_dt > 0):
+        raise ValueError(f"physics_dt must be positive, got {physics_dt!r}")
+    ratio = dt / physics_dt
+    n_sub = int(round(ratio))
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"control_dt ({dt}) must be a whole multiple of physics_dt ({physics_dt})")
+    duration = trajectory.duration if duration is None else float(duration)
+    if not (np.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration must be non-negative, got {duration!r}")
+    n_steps = int(round(duration / dt))
+    rng = np.random.default_rng(seed)
+
+    ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
+    has_status = hasattr(controller, "last_status")
+    fell = False
+    with EWIPSim(params, physics_dt) as sim:
+        sim.reset(sim.rest_state() if initial_state is None else initial_state)
+        controller.reset()
+        for k in range(n_steps + 1):
+            t = k * dt
+            if hook is not None:
+                hook(sim, t)
+            state = sim.state()
+            seen = state if observe is None else np.asarray(observe(state.copy(), rng), dtype=float)
+            t0 = time.perf_counter()
+            tau, f_in = controller.act(seen, t)
+            elapsed = time.perf_counter() - t0
+            tau, f_in = sim.clip_action(tau, f_in)
+            ts.append(t)
+            states.append(state)
+            refs.append(trajectory.reference(t))
+            actions.append((tau, f_in))
+            times.append(elapsed)
+            if has_status:
+                statuses.append(str(controller.last_status))
+            if observe is not None:
+                observed.append(seen)
+            if abs(state[2]) > FALL_ANGLE:
+                fell = True
+                if stop_on_fall:
+                    break
+            if k < n_steps:
+                sim.step(tau, f_in, n_sub)
+    info: dict[str, Any] = {}
+    if has_status:
+        info["solver_status"] = statuses
+    if observe is not None:
+        info["observed_state"] = np.asarray(observed)
+    return EpisodeLog(
+        t=np.asarray(ts), state=np.asarray(states), reference=np.asarray(refs), action=np.asarray(actions),
+        compute_time=np.asarray(times), controller_name=str(getattr(controller, "name", "controller")),
+        fell=fell, control_dt=dt, physics_dt=float(physics_dt), info=info,
+    )

@@ -1,0 +1,146 @@
+"""run_episode and EpisodeLog: shapes, zero-order hold, determinism, timing, hooks, IO."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ewip_bullet
+from ewip_bullet import PAPER_TRAJECTORY, EWIPParams, EWIPSim, Trajectory, run_episode
+from ewip_bullet.controllers import Controller
+from ewip_bullet.runner import EpisodeLog
+
+P = EWIPParams()
+
+
+class Scripted(Controller):
+    """Open loop: a torque that changes every call, plus the weight-holding F_in."""
+
+    name = "scripted"
+
+    def __init__(self, control_dt=0.01, scale=0.005, **kw):
+        super().__init__(control_dt=control_dt, **kw)
+        self.scale = scale
+        self.calls: list[tuple[float, np.ndarray]] = []
+        self.last_status = "none"
+
+    def reset(self):
+        self.calls = []
+
+    def act(self, state, t):
+        self.calls.append((t, np.array(state)))
+        self.last_status = f"call{len(self.calls)}"
+        return self.scale * np.sin(7.0 * t), P.bob_mass * P.gravity
+
+
+def test_public_export():
+    assert ewip_bullet.run_episode is run_episode
+    assert "run_episode" in ewip_bullet.__all__
+
+
+def test_log_shapes_and_times():
+    ctrl = Scripted()
+    log = run_episode(ctrl, duration=0.5)
+    n = 51  # t = 0, 0.01, ..., 0.5 inclusive
+    assert len(log) == n
+    assert log.t.shape == (n,) and log.state.shape == (n, 10) and log.reference.shape == (n, 2)
+    assert log.action.shape == (n, 2) and log.compute_time.shape == (n,)
+    np.testing.assert_allclose(log.t, 0.01 * np.arange(n))
+    np.testing.assert_allclose(log.reference, np.stack([PAPER_TRAJECTORY.reference(t) for t in log.t]))
+    assert log.controller_name == "scripted" and not log.fell
+    assert (log.control_dt, log.physics_dt) == (0.01, 1e-3)
+    assert np.all(log.compute_time > 0) and np.all(np.isfinite(log.compute_time))
+    assert log.info["solver_status"] == [f"call{k + 1}" for k in range(n)]
+    # reset() was called first, and act saw each row's state and time.
+    assert len(ctrl.calls) == n
+    np.testing.assert_allclose([c[0] for c in ctrl.calls], log.t)
+    np.testing.assert_array_equal(np.stack([c[1] for c in ctrl.calls]), log.state)
+
+
+def test_zero_order_hold_matches_manual_stepping():
+    ctrl = Scripted(control_dt=0.02, scale=0.01)
+    log = run_episode(ctrl, duration=0.4, physics_dt=1e-3)
+    with EWIPSim(P, 1e-3) as sim:
+        sim.reset(sim.rest_state())
+        for k in range(len(log) - 1):
+            np.testing.assert_array_equal(sim.state(), log.state[k])
+            tau, f_in = log.action[k]
+            sim.step(tau, f_in, 20)  # one action held for control_dt / physics_dt steps
+        np.testing.assert_array_equal(sim.state(), log.state[-1])
+    assert not log.fell and np.abs(log.state[-1, 2]) > 1e-4  # the torques did move the robot
+
+
+def test_deterministic():
+    a = run_episode(Scripted(), duration=0.3)
+    b = run_episode(Scripted(), duration=0.3)
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.action, b.action)
+
+
+def test_actions_logged_after_clipping():
+    log = run_episode(Scripted(scale=100.0), duration=0.1)
+    assert np.abs(log.action[:, 0]).max() == pytest.approx(P.tau_max)
+
+
+def test_control_dt_must_be_multiple_of_physics_dt():
+    with pytest.raises(ValueError, match="multiple"):
+        run_episode(Scripted(control_dt=0.0125), physics_dt=1e-3 * 1.0 / 0.3, duration=0.1)
+    with pytest.raises(ValueError, match="multiple"):
+        run_episode(Scripted(control_dt=0.0015), physics_dt=1e-3, duration=0.1)
+
+
+def test_fall_stops_episode():
+    start = np.zeros(10)
+    start[1], start[2], start[4] = P.wheel_radius, 0.3, P.link_length_nominal
+    log = run_episode(Scripted(scale=0.0), initial_state=start, duration=5.0)
+    assert log.fell
+    assert abs(log.state[-1, 2]) > np.pi / 4 and np.all(np.abs(log.state[:-1, 2]) <= np.pi / 4)
+    assert log.t[-1] < 5.0
+
+
+def test_trajectory_mismatch_is_an_error():
+    other = Trajectory.from_waypoints([(0, 0, P.wheel_radius), (1, 1, P.wheel_radius)])
+    with pytest.raises(ValueError, match="trajectory"):
+        run_episode(Scripted(), trajectory=other, duration=0.1)
+    log = run_episode(Scripted(trajectory=other), duration=0.2)  # the controller's own by default
+    np.testing.assert_allclose(log.reference[-1], other.reference(0.2))
+
+
+def test_hook_and_observe():
+    seen_hook = []
+
+    def hook(sim, t):
+        seen_hook.append(t)
+        if abs(t - 0.1) < 1e-9:
+            sim.apply_impulse_to_bob(0.05)
+
+    def observe(state, rng):
+        return state + rng.normal(0.0, 1e-3, size=10)
+
+    ctrl = Scripted(scale=0.0)
+    log = run_episode(ctrl, duration=0.3, hook=hook, observe=observe, seed=3)
+    np.testing.assert_allclose(seen_hook, log.t)
+    assert abs(log.state[-1, 2]) > 1e-3  # the push tilted it
+    obs = log.info["observed_state"]
+    assert obs.shape == log.state.shape
+    np.testing.assert_array_equal(np.stack([c[1] for c in ctrl.calls]), obs)
+    assert 0 < np.abs(obs - log.state).max() < 0.01
+    again = run_episode(Scripted(scale=0.0), duration=0.3, hook=hook, observe=observe, seed=3)
+    np.testing.assert_array_equal(again.info["observed_state"], obs)
+
+
+def test_save_load_roundtrip(tmp_path):
+    log = run_episode(Scripted(), duration=0.2)
+    path = log.save(tmp_path / "sub" / "log.npz")
+    back = EpisodeLog.load(path)
+    for name in ("t", "state", "reference", "action", "compute_time"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
+    assert (back.controller_name, back.fell, back.control_dt, back.physics_dt) == ("scripted", False, 0.01, 1e-3)
+    assert back.info["solver_status"] == log.info["solver_status"]
+    assert back.summary() == log.summary()
+
+
+def test_log_validates_shapes():
+    with pytest.raises(ValueError, match="state"):
+        EpisodeLog(t=np.zeros(3), state=np.zeros((3, 9)), reference=np.zeros((3, 2)),
+                   action=np.zeros((3, 2)), compute_time=np.zeros(3))
