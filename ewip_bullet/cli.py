@@ -10,6 +10,7 @@ import importlib
 import sys
 
 COMMANDS = {
+    "eval": ("ewip_bullet.eval_cli", "main", "run the paper's comparison: metrics, figures, MP4 videos"),
     "validate": ("ewip_bullet.validation", "main", "compare PyBullet with the analytic model (table + PNG)"),
     "mpc": ("ewip_bullet.mpc_cli", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),

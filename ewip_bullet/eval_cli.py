@@ -1,0 +1,107 @@
+"""``ewip eval``: run the paper's comparison and write metrics, figures and videos.
+
+    ewip eval                                  # eval/paper.yaml → results/eval
+    ewip eval --scenario all --seeds 5         # plus the robustness table
+    ewip eval --duration 2 --no-video          # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import evaluation as ev
+from .params import EWIPParams
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "eval" / "paper.yaml"
+
+
+def _say(msg: str) -> None:
+    print(f"[ewip eval {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ewip eval", description="Compare every controller on the paper's task.")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml)")
+    parser.add_argument("--out", default="results/eval", help="results folder (default: results/eval)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds of the trajectory")
+    parser.add_argument("--no-video", action="store_true", help="skip the MP4 videos")
+    parser.add_argument("--no-heatmaps", action="store_true", help="skip Figs. 10–11")
+    parser.add_argument("--scenario", action="append", default=None,
+                        help="robustness scenario (repeatable): push, noise, bob_mass±N%%, friction±N%%, or 'all' "
+                             "for the config's list")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per robustness scenario")
+    args = parser.parse_args(argv)
+
+    try:
+        config = ev.load_eval_config(args.config)
+        controllers = ev.build_controllers(config)
+    except (FileNotFoundError, ValueError) as err:
+        print(f"ewip eval: {err}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    params = EWIPParams()
+    start = time.perf_counter()
+
+    n = len(controllers)
+    counter = iter(range(1, n + 1))
+    logs = ev.compare(controllers, config.trajectory, params, config.physics_dt, duration=args.duration,
+                      progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"))
+    (out / "logs").mkdir(exist_ok=True)
+    for log in logs:
+        log.save(out / "logs" / f"{log.controller_name.lower().replace(' ', '_')}.npz")
+    rows = [ev.metrics(log) for log in logs]  # goal: the reference where the log ends
+    table = ev.write_metrics(rows, out)
+    _say("figures 7–9")
+    ev.plot_paper_figures(logs, out)
+
+    if config.heatmaps.enabled and not args.no_heatmaps:
+        rl = [(r, c) for r, c in zip(rows, controllers) if type(c).__name__ == "PolicyController" and not r["fell"]]
+        mpc = [c for c in controllers if type(c).__name__ == "MPCController"]
+        pair = ([min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]] if rl else []) + mpc[:1]
+        if pair:
+            _say(f"figures 10–11: torque maps of {', '.join(c.name for c in pair)}")
+            ev.torque_heatmaps(pair, config.heatmaps, out, params)
+
+    if config.video.enabled and not args.no_video:
+        from .video import write_rollout_videos
+
+        v = config.video
+        total_frames = sum(int(round((log.t[-1] - log.t[0]) * v.fps)) for log in logs)
+        _say(f"rendering {total_frames} frames at {v.width}×{v.height}, {v.fps:g} fps, {v.workers} workers")
+        last = [0.0]
+
+        def progress(done: int, total: int) -> None:
+            if time.perf_counter() - last[0] > 5 or done == total:
+                last[0] = time.perf_counter()
+                _say(f"  video frames {done}/{total}")
+
+        (out / "videos").mkdir(exist_ok=True)
+        result = write_rollout_videos(out / "videos", params,
+                                      [(log.controller_name, log.t, log.state, log.reference[:, 0]) for log in logs],
+                                      fps=v.fps, width=v.width, height=v.height, workers=v.workers, progress=progress)
+        _say(f"videos ({result.codec}) in {out / 'videos'}")
+
+    if args.scenario:
+        names = list(config.robustness.scenarios) if "all" in args.scenario else args.scenario
+        spec = ev.RobustnessSpec(**{**{f: getattr(config.robustness, f) for f in
+                                       ("push_impulse", "push_time", "seeds")},
+                                    "scenarios": tuple(names),
+                                    **({"seeds": args.seeds} if args.seeds else {})})
+        try:
+            for name in spec.scenarios:
+                ev.scenario(name)
+        except ValueError as err:
+            print(f"ewip eval: {err}", file=sys.stderr)
+            return 2
+        robust = ev.robustness(controllers, spec, config.trajectory, params, config.physics_dt,
+                               progress=lambda s: _say(f"robustness {s}"))
+        print(ev.write_robustness(robust, out))
+
+    print()
+    print(table)
+    _say(f"done in {time.perf_counter() - start:.0f} s; results in {out}")
+    return 0

@@ -1,0 +1,107 @@
+"""The evaluation pipeline on a short trajectory: metrics, figures, videos, error paths."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from ewip_bullet import evaluation as ev
+from ewip_bullet.eval_cli import main as eval_main
+from ewip_bullet.runner import EpisodeLog
+
+SHORT = """
+trajectory: {hold: 0.3, move: 0.8, distance: 0.3}
+controllers:
+  - {name: MPC, kind: mpc}
+  - {name: LQR, kind: lqr}
+video: {fps: 30, width: 320, height: 240, workers: 1}
+heatmaps: {grid: 3}
+robustness: {seeds: 1}
+"""
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval")
+    config = root / "short.yaml"
+    config.write_text(SHORT)
+    out = root / "out"
+    assert eval_main(["--config", str(config), "--out", str(out), "--scenario", "push"]) == 0
+    return out
+
+
+def test_writes_metrics_for_every_controller(results):
+    with open(results / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["controller"] for r in rows] == ["MPC", "LQR"]
+    for r in rows:
+        assert r["fell"] == "False"
+        assert float(r["final_x_error"]) < 0.1
+        assert float(r["compute_median_ms"]) > 0
+    assert "| MPC |" in (results / "metrics.md").read_text()
+
+
+def test_writes_the_papers_figures(results):
+    for name in ("fig7_states.png", "fig8_torque.png", "fig9_power.png",
+                 "fig10_torque_x_theta.png", "fig11_torque_thetadot_theta.png"):
+        assert (results / name).stat().st_size > 10_000, name
+
+
+def test_videos_decode_to_the_expected_frames(results):
+    cv2 = pytest.importorskip("cv2")
+    duration = 0.3 + 0.8 + 0.3
+    for name in ("MPC.mp4", "LQR.mp4", "side_by_side.mp4"):
+        cap = cv2.VideoCapture(str(results / "videos" / name))
+        assert cap.isOpened(), name
+        frames, shape = 0, None
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            frames, shape = frames + 1, frame.shape
+        cap.release()
+        assert frames == round(duration * 30), (name, frames)
+        if name != "side_by_side.mp4":
+            assert shape == (240, 320, 3)
+
+
+def test_robustness_table(results):
+    text = (results / "robustness.md").read_text()
+    assert "| push | MPC | 1 |" in text and "| push | LQR | 1 |" in text
+
+
+def test_metrics_of_a_known_log():
+    t = np.arange(0, 1.01, 0.01)
+    state = np.zeros((len(t), 10))
+    state[:, 0] = np.minimum(t, 0.5)  # arrives at 0.5 m at t = 0.5 s
+    state[:, 8] = 10.0
+    ref = np.column_stack([np.full(len(t), 0.5), np.full(len(t), 0.1)])
+    action = np.column_stack([np.full(len(t), 0.2), np.full(len(t), -1.0)])
+    log = EpisodeLog(t, state, ref, action, np.full(len(t), 1e-3), controller_name="toy", control_dt=0.01)
+    m = ev.metrics(log)
+    assert m["final_x_error"] == pytest.approx(0.0)
+    assert m["settle_time"] == pytest.approx(0.45, abs=0.011)  # first time within 5 cm and staying there
+    assert m["wheel_energy"] == pytest.approx(0.2 * 10.0 * 1.0, rel=1e-6)
+    assert m["peak_tau"] == pytest.approx(0.2) and m["peak_f_in"] == pytest.approx(1.0)
+    assert m["compute_median_ms"] == pytest.approx(1.0)
+
+
+def test_missing_policy_is_a_clear_error(tmp_path, capsys):
+    config = tmp_path / "c.yaml"
+    config.write_text("controllers:\n  - {name: Gone, kind: policy, path: no/such/policy}\n")
+    assert eval_main(["--config", str(config), "--out", str(tmp_path / "o")]) == 2
+    assert "no/such/policy" in capsys.readouterr().err
+
+
+def test_config_errors_name_the_problem(tmp_path, capsys):
+    assert eval_main(["--config", str(tmp_path / "missing.yaml")]) == 2
+    assert "missing.yaml" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("controllers:\n  - {name: M, kind: mpc}\nvidoe: {}\n")
+    assert eval_main(["--config", str(bad)]) == 2
+    assert "vidoe" in capsys.readouterr().err
+    bad.write_text("controllers:\n  - {name: M, kind: pid}\n")
+    assert eval_main(["--config", str(bad)]) == 2
+    assert "pid" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="scenario"):
+        ev.scenario("earthquake")
