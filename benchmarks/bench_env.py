@@ -18,7 +18,8 @@ process and one physics client each:
 The bare loops reset the robot where the env would (a fall past π/4 or the end of the
 trajectory), so every variant simulates the same motion. Each variant has its own env
 and physics client; they are interleaved step by step (so load from other processes
-slows all alike) over several rounds, and the best round is kept. The render
+falls on all alike), and each rate is 1 / the median step time, which a preempted
+step does not move. The render
 time is the mean over frames of ``render_mode="rgb_array"`` at 640×480.
 """
 
@@ -146,18 +147,17 @@ def run(rounds: int, seconds: float) -> tuple[list[dict], float | None]:
         steppers = {"bare": _bare_stepper(envs["bare"]), "sim": _sim_stepper(envs["sim"]),
                     "env": _env_stepper(envs["env"]), "env_eh": _env_stepper(envs["env_eh"])}
         steps = max(50, int(seconds * 4000 * 0.01 / control_dt))  # about `seconds` per variant and round
-        best = dict.fromkeys(steppers, 0.0)
-        for _ in range(rounds):
-            # Interleave the variants step by step, so that a load spike from another
-            # process slows them all alike; time each variant's own steps.
-            spent = dict.fromkeys(steppers, 0.0)
-            for _ in range(steps):
-                for name, one in steppers.items():
-                    t0 = clock()
-                    one()
-                    spent[name] += clock() - t0
-            for name in steppers:
-                best[name] = max(best[name], steps / spent[name])
+        times = {name: np.empty(rounds * steps) for name in steppers}
+        i = 0
+        for _ in range(rounds * steps):
+            # Interleave the variants step by step, so that load from other processes
+            # falls on them alike; time each variant's own steps.
+            for name, one in steppers.items():
+                t0 = clock()
+                one()
+                times[name][i] = clock() - t0
+            i += 1
+        best = {name: 1.0 / float(np.median(t)) for name, t in times.items()}
         for e in envs.values():
             e.close()
         rows.append({"control_dt": control_dt, "substeps": round(control_dt / 1e-3), "steps": steps, **best})
@@ -168,7 +168,7 @@ def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
     lines = [
         SECTION,
         "",
-        f"`python benchmarks/bench_env.py --write` (interleaved step by step, best of {rounds} rounds; one process, no rendering).",
+        f"`python benchmarks/bench_env.py --write` (variants interleaved step by step, {rounds}×{rows[0]['steps']}/{rows[1]['steps']} steps each, rate = 1/median step time; one process, no rendering; load average {os.getloadavg()[0]:.1f} at the end).",
         f"Machine: {machine()}.",
         "",
         "| control_dt [s] | substeps | bare PyBullet [steps/s] | EWIPSim.step+state [steps/s] "
@@ -202,7 +202,7 @@ def write_section(text: str, path: Path = RESULTS) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=4, help="number of blocks of steps per variant")
     ap.add_argument("--seconds", type=float, default=0.25, help="approximate seconds per variant and round")
     ap.add_argument("--write", action="store_true", help="write the table into benchmarks/RESULTS.md")
     args = ap.parse_args()
