@@ -154,9 +154,14 @@ def build_controllers(config: EvalConfig, trajectory: Trajectory | None = None) 
         elif spec.kind == "lqr":
             c = LQRController(trajectory)
         else:
+            if not Path(spec.path).exists():
+                raise FileNotFoundError(f"policy of {spec.name!r} not found: {spec.path}")
             from .controllers import load_policy
 
-            c = load_policy(spec.path, trajectory=trajectory)
+            try:
+                c = load_policy(spec.path, trajectory=trajectory)
+            except (OSError, ValueError, KeyError) as err:
+                raise ValueError(f"policy of {spec.name!r} at {spec.path} is unreadable: {err}") from err
         c.name = spec.name
         out.append(c)
     return out
