@@ -393,6 +393,9 @@ def test_rgb_array_render():
     frame = e.render()
     assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 1
+    from gymnasium.utils.passive_env_checker import env_render_passive_checker
+
+    env_render_passive_checker(e)
     e.close()
 
 
