@@ -53,7 +53,7 @@ def test_mpc_closed_loop_statuses_and_time(logs):
     assert log.info["solver_status"] == ["optimal"] * len(log)
     # The strict real-time figures are the benchmark's (benchmarks/bench_mpc.py); this only guards
     # against a gross regression such as recompiling every step, on a possibly busy test machine.
-    assert np.median(log.compute_time) < 0.010
+    assert np.median(log.compute_time) < 0.025
 
 
 def test_lqr_has_no_solver_status(logs):

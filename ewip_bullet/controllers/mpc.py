@@ -188,12 +188,15 @@ class MPCController(Controller):
             if not l_lo < 0 < l_hi:
                 raise ValueError(f"link_margin {link_margin!r} leaves no room around the nominal link length")
             constraints += [l_pred <= l_hi + self._eps[1], -l_pred <= -l_lo + self._eps[1]]
+        else:
+            l_hi = l_lo = None
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dpp():  # pragma: no cover - a construction error, not a runtime one
             raise RuntimeError("MPC problem is not DPP; CVXPY would recompile it every step")
         # Kept for the benchmark's direct dense solve and for tests: cost UᵀHU + qᵀU, subject to the rows.
         self.qp = {"H": H, "Fx": Fx, "Fr": Fr, "Fu": Fu, "lo": lo, "hi": hi, "St": St, "Pt": Pt, "Sl": Sl,
-                   "Pl": Pl, "Sx": Sx, "Px": Px, "T": T}
+                   "Pl": Pl, "Sx": Sx, "Px": Px, "T": T, "l_lo": l_lo, "l_hi": l_hi,
+                   "slack_weight": float(slack_weight)}
 
         self._fallback = LQRController(trajectory, params, self.control_dt)
         self.compile_time: float | None = None
@@ -247,6 +250,33 @@ class MPCController(Controller):
                       np.clip(du[1] + self.u_eq[1], -p.f_in_max, p.f_in_max)])
         self._u_prev_value = u - self.u_eq
         return float(u[0]), float(u[1])
+
+    def dense_qp(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The same QP as ``problem``, in DAQP's form: ``(H, f, A, bupper, blower)``.
+
+        Minimise ``½ zᵀHz + fᵀz`` over ``z = (moves, ε_θ, ε_l)`` subject to ``blower ≤ (z, A z) ≤ bupper``
+        (the first ``len(z)`` bounds are simple bounds). For ``x0`` (reduced deviation), the x reference
+        preview ``ref`` (p,) and the previous input deviation ``u_prev``. The benchmark's floor.
+        """
+        qp, rho = self.qp, self.qp["slack_weight"]
+        n_u = self.m * 2
+        H = np.zeros((n_u + 2, n_u + 2))
+        H[:n_u, :n_u] = 2 * qp["H"]
+        H[n_u:, n_u:] = 2 * rho * np.eye(2)
+        f = np.concatenate([qp["Fx"] @ x0 + qp["Fr"] @ ref + qp["Fu"] @ u_prev, [0.01 * rho, 0.01 * rho]])
+        zeros, ones = np.zeros((self.p, 1)), np.ones((self.p, 1))
+        theta = qp["Pt"] @ x0
+        rows = [np.hstack([qp["St"], -ones, zeros]), np.hstack([-qp["St"], -ones, zeros])]
+        rhs = [self.theta_max - theta, self.theta_max + theta]
+        if qp["l_hi"] is not None:
+            lpred = qp["Pl"] @ x0
+            rows += [np.hstack([qp["Sl"], zeros, -ones]), np.hstack([-qp["Sl"], zeros, -ones])]
+            rhs += [qp["l_hi"] - lpred, -qp["l_lo"] + lpred]
+        A = np.vstack(rows)
+        b = np.concatenate(rhs)
+        bupper = np.concatenate([qp["hi"], [np.inf, np.inf], b])
+        blower = np.concatenate([qp["lo"], [0.0, 0.0], np.full(len(b), -np.inf)])
+        return H, f, A, bupper, blower
 
     # ------------------------------------------------------------- internals
     def _solve(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
