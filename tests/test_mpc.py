@@ -217,3 +217,15 @@ def test_lqr_gain_stabilises_the_discrete_model():
     lqr = LQRController()
     assert np.max(np.abs(np.linalg.eigvals(lqr.Ad - lqr.Bd @ lqr.K))) < 1.0
     assert lqr.act(rest(), 0.0) == pytest.approx((0.0, P.bob_mass * P.gravity))
+
+
+def test_dense_qp_is_the_same_problem(mpc):
+    import daqp
+
+    mpc.reset()
+    state = rest(x=-0.3, theta=0.1)
+    mpc.act(state, 4.0)
+    H, f, A, bu, bl = mpc.dense_qp(mpc._x0.value, mpc._ref.value, mpc._u_prev.value)
+    z, _, flag, _ = daqp.solve(H, f, A, bu, bl)
+    assert flag == 1
+    np.testing.assert_allclose(np.asarray(z)[:30], mpc._U.value, atol=1e-7)
