@@ -21,6 +21,7 @@ clipped to the limit (the actuators saturate); a non-finite command raises.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from typing import Sequence
@@ -147,10 +148,12 @@ class EWIPSim:
     # --------------------------------------------------------------- dynamics
     def clip_action(self, tau: float, f_in: float) -> tuple[float, float]:
         """Check a command is finite and clip it to the actuator limits."""
-        if not (np.isfinite(tau) and np.isfinite(f_in)):
+        # Scalar math, not numpy: this runs on every control step of every rollout.
+        tau, f_in = float(tau), float(f_in)
+        if not (math.isfinite(tau) and math.isfinite(f_in)):
             raise ValueError(f"action must be finite, got tau={tau!r}, f_in={f_in!r}")
-        p = self.params
-        return float(np.clip(tau, -p.tau_max, p.tau_max)), float(np.clip(f_in, -p.f_in_max, p.f_in_max))
+        t_max, f_max = self.params.tau_max, self.params.f_in_max
+        return min(max(tau, -t_max), t_max), min(max(f_in, -f_max), f_max)
 
     def step(self, tau: float, f_in: float, n_substeps: int = 1) -> None:
         """Hold ``(tau, f_in)`` (clipped) for ``n_substeps`` physics steps."""
