@@ -92,9 +92,10 @@ class MPCController(Controller):
         compile: compile the problem now (one solve at rest) and record its time in ``compile_time``.
 
     Attributes (after each :meth:`act`): ``last_status`` (the solver's status, with ``/plan`` or ``/lqr``
-    appended when a fallback acted), ``last_plan`` (p × 2 physical inputs planned, moves after m held),
-    ``last_prediction`` (p × 6 predicted (x, θ, l, ẋ, θ̇, l̇), absolute), ``last_slack`` (ε_θ, ε_l),
-    ``last_solve_time`` (the solver's own time, s).
+    appended when a fallback acted), ``last_slack`` (ε_θ, ε_l) and ``last_solve_time`` (the solver's own
+    time, s; both None when the solve failed); and from the last good solve ``last_plan`` (p × 2 physical
+    inputs planned, moves after m held) and ``last_prediction`` (p × 6 predicted (x, θ, l, ẋ, θ̇, l̇),
+    absolute, at steps 1..p).
     """
 
     name = "mpc"
@@ -282,6 +283,7 @@ class MPCController(Controller):
     def _solve(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
         """Solve the QP; returns ``(status, moves)`` with moves None when there is no usable solution."""
         self._x0.value, self._ref.value, self._u_prev.value = x0, ref, u_prev
+        self.last_solve_time = self.last_slack = None
         try:
             self.problem.solve(solver=self.solver, **self.solver_options)
         except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
