@@ -3,5 +3,6 @@
 from .base import Controller
 from .lqr import LQRController
 from .mpc import MPCController
+from .policy import PolicyController, load_policy
 
-__all__ = ["Controller", "LQRController", "MPCController"]
+__all__ = ["Controller", "LQRController", "MPCController", "PolicyController", "load_policy"]

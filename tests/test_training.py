@@ -1,0 +1,239 @@
+"""Training infrastructure: strict configs, the split-learning-rate DDPG, short smoke
+runs of each algorithm (logs, evaluation, checkpoints, summary), the policy loader's
+observation, reproducibility, and ``--resume`` after ``kill -9``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ewip_bullet.training.config import ConfigError, load_config, parse_config
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "train" / "configs"
+
+
+def _small(algo: str, **overrides) -> dict:
+    """A tiny config on the real env: runs in seconds."""
+    if algo == "ddpg":
+        body = {"env_id": "EWIP-EH-v0", "env_kwargs": {"control_dt": 0.05}, "n_timesteps": 400,
+                "learning_rate_actor": 1e-5, "learning_rate_critic": 1e-4, "buffer_size": 10_000,
+                "learning_starts": 100, "batch_size": 32, "noise_type": "normal", "noise_std": 0.1,
+                "normalize": {"norm_obs": True, "norm_reward": False},
+                "policy_kwargs": {"net_arch": [32, 32]}, "eval_freq": 200, "checkpoint_freq": 200}
+    else:
+        body = {"env_id": "EWIP-v0", "env_kwargs": {"control_dt": 0.05}, "n_timesteps": 256,
+                "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 1e-4,
+                "policy_kwargs": {"net_arch": [32, 32], "activation_fn": "tanh"},
+                "eval_freq": 128, "checkpoint_freq": 128}
+    body.update(overrides)
+    return {algo: body}
+
+
+def _write(tmp_path: Path, data: dict, name: str = "cfg.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+# ----------------------------------------------------------------------------- configs
+@pytest.mark.parametrize("name", ["ddpg", "ddpg_eh", "ppo", "ppo_eh",
+                                  "ddpg_tuned", "ddpg_eh_tuned", "ppo_tuned", "ppo_eh_tuned"])
+def test_shipped_configs_load(name):
+    cfg = load_config(CONFIGS / f"{name}.yaml")
+    assert cfg.env_id == ("EWIP-EH-v0" if "_eh" in name else "EWIP-v0")
+    assert cfg.hyperparams["gamma"] == 0.99
+    if cfg.algo == "ddpg":
+        assert cfg.env_kwargs["control_dt"] == 0.05
+        assert cfg.hyperparams["buffer_size"] == 1_000_000
+    else:
+        assert cfg.env_kwargs["control_dt"] == 0.01
+
+
+@pytest.mark.parametrize("name", ["ddpg", "ddpg_eh", "ppo", "ppo_eh"])
+def test_paper_configs_hold_the_paper_settings(name):
+    cfg = load_config(CONFIGS / f"{name}.yaml")
+    hp = cfg.hyperparams
+    if cfg.algo == "ddpg":
+        assert (hp["learning_rate_actor"], hp["learning_rate_critic"]) == (1e-5, 1e-4)
+    else:
+        assert hp["learning_rate"] == 1e-4
+
+
+def test_unknown_key_is_an_error_naming_it():
+    data = _small("ddpg", learning_rate_critc=1e-3)
+    with pytest.raises(ConfigError, match="learning_rate_critc"):
+        parse_config(data)
+    with pytest.raises(ConfigError, match="n_epochs"):
+        parse_config(_small("ddpg", n_epochs=3))          # a PPO key in a DDPG config
+    with pytest.raises(ConfigError, match="learning_rate_actor"):
+        parse_config(_small("ppo", learning_rate_actor=1e-3))
+    with pytest.raises(ConfigError, match="sac"):
+        parse_config({"sac": {"env_id": "EWIP-v0", "n_timesteps": 10}})
+    with pytest.raises(ConfigError, match="exactly one top-level key"):
+        parse_config({"ddpg": {}, "ppo": {}})
+    with pytest.raises(ConfigError, match="bogus"):
+        parse_config(_small("ppo", normalize={"bogus": 1}))
+    with pytest.raises(ConfigError, match="env_id"):
+        parse_config({"ppo": {"n_timesteps": 10}})
+
+
+def test_unknown_key_in_a_file_names_the_file(tmp_path):
+    p = _write(tmp_path, _small("ppo", n_step=3))
+    with pytest.raises(ConfigError, match=r"cfg\.yaml.*'n_step'"):
+        load_config(p)
+
+
+# ------------------------------------------------------------------- split-lr DDPG
+def test_split_lr_ddpg_sets_the_two_learning_rates():
+    from ewip_bullet.training.ddpg import SplitLRDDPG
+
+    model = SplitLRDDPG("MlpPolicy", "Pendulum-v1", learning_rate_actor=1e-5, learning_rate_critic=1e-4,
+                        learning_starts=20, batch_size=16, buffer_size=1000,
+                        policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    lrs = lambda: (model.actor.optimizer.param_groups[0]["lr"], model.critic.optimizer.param_groups[0]["lr"])
+    assert lrs() == (1e-5, 1e-4)
+    # Spoil both; a training step must set each optimiser back to its own rate
+    # (plain SB3 DDPG would put the single learning_rate on both).
+    for opt in (model.actor.optimizer, model.critic.optimizer):
+        opt.param_groups[0]["lr"] = 0.5
+    model.learn(60)
+    assert lrs() == (1e-5, 1e-4)
+    with pytest.raises(TypeError):
+        SplitLRDDPG("MlpPolicy", "Pendulum-v1", learning_rate=1e-3)
+
+
+# --------------------------------------------------------------------- smoke runs
+@pytest.mark.parametrize("algo", ["ddpg", "ppo"])
+def test_smoke_run_writes_logs_checkpoints_and_summary(tmp_path, algo):
+    from ewip_bullet.training.trainer import train
+
+    cfg = _write(tmp_path, _small(algo))
+    out = tmp_path / "run"
+    summary = train(cfg, seed=1, out=out, progress_bar=False, verbose=0)
+    run = json.loads((out / "run.json").read_text())
+    for key in ("config", "git_commit", "seed", "num_timesteps", "episodes", "wall_s", "env"):
+        assert key in run
+    assert run["status"] == "finished" and run["seed"] == 1
+    assert run["num_timesteps"] >= _small(algo)[algo]["n_timesteps"]
+    assert run["env"]["control_dt"] == 0.05
+    for key in ("sample_time_s", "episodes", "mean_max_reward"):
+        assert key in summary
+    assert summary["episodes"] == run["episodes"] > 0
+    header = (out / "episodes.csv").read_text().splitlines()[0].split(",")
+    for col in ("return", "length", "tracking_rms_x", "cost_theta", "cost_x_error", "reward_penalty"):
+        assert col in header
+    assert len((out / "episodes.csv").read_text().splitlines()) == run["episodes"] + 1
+    assert len((out / "evaluations.csv").read_text().splitlines()) >= 2
+    assert (out / "best_model" / "model.zip").exists() and (out / "final_model" / "model.zip").exists()
+    ck = json.loads((out / "checkpoints" / "latest.json").read_text())
+    ckdir = out / "checkpoints" / ck["checkpoint"]
+    assert (ckdir / "model.zip").exists() and (ckdir / "state.json").exists()
+    if algo == "ddpg":
+        assert (ckdir / "replay_buffer.npz").exists() and (ckdir / "vecnormalize.pkl").exists()
+    assert list((out / "logs").rglob("events.out.tfevents*")) and list((out / "logs").rglob("progress.csv"))
+    assert (out / "summary.md").read_text().count("|") > 10
+    with pytest.raises(FileExistsError):
+        train(cfg, seed=1, out=out, progress_bar=False, verbose=0)
+
+
+def test_exported_policy_builds_the_env_observation(tmp_path):
+    """load_policy's observation (incl. error history and normalisation) is the env's, step by step."""
+    import gymnasium as gym
+
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.training.export import export_policy
+    from ewip_bullet.training.trainer import train
+
+    out = tmp_path / "run"
+    train(_write(tmp_path, _small("ddpg", n_timesteps=300)), seed=0, out=out, progress_bar=False, verbose=0)
+    ctrl = load_policy(export_policy(out, tmp_path / "ddpg_eh", which="final_model"))
+    assert ctrl.control_dt == 0.05 and ctrl.error_history == 6
+    env = gym.make("EWIP-EH-v0", control_dt=0.05, reset_noise_scale=0.0)
+    obs, info = env.reset(seed=0)
+    ctrl.reset()
+    for k in range(6):
+        mine = ctrl.observation(info["state"], k * ctrl.control_dt)
+        np.testing.assert_allclose(mine, obs, atol=1e-6)
+        a, _ = ctrl.model.predict(ctrl.normalize(obs), deterministic=True)
+        obs, _, term, _, info = env.step(a * np.array([0.2, 0.2]))
+        assert not term
+    meta = json.loads((tmp_path / "ddpg_eh" / "policy.json").read_text())
+    for key in ("config", "seed", "steps", "episodes", "wall_clock_s", "commit"):
+        assert key in meta
+    env.close()
+
+
+def test_same_seed_same_run(tmp_path):
+    from ewip_bullet.training.trainer import train
+
+    cfg = _write(tmp_path, _small("ddpg", n_timesteps=250, eval_freq=1000, checkpoint_freq=1000))
+    rows = []
+    for i in range(2):
+        train(cfg, seed=3, out=tmp_path / f"r{i}", progress_bar=False, verbose=0)
+        lines = (tmp_path / f"r{i}" / "episodes.csv").read_text().splitlines()
+        rows.append([ln.split(",")[3:] for ln in lines])  # drop episode/timesteps/wall-clock columns
+    assert rows[0] == rows[1]
+
+
+# ------------------------------------------------------------------ resume after kill -9
+def test_resume_after_kill_9(tmp_path):
+    from ewip_bullet.training.checkpoint import latest_checkpoint
+    from ewip_bullet.training.trainer import train
+
+    # No gradient updates before learning_starts: env steps only, so checkpoints come fast.
+    cfg = _write(tmp_path, _small("ddpg", n_timesteps=100_000, learning_starts=100_000,
+                                  checkpoint_freq=300, eval_freq=100_000))
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "ewip_bullet.train_cli", str(cfg), "--seed", "0",
+                             "--out", str(out), "--no-progress-bar"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            ck = latest_checkpoint(out)
+            if ck is not None and json.loads((ck / "state.json").read_text())["num_timesteps"] >= 600:
+                break
+            assert proc.poll() is None, "training exited early"
+            time.sleep(0.2)
+        else:
+            pytest.fail("no checkpoint within 90 s")
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    ck = latest_checkpoint(out)
+    state = json.loads((ck / "state.json").read_text())
+    steps, episodes = state["num_timesteps"], state["episodes"]
+    assert steps >= 600 and steps % 300 == 0
+    # SB3 calls callbacks just before storing the step's transition: the checkpoint has all but that one.
+    with np.load(ck / "replay_buffer.npz") as buf:
+        assert steps - 1 <= buf["observations"].shape[0] <= steps
+
+    total = steps + 300
+    summary = train(cfg, seed=0, out=out, total_timesteps=total, resume=True, progress_bar=False, verbose=0)
+    run = json.loads((out / "run.json").read_text())
+    assert run["segments"][-1]["from_steps"] == steps          # lost less than one checkpoint interval
+    assert run["num_timesteps"] == total and run["status"] == "finished"
+    assert summary["episodes"] == run["episodes"] >= episodes
+    assert run["wall_s"] >= state["wall_s"]
+    # The episode log holds the checkpoint's episodes plus the new ones, numbered on.
+    lines = (out / "episodes.csv").read_text().splitlines()[1:]
+    assert [int(ln.split(",")[0]) for ln in lines] == list(range(1, run["episodes"] + 1))
+    ck2 = latest_checkpoint(out)
+    with np.load(ck2 / "replay_buffer.npz") as buf:
+        assert total - 2 <= buf["observations"].shape[0] <= total  # restored, then grown
+
+
+def test_train_is_a_cli_command():
+    from ewip_bullet.cli import COMMANDS
+
+    assert COMMANDS["train"][:2] == ("ewip_bullet.train_cli", "main")
