@@ -1,7 +1,7 @@
 """``ewip train``: train an RL agent from a YAML config, or export a run's model.
 
     ewip train CONFIG --seed 0 --out runs/NAME [--n-envs N] [--total-timesteps N] [--resume]
-               [--max-minutes M] [--progress-bar | --no-progress-bar]
+               [--max-minutes M] [--[no-]stop-on-success] [--progress-bar | --no-progress-bar]
     ewip train export RUN_DIR policies/VARIANT [--which best_success|first_success|best_model|final_model]
 """
 
@@ -26,6 +26,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--total-timesteps", type=int, default=None, help="env steps (overrides n_timesteps)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
     p.add_argument("--max-minutes", type=float, default=None, help="stop after this much total wall-clock time")
+    stop = p.add_mutually_exclusive_group()
+    stop.add_argument("--stop-on-success", dest="stop_on_success", action="store_true", default=None,
+                      help="stop at the first evaluation that completes the paper trajectory (overrides the config)")
+    stop.add_argument("--no-stop-on-success", dest="stop_on_success", action="store_false",
+                      help="keep training after a success (e.g. a --resume to improve tracking)")
     bar = p.add_mutually_exclusive_group()
     bar.add_argument("--progress-bar", dest="progress_bar", action="store_true", default=None)
     bar.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
@@ -36,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         train(args.config, seed=args.seed, out=args.out, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
-              resume=args.resume, progress_bar=args.progress_bar, max_minutes=args.max_minutes)
+              resume=args.resume, progress_bar=args.progress_bar, max_minutes=args.max_minutes,
+              stop_on_success=args.stop_on_success)
     except (ConfigError, FileExistsError) as e:
         print(f"ewip train: {e}", file=sys.stderr)
         return 2

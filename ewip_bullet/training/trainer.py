@@ -176,7 +176,8 @@ def _load_json(path: Path) -> dict[str, Any]:
 
 def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
           total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
-          max_minutes: float | None = None, verbose: int = 1) -> dict[str, Any]:
+          max_minutes: float | None = None, verbose: int = 1,
+          stop_on_success: bool | None = None) -> dict[str, Any]:
     """Train one variant; returns the run summary. See the module docstring for the outputs."""
     import torch
     from stable_baselines3.common.env_util import make_vec_env
@@ -189,6 +190,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         cfg.n_envs = int(n_envs)
     if total_timesteps is not None:
         cfg.n_timesteps = int(total_timesteps)
+    if stop_on_success is not None:
+        cfg.stop_on_success = bool(stop_on_success)
     out = Path(out)
     ckpt = latest_checkpoint(out) if resume else None
     if not resume and (out / "run.json").exists():
