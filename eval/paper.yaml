@@ -9,7 +9,7 @@ controllers:
   - {name: PPO, kind: policy, path: policies/ppo}
   - {name: PPO-EH, kind: policy, path: policies/ppo_eh}
 video: {enabled: true, fps: 30, width: 640, height: 480, workers: 2}
-heatmaps: {enabled: true, grid: 15, theta_range: [-0.3, 0.3], x_range: [-1.0, 1.0], theta_dot_range: [-1.5, 1.5]}
+heatmaps: {enabled: true, grid: 15, theta_range: [-0.3, 0.3], x_range: [-0.3, 0.3], theta_dot_range: [-1.5, 1.5]}
 robustness:
   seeds: 3
   scenarios: [push, noise, bob_mass-20%, bob_mass+20%, friction-30%, friction+30%]

@@ -56,7 +56,7 @@ class HeatmapSpec:
     enabled: bool = True
     grid: int = 15
     theta_range: tuple[float, float] = (-0.3, 0.3)
-    x_range: tuple[float, float] = (-1.0, 1.0)
+    x_range: tuple[float, float] = (-0.3, 0.3)
     theta_dot_range: tuple[float, float] = (-1.5, 1.5)
 
 
