@@ -11,7 +11,7 @@ resets a private EWIPSim to each state in turn, and :func:`render_states_paralle
 (or a :class:`RenderPool` kept open across calls) splits the frames into chunks
 over a ``spawn`` process pool in which every worker owns its own EWIPSim.
 
-TinyRenderer is a CPU rasteriser: a 640×480 frame takes about 50 ms without
+TinyRenderer is a CPU rasteriser: a 640×480 frame takes 50–75 ms of CPU without
 shadows (about twice that with), so shadows are off by default.
 """
 
@@ -21,9 +21,13 @@ import math
 import multiprocessing
 import os
 import tempfile
+import weakref
+from collections import deque
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence
 
+import cv2
 import numpy as np
 import pybullet
 
@@ -55,6 +59,8 @@ class CameraConfig:
         target_height: height of the point looked at [m].
         fov: vertical field of view [deg].
         near, far: clip planes [m].
+        resolution_scale: render at this fraction of the output size and scale the
+            image up (0.75 takes about 45 % less time, a little softer); 1 by default.
     """
 
     distance: float = 2.0
@@ -63,6 +69,7 @@ class CameraConfig:
     fov: float = 40.0
     near: float = 0.05
     far: float = 30.0
+    resolution_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +85,10 @@ class LightConfig:
     """Shadows double the cost of a TinyRenderer frame; off by default."""
 
 
+#: The marker body of each sim that has been drawn (scene objects are per sim).
+_SCENES: "weakref.WeakKeyDictionary[EWIPSim, int]" = weakref.WeakKeyDictionary()
+
+
 class Renderer:
     """Render frames of a live :class:`EWIPSim` with TinyRenderer.
 
@@ -88,8 +99,9 @@ class Renderer:
             :meth:`render` is given ``camera_x``.
         light: lighting.
 
-    The ground, backdrop and reference marker are created in the sim's world on
-    the first :meth:`render`; they are visual only and never collide.
+    On the first :meth:`render` of a sim, its ground gets a checker texture (its
+    visual only) and a reference marker is added; the marker is a visual-only
+    body (no collision shape, no mass), shared by all renderers of that sim.
     """
 
     def __init__(self, sim: EWIPSim, width: int = 640, height: int = 480,
@@ -102,9 +114,12 @@ class Renderer:
         self.sim = sim
         self.width, self.height = width, height
         self.camera, self.light = camera, light
+        if not 0.1 <= camera.resolution_scale <= 1.0:
+            raise ValueError(f"camera.resolution_scale must be in [0.1, 1], got {camera.resolution_scale!r}")
+        self._render_size = (max(16, round(width * camera.resolution_scale)),
+                             max(16, round(height * camera.resolution_scale)))
         self._cid = sim.client_id
         self._marker_id: int | None = None
-        self._marker_x: float | None = None
         self._projection = pybullet.computeProjectionMatrixFOV(
             camera.fov, width / height, camera.near, camera.far, physicsClientId=self._cid)
 
@@ -112,40 +127,23 @@ class Renderer:
     def _ensure_scene(self) -> None:
         if self._marker_id is not None:
             return
-        cid = self._cid
-        # The sim's ground is a collision-only plane, which TinyRenderer draws with a
-        # default 1 m checker; give it a finer, calmer checker (its visual only).
-        with tempfile.TemporaryDirectory(prefix="ewip_render_") as tmp:
-            texture_id = pybullet.loadTexture(_write_ground_texture(tmp), physicsClientId=cid)
-        pybullet.changeVisualShape(self.sim.ground_id, -1, textureUniqueId=texture_id, rgbaColor=[1, 1, 1, 1],
-                                   physicsClientId=cid)
-        # The marker: a thin vertical post behind the robot with a flat foot on the ground.
-        post = [0.008, 0.008, _MARKER_HEIGHT / 2]
-        foot = [0.02, 0.25, 0.002]
-        marker = pybullet.createVisualShapeArray(
-            shapeTypes=[pybullet.GEOM_BOX, pybullet.GEOM_BOX],
-            halfExtents=[post, foot],
-            visualFramePositions=[[0, 0, _MARKER_HEIGHT / 2], [0, -_MARKER_Y, 0.003]],
-            rgbaColors=[list(MARKER_RGBA), list(MARKER_RGBA)],
-            physicsClientId=cid,
-        )
-        # Visual only: no collision shape, no mass.
-        self._marker_id = pybullet.createMultiBody(
-            baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=marker,
-            basePosition=[_FAR_AWAY, _MARKER_Y, 0], physicsClientId=cid)
+        # The scene is made once per sim and shared by all its renderers.
+        scene = _SCENES.get(self.sim)
+        if scene is None:
+            scene = _SCENES[self.sim] = _make_scene(self.sim)
+        self._marker_id = scene
         # The sky, painted where nothing was drawn: a vertical gradient, cheaper
         # than a backdrop body (a large triangle costs TinyRenderer ~10 ms).
+        rw, rh = self._render_size
         top, bottom = np.array(SKY_TOP, dtype=float), np.array(SKY_HORIZON, dtype=float)
-        w = np.linspace(0.0, 1.0, self.height)[:, None]
-        self._sky = np.broadcast_to(((1 - w) * top + w * bottom).astype(np.uint8)[:, None, :],
-                                    (self.height, self.width, 3))
+        w = np.linspace(0.0, 1.0, rh)[:, None]
+        self._sky = np.ascontiguousarray(np.broadcast_to(
+            ((1 - w) * top + w * bottom).astype(np.uint8)[:, None, :], (rh, rw, 3)))
 
     def _place_marker(self, reference_x: float | None) -> None:
         x = _FAR_AWAY if reference_x is None or not math.isfinite(reference_x) else float(reference_x)
-        if x != self._marker_x:
-            pybullet.resetBasePositionAndOrientation(self._marker_id, [x, _MARKER_Y, 0], [0, 0, 0, 1],
-                                                     physicsClientId=self._cid)
-            self._marker_x = x
+        pybullet.resetBasePositionAndOrientation(self._marker_id, [x, _MARKER_Y, 0], [0, 0, 0, 1],
+                                                 physicsClientId=self._cid)
 
     # ------------------------------------------------------------ rendering
     def render(self, reference_x: float | None = None, camera_x: float | None = None) -> np.ndarray:
@@ -164,8 +162,9 @@ class Renderer:
             cameraEyePosition=[camera_x, -cam.distance, cam.height],
             cameraTargetPosition=[camera_x, 0.0, cam.target_height],
             cameraUpVector=[0, 0, 1], physicsClientId=self._cid)
+        rw, rh = self._render_size
         _, _, rgba, depth, _ = pybullet.getCameraImage(
-            self.width, self.height, view, self._projection,
+            rw, rh, view, self._projection,
             renderer=pybullet.ER_TINY_RENDERER,
             shadow=int(light.shadow),
             lightDirection=list(light.direction), lightColor=list(light.color),
@@ -173,10 +172,36 @@ class Renderer:
             lightSpecularCoeff=light.specular,
             flags=pybullet.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self._cid)
-        rgb = np.array(np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[:, :, :3])
-        empty = np.asarray(depth).reshape(self.height, self.width) >= _EMPTY_DEPTH
-        rgb[empty] = self._sky[empty]
+        rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(rh, rw, 4), cv2.COLOR_RGBA2RGB)
+        np.copyto(rgb, self._sky, where=np.asarray(depth).reshape(rh, rw, 1) >= _EMPTY_DEPTH)
+        if (rw, rh) != (self.width, self.height):
+            rgb = cv2.resize(rgb, (self.width, self.height), interpolation=cv2.INTER_LINEAR)
         return rgb
+
+
+def _make_scene(sim: EWIPSim) -> int:
+    """Retexture the sim's ground and add the reference marker; returns the marker's body id."""
+    cid = sim.client_id
+    # The sim's ground is a collision-only plane, which TinyRenderer draws with a
+    # default 1 m checker; give it a finer, calmer checker (its visual only).
+    with tempfile.TemporaryDirectory(prefix="ewip_render_") as tmp:
+        texture_id = pybullet.loadTexture(_write_ground_texture(tmp), physicsClientId=cid)
+    pybullet.changeVisualShape(sim.ground_id, -1, textureUniqueId=texture_id, rgbaColor=[1, 1, 1, 1],
+                               physicsClientId=cid)
+    # The marker: a thin vertical post behind the robot with a flat foot on the ground.
+    post = [0.008, 0.008, _MARKER_HEIGHT / 2]
+    foot = [0.02, 0.25, 0.002]
+    marker = pybullet.createVisualShapeArray(
+        shapeTypes=[pybullet.GEOM_BOX, pybullet.GEOM_BOX],
+        halfExtents=[post, foot],
+        visualFramePositions=[[0, 0, _MARKER_HEIGHT / 2], [0, -_MARKER_Y, 0.003]],
+        rgbaColors=[list(MARKER_RGBA), list(MARKER_RGBA)],
+        physicsClientId=cid,
+    )
+    # Visual only: no collision shape, no mass.
+    return pybullet.createMultiBody(
+        baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=marker,
+        basePosition=[_FAR_AWAY, _MARKER_Y, 0], physicsClientId=cid)
 
 
 def _write_ground_texture(folder: str) -> str:
@@ -185,8 +210,6 @@ def _write_ground_texture(folder: str) -> str:
     The plane TinyRenderer draws repeats its texture every 2 m, so an 8×8 checker
     gives squares of :data:`GROUND_SQUARE` = 0.25 m.
     """
-    import cv2  # opencv-python-headless, a dependency of the video module too
-
     n, tile = 8, 16
     light, dark = (np.array(c, dtype=np.uint8)[::-1] for c in GROUND_COLORS)  # cv2 writes BGR
     i, j = np.indices((n * tile, n * tile)) // tile
@@ -326,24 +349,42 @@ class RenderPool:
 
         with RenderPool(2) as pool:
             frames = pool.render(params, states, references)
+
+    As with any ``spawn`` pool, a script that uses it must guard its entry point
+    with ``if __name__ == "__main__":``; a worker that cannot start raises
+    ``BrokenProcessPool`` rather than hanging.
     """
 
     def __init__(self, workers: int = 2) -> None:
         self.workers = max(1, int(workers))
-        self._pool = None
+        self._pool: ProcessPoolExecutor | None = None
         if self.workers > 1:
-            self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
 
     def imap(self, tasks: Iterable[RenderTask]) -> Iterator[np.ndarray]:
-        """Render tasks, yielding each task's frames ``(n, H, W, 3)`` in order."""
+        """Render tasks, yielding each task's frames ``(n, H, W, 3)`` in order.
+
+        At most two tasks per worker are in flight, so memory stays bounded
+        however slowly the caller consumes the frames.
+        """
         if self._pool is None:
             try:
                 for task in tasks:
                     yield _run_task(task)
             finally:
                 _close_worker_renderers()
-        else:
-            yield from self._pool.imap(_run_task, tasks)
+            return
+        window: deque = deque()
+        try:
+            for task in tasks:
+                window.append(self._pool.submit(_run_task, task))
+                if len(window) >= 2 * self.workers:
+                    yield window.popleft().result()
+            while window:
+                yield window.popleft().result()
+        finally:
+            for future in window:
+                future.cancel()
 
     def render(self, params: EWIPParams, states, references=None, width: int = 640, height: int = 480,
                chunk_size: int | None = None, camera: CameraConfig = CameraConfig(),
@@ -360,19 +401,17 @@ class RenderPool:
             k += len(frames)
         return out
 
-    def close(self) -> None:
+    def close(self, cancel: bool = False) -> None:
+        """Shut the workers down (idempotent)."""
         if self._pool is not None:
             pool, self._pool = self._pool, None
-            pool.close()
-            pool.join()
+            pool.shutdown(wait=True, cancel_futures=cancel)
 
     def __enter__(self) -> "RenderPool":
         return self
 
     def __exit__(self, exc_type, *exc) -> None:
-        if exc_type is not None and self._pool is not None:
-            self._pool.terminate()
-        self.close()
+        self.close(cancel=exc_type is not None)
 
 
 def default_chunk_size(n_frames: int, workers: int) -> int:

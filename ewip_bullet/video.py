@@ -334,6 +334,11 @@ def side_by_side(frames: Sequence[np.ndarray], labels: Sequence[str] | None = No
             frame = overlay_text(frame, lines, origin=(4, 4))
         r, c = divmod(i, cols)
         out[r * th:(r + 1) * th, c * tw:(c + 1) * tw] = frame
+    # A thin dark line between tiles.
+    for c in range(1, cols):
+        out[:, c * tw - 1:c * tw + 1] = background
+    for r in range(1, rows):
+        out[r * th - 1:r * th + 1, :] = background
     return out
 
 
