@@ -20,8 +20,10 @@ import datetime as _dt
 import functools
 import math
 import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +71,10 @@ def git_commit() -> str:
         return sha + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+def _raise_interrupt(signum, frame):  # pragma: no cover - exercised by `kill`
+    raise KeyboardInterrupt
 
 
 def _now() -> str:
@@ -273,6 +279,10 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
 
     remaining = cfg.n_timesteps - done_steps
     status = "finished"
+    # SIGTERM (plain `kill`) ends the run like Ctrl-C: a last checkpoint and the metadata.
+    previous_handler = None
+    if threading.current_thread() is threading.main_thread():
+        previous_handler = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=ckpt is None,
@@ -294,6 +304,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         meta["segments"][-1].update({"ended": _now(), "to_steps": int(model.num_timesteps)})
         write_json_atomic(out / "run.json", meta)
         venv.close()
+        if previous_handler is not None:
+            signal.signal(signal.SIGTERM, previous_handler)
     summary = write_summary(out)
     if verbose:
         print(f"[train] {status}: {summary['env_steps']} steps, {summary['episodes']} episodes, "
