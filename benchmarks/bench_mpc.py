@@ -139,7 +139,7 @@ def write_section(text: str) -> None:
     old = RESULTS.read_text() if RESULTS.exists() else "# Benchmark results\n"
     pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
     if pattern.search(old):
-        new = pattern.sub(lambda _m: text, old)
+        new = pattern.sub(lambda _m: text.rstrip("\n") + "\n\n", old)
     else:
         new = old.rstrip("\n") + "\n\n" + text
     RESULTS.write_text(new.rstrip("\n") + "\n")
@@ -172,7 +172,9 @@ def main() -> None:
         "*act CPU* is the same call's thread CPU time (`time.thread_time`), which leaves out the time the\n"
         "process waited for a core: the wall figures depend on what else runs on the machine "
         f"(load average\nover 1/5/15 min after the run: {load}).\n"
-        "Requirement: act median ≤ 5 ms and p99 ≤ 10 ms.\n\n"
+        "Requirement: act median ≤ 5 ms and p99 ≤ 10 ms. (Clarabel's self-reported solve time can exceed the\n"
+        "whole act call: it is Clarabel's own accounting, not comparable with the other solvers'. DAQP's own\n"
+        "time leaves out its setup and the Python marshalling, which the floor's solver column includes.)\n\n"
         f"{body}\n"
     )
     print("\n" + text)
