@@ -1,12 +1,17 @@
-# ppo_tuned.yaml plus a reward change, for the variant WITHOUT error history.
-# Why: the 10-state observation holds no time and no reference, so this policy can only
-# be a fixed state feedback that drives to x = 2 m. With the env's weights (x error 0.75,
-# velocity error 0.5) the tanh-saturated cost is flat whenever the robot is far from the
-# reference, so moving toward 2 m earns nothing until it is within ~0.4 m, while moving
-# during the 3 s hold costs at once: ppo_tuned.yaml stood still at x = 0 for 1.0e6 steps
-# (12 min). Dividing the two tracking weights by 5 keeps the cost in tanh's sloped range
-# at errors up to ~2 m, so approaching the goal pays from the start.
-# Everything else as ppo_tuned.yaml (see its comments).
+# ppo_tuned.yaml plus a reward change and a longer discount, for the variant WITHOUT error history.
+# Why: the 10-state observation holds no time and no reference, so this policy can only be
+# a fixed state feedback that drives to x = 2 m (it cannot know when the hold ends). With
+# the env's weights (x error 0.75, velocity error 0.5) the tanh-saturated cost is flat far
+# from the reference: standing still is a strong local optimum
+# (ppo_tuned.yaml stood still at x = 0 for 1.0e6 steps, 12 min).
+# Returns measured in the env for the LQR driven along stand-ins for such policies
+# (0.01 s; default weights / these weights): stand at 0: 92 / 162; ramp 0->2 m over
+# 0-10 s: 69 / 227; over 1.5-8.5 s: 132 / 247; the paper's trajectory: 238 / 268. With the
+# tracking weights / 5 every way of getting to 2 m beats standing by >= 60 (vs -23..+40).
+# Tried before, not kept: these weights with gamma 0.99 (moved at first, then stood again;
+# run ppo_tuned_shaped015_s0), and weights 0.05 (moving then gains only ~30: stood;
+# run ppo_tuned_shaped005_s0).
+# The rest as ppo_tuned.yaml (see its comments for what it changes from the paper).
 ppo:
   env_id: EWIP-v0
   env_kwargs:
@@ -19,7 +24,8 @@ ppo:
   normalize: {norm_obs: true, norm_reward: true}  # changed: scale observations (mm errors vs ~20 rad
                                   # wheel angle) and returns (the -50 fall vs <= 0.3 per step)
   learning_rate: 3.0e-4           # changed from 1e-4: SB3's default, ~3x faster progress per update
-  gamma: 0.99
+  gamma: 0.999                    # changed from 0.99: at 100 Hz 0.99 sees ~1 s ahead, and the
+                                  # gain of moving during the 3 s hold comes seconds later
   n_steps: 256                    # x 8 envs = 2048 steps per rollout
   batch_size: 256
   n_epochs: 10                    # changed from 3: more use of each (costly) rollout
