@@ -3,7 +3,7 @@
 # a fixed state feedback that drives to x = 2 m (it cannot know when the hold ends). With
 # the env's weights (x error 0.75, velocity error 0.5) the tanh-saturated cost is flat far
 # from the reference: standing still is a strong local optimum
-# (ddpg_tuned.yaml: no success in 110k steps, 17 min; its x at 10 s swung from -2.6 to +2.6 m).
+# (ddpg_tuned.yaml: no success in 110k steps, 17 min; its x at 10 s swung between -2.6 and +4.4 m).
 # Returns measured in the env for the LQR driven along stand-ins for such policies
 # (0.01 s; default weights / these weights): stand at 0: 92 / 162; ramp 0->2 m over
 # 0-10 s: 69 / 227; over 1.5-8.5 s: 132 / 247; the paper's trajectory: 238 / 268. With the
