@@ -14,4 +14,4 @@ robustness:
   seeds: 3
   scenarios: [push, noise, bob_mass-20%, bob_mass+20%, friction-30%, friction+30%]
   push_impulse: 0.04       # N·s on the bob, scaled by 0.5–1.0 per seed, random sign
-  push_time: 5.0           # s, mid-move
+  push_time: 5.0           # s, mid-move (omit for the middle of the trajectory)

@@ -53,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     (out / "logs").mkdir(exist_ok=True)
     for log in logs:
         log.save(out / "logs" / f"{log.controller_name.lower().replace(' ', '_')}.npz")
-    rows = [ev.metrics(log) for log in logs]  # goal: the reference where the log ends
+    traj = config.trajectory
+    goal = float(traj.x_ref(traj.duration if args.duration is None else min(args.duration, traj.duration)))
+    rows = [ev.metrics(log, goal) for log in logs]  # a fall is judged against the goal, not where it fell
     table = ev.write_metrics(rows, out)
     _say("figures 7–9")
     ev.plot_paper_figures(logs, out)

@@ -65,7 +65,7 @@ class RobustnessSpec:
     seeds: int = 3
     scenarios: tuple[str, ...] = ("push", "noise", "bob_mass-20%", "bob_mass+20%", "friction-30%", "friction+30%")
     push_impulse: float = 0.04
-    push_time: float = 5.0
+    push_time: float | None = None  # [s]; None: the middle of the trajectory (mid-move on the paper's)
 
 
 @dataclass(frozen=True)
@@ -395,10 +395,14 @@ def robustness(controllers: Sequence[Controller], spec: RobustnessSpec, trajecto
     """Each controller under each scenario over ``spec.seeds`` seeds: success rate and RMS error.
 
     A seed draws the small start perturbation (θ, θ̇, x), the push's size and sign (a push
-    of 0.5–1.0 × ``push_impulse`` N·s on the bob at ``push_time``), and the sensor noise.
+    of 0.5–1.0 × ``push_impulse`` N·s on the bob at ``push_time``, by default mid-trajectory),
+    and the sensor noise.
     Success: no fall and a final |x − goal| ≤ :data:`SUCCESS_BAND`.
     """
     goal = float(trajectory.x_ref(trajectory.duration))
+    push_time = 0.5 * trajectory.duration if spec.push_time is None else float(spec.push_time)
+    if "push" in spec.scenarios and not 0.0 <= push_time < trajectory.duration:
+        raise ValueError(f"push_time {push_time} s lies outside the trajectory (0 to {trajectory.duration} s)")
     rows = []
     for name in spec.scenarios:
         sc = scenario(name)
@@ -417,7 +421,7 @@ def robustness(controllers: Sequence[Controller], spec: RobustnessSpec, trajecto
                 hook = None
                 if sc.push:
                     def hook(sim, t, _i=impulse, _dt=c.control_dt):
-                        if spec.push_time <= t < spec.push_time + _dt - 1e-9:  # once, at the first step
+                        if push_time <= t < push_time + _dt - 1e-9:  # once, at the first step after push_time
                             sim.apply_impulse_to_bob(_i)
                 observe = (lambda s, r: s + NOISE_STD * r.standard_normal(10)) if sc.noise else None
                 log = run_episode(c, trajectory, plant, physics_dt, initial_state=s0, hook=hook,

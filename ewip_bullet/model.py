@@ -28,8 +28,13 @@ import sympy as sp
 from .params import EWIPParams
 
 __all__ = [
-    "derivatives", "linearize", "equilibrium_action", "contact_forces", "simulate", "lagrangian_equations",
+    "derivatives", "linearize", "reduced_linearization", "REDUCED_INDICES", "equilibrium_action",
+    "contact_forces", "simulate", "lagrangian_equations",
 ]
+
+#: Indices of the reduced state (x, θ, l, ẋ, θ̇, l̇) in the 10-state. Rolling fixes z and
+#: ties φ to x, so those directions of the 10-state model are uncontrollable and redundant.
+REDUCED_INDICES = (0, 2, 4, 5, 7, 9)
 
 
 @lru_cache(maxsize=1)
@@ -200,6 +205,13 @@ def linearize(params: EWIPParams = EWIPParams(), l0: float | None = None) -> tup
     return A, B
 
 
+def reduced_linearization(params: EWIPParams = EWIPParams(), l0: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`linearize` restricted to the reduced state :data:`REDUCED_INDICES`: ``(A, B)`` 6×6, 6×2."""
+    A, B = linearize(params, l0)
+    idx = list(REDUCED_INDICES)
+    return A[np.ix_(idx, idx)], B[idx]
+
+
 def simulate(
     state0: Sequence[float],
     action_fn: Callable[[float], Sequence[float]] | Sequence[float],
@@ -213,8 +225,10 @@ def simulate(
     """Integrate the model from ``state0`` for ``duration`` s; returns ``(t, states)``.
 
     ``action_fn(t)`` gives ``(tau, f_in)``, or pass a constant pair. For
-    piecewise-constant inputs give the switching times in ``breakpoints`` so the
-    integrator restarts there instead of stepping across a discontinuity.
+    piecewise-constant inputs give the switching times in ``breakpoints``: the
+    integrator restarts there instead of stepping across a discontinuity, and
+    ``action_fn`` is then read once per segment. Without breakpoints a callable is
+    evaluated at every right-hand-side call (for smooth inputs).
     """
     from scipy.integrate import solve_ivp
 
@@ -230,10 +244,14 @@ def simulate(
     t_eval = np.asarray(t_eval, dtype=float)
     out = np.full((len(t_eval), 10), np.nan)
     s = s0
+    piecewise = callable(action_fn) and len(edges) > 2
     for a, b in zip(edges[:-1], edges[1:]):
-        u = np.asarray(fn(0.5 * (a + b)), dtype=float)  # constant on (a, b)
-        sol = solve_ivp(lambda _t, y: derivatives(y, u, params), (a, b), s, dense_output=True,
-                        rtol=rtol, atol=atol, method="DOP853")
+        if piecewise or not callable(action_fn):
+            u = np.asarray(fn(0.5 * (a + b)), dtype=float)  # constant on (a, b)
+            rhs = lambda _t, y, _u=u: derivatives(y, _u, params)  # noqa: E731
+        else:
+            rhs = lambda t_, y: derivatives(y, fn(t_), params)  # noqa: E731
+        sol = solve_ivp(rhs, (a, b), s, dense_output=True, rtol=rtol, atol=atol, method="DOP853")
         if not sol.success:
             raise RuntimeError(f"model integration failed: {sol.message}")
         mask = (t_eval >= a) & (t_eval <= b)

@@ -23,7 +23,7 @@ from .trajectory import Trajectory
 
 __all__ = ["EpisodeLog", "run_episode", "FALL_ANGLE"]
 
-#: |θ| beyond which the robot counts as fallen and the episode stops (the paper's done signal, eq. 26).
+#: |θ| beyond which the robot counts as fallen and the episode stops (the paper's done signal, eq. 29).
 FALL_ANGLE = math.pi / 4
 
 
@@ -39,7 +39,8 @@ class EpisodeLog:
             the last row's action is computed but the episode ends there.
         compute_time: (N,) wall time of each ``act`` call [s].
         controller_name: the controller's ``name``.
-        fell: whether |θ| exceeded :data:`FALL_ANGLE` (the episode then stopped at that row).
+        fell: whether |θ| exceeded :data:`FALL_ANGLE` (the episode then stopped at that row), or the
+            simulation state stopped being finite (``info["physics_error"]``; the episode stopped before it).
         control_dt, physics_dt: the periods used [s].
         info: per-step extras, each a length-N list or array (``solver_status`` when the controller has
             a ``last_status``; ``observed_state`` when an ``observe`` function was given).
@@ -191,7 +192,7 @@ def run_episode(
 
     ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
     has_status = hasattr(controller, "last_status")
-    fell = False
+    fell = physics_error = False
     with EWIPSim(params, physics_dt) as sim:
         sim.reset(sim.rest_state() if initial_state is None else initial_state)
         controller.reset()
@@ -200,6 +201,10 @@ def run_episode(
             if hook is not None:
                 hook(sim, t)
             state = sim.state()
+            if not np.all(np.isfinite(state)):
+                # The physics blew up: end the episode as a fall instead of blaming the controller.
+                physics_error, fell = True, True
+                break
             seen = state if observe is None else np.asarray(observe(state.copy(), rng), dtype=float)
             t0 = time.perf_counter()
             tau, f_in = controller.act(seen, t)
@@ -221,6 +226,8 @@ def run_episode(
             if k < n_steps:
                 sim.step(tau, f_in, n_sub)
     info: dict[str, Any] = {}
+    if physics_error:
+        info["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
     if has_status:
         info["solver_status"] = statuses
     if observe is not None:

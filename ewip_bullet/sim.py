@@ -179,16 +179,6 @@ class EWIPSim:
         force = [impulse_x / self.physics_dt, 0.0, impulse_z / self.physics_dt]
         c.applyExternalForce(self.robot_id, self.link_ids["bob"], force, pos, pybullet.WORLD_FRAME)
 
-    def contact_force(self) -> tuple[float, float]:
-        """Ground force on the wheel after the last step: ``(tangential_x, normal)`` [N]."""
-        c = self._require_client()
-        fx = fn = 0.0
-        for pt in c.getContactPoints(self.robot_id, self.ground_id, self.link_ids["wheel"], -1):
-            normal, fn_i = np.asarray(pt[7]), pt[9]
-            fn += fn_i
-            fx += fn_i * normal[0] + pt[10] * pt[11][0] + pt[12] * pt[13][0]
-        return fx, fn
-
     # -------------------------------------------------------------- lifecycle
     @property
     def client_id(self) -> int:

@@ -36,7 +36,7 @@ from .sim import EWIPSim
 #: Bounds of the agreement required at a 1 kHz physics rate.
 TOLERANCE = {"x": 1e-3, "theta": 2e-3, "l": 1e-3}
 _INDEX = {"x": 0, "theta": 2, "l": 4}
-_REDUCED = [0, 2, 4, 5, 7, 9]  # x, θ, l, ẋ, θ̇, l̇
+_REDUCED = list(model.REDUCED_INDICES)  # x, θ, l, ẋ, θ̇, l̇
 
 
 @dataclass(frozen=True)
@@ -56,9 +56,9 @@ class AgreementCase:
         return self.inputs[min(int(t / self.segment + 1e-9), len(self.inputs) - 1)]
 
 
-def _rolling_state(x_dot=0.0, theta=0.0, l=0.375, theta_dot=0.0, l_dot=0.0, params=EWIPParams()) -> np.ndarray:
+def _rolling_state(x_dot=0.0, theta=0.0, l=None, theta_dot=0.0, l_dot=0.0, params=EWIPParams()) -> np.ndarray:
     s = np.zeros(10)
-    s[1], s[2], s[4] = params.wheel_radius, theta, l
+    s[1], s[2], s[4] = params.wheel_radius, theta, params.link_length_nominal if l is None else l
     s[5], s[7], s[8], s[9] = x_dot, theta_dot, x_dot / params.wheel_radius, l_dot
     return s
 
@@ -67,8 +67,7 @@ def _balancing_inputs(state0: np.ndarray, params: EWIPParams, duration: float, s
                       noise: float, seed: int) -> np.ndarray:
     """Plan a gentle LQR balancing sequence on the model, with uniform noise per segment."""
     l0 = params.link_length_nominal
-    A, B = model.linearize(params, l0)
-    A, B = A[np.ix_(_REDUCED, _REDUCED)], B[_REDUCED]
+    A, B = model.reduced_linearization(params, l0)
     Q, R = np.diag([1.0, 1.0, 10.0, 1.0, 0.1, 1.0]), np.diag([100.0, 1.0])
     K = np.linalg.solve(R, B.T @ scipy.linalg.solve_continuous_are(A, B, Q, R))
     target = np.array([0.0, 0.0, l0, 0.0, 0.0, 0.0])

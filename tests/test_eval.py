@@ -1,6 +1,7 @@
 """The evaluation pipeline on a short trajectory: metrics, figures, videos, error paths."""
 
 import csv
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,14 +10,16 @@ from ewip_bullet import evaluation as ev
 from ewip_bullet.eval_cli import main as eval_main
 from ewip_bullet.runner import EpisodeLog
 
-SHORT = """
-trajectory: {hold: 0.3, move: 0.8, distance: 0.3}
+POLICY = Path(__file__).resolve().parent.parent / "policies" / "ppo_eh"
+SHORT = f"""
+trajectory: {{hold: 0.3, move: 0.8, distance: 0.3}}
 controllers:
-  - {name: MPC, kind: mpc}
-  - {name: LQR, kind: lqr}
-video: {fps: 30, width: 320, height: 240, workers: 1}
-heatmaps: {grid: 3}
-robustness: {seeds: 1}
+  - {{name: MPC, kind: mpc}}
+  - {{name: LQR, kind: lqr}}
+  - {{name: PPO-EH, kind: policy, path: {POLICY}}}
+video: {{fps: 30, width: 320, height: 240, workers: 1}}
+heatmaps: {{grid: 3}}
+robustness: {{seeds: 1}}
 """
 
 
@@ -33,11 +36,11 @@ def results(tmp_path_factory):
 def test_writes_metrics_for_every_controller(results):
     with open(results / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["controller"] for r in rows] == ["MPC", "LQR"]
-    for r in rows:
+    assert [r["controller"] for r in rows] == ["MPC", "LQR", "PPO-EH"]
+    for r in rows[:2]:  # the model-based controllers track this short move
         assert r["fell"] == "False"
         assert float(r["final_x_error"]) < 0.1
-        assert float(r["compute_median_ms"]) > 0
+    assert all(float(r["compute_median_ms"]) > 0 for r in rows)
     assert "| MPC |" in (results / "metrics.md").read_text()
 
 
@@ -47,10 +50,17 @@ def test_writes_the_papers_figures(results):
         assert (results / name).stat().st_size > 10_000, name
 
 
+def test_torque_maps_pair_the_policy_with_the_mpc(results):
+    import matplotlib.image
+
+    image = matplotlib.image.imread(results / "fig10_torque_x_theta.png")
+    assert image.shape[1] > 1.5 * image.shape[0]  # two panels side by side: the RL policy and the MPC
+
+
 def test_videos_decode_to_the_expected_frames(results):
     cv2 = pytest.importorskip("cv2")
     duration = 0.3 + 0.8 + 0.3
-    for name in ("MPC.mp4", "LQR.mp4", "side_by_side.mp4"):
+    for name in ("MPC.mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):
         cap = cv2.VideoCapture(str(results / "videos" / name))
         assert cap.isOpened(), name
         frames, shape = 0, None
@@ -68,6 +78,18 @@ def test_videos_decode_to_the_expected_frames(results):
 def test_robustness_table(results):
     text = (results / "robustness.md").read_text()
     assert "| push | MPC | 1 |" in text and "| push | LQR | 1 |" in text
+
+
+def test_a_push_changes_the_run():
+    from ewip_bullet.controllers import LQRController
+    from ewip_bullet.trajectory import paper_trajectory
+
+    traj = paper_trajectory(hold=0.5, move=1.0, distance=0.5)
+    spec = ev.RobustnessSpec(seeds=1, scenarios=("nominal", "push"), push_impulse=0.04)
+    nominal, pushed = ev.robustness([LQRController(traj)], spec, traj)
+    assert pushed["rms_x_error_mean"] > nominal["rms_x_error_mean"] + 1e-3
+    with pytest.raises(ValueError, match="push_time"):
+        ev.robustness([LQRController(traj)], ev.RobustnessSpec(scenarios=("push",), push_time=5.0), traj)
 
 
 def test_metrics_of_a_known_log():

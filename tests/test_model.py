@@ -92,3 +92,13 @@ def test_bad_inputs_raise():
         model.derivatives(np.full(10, np.nan), (0, 0))
     with pytest.raises(ValueError, match="l0"):
         model.linearize(EWIPParams(), 0.9)
+
+
+def test_simulate_follows_a_smooth_input_without_breakpoints():
+    p = EWIPParams()
+    s0 = np.zeros(10)
+    s0[1], s0[4] = p.wheel_radius, p.link_length_nominal
+    mg = p.bob_mass * p.gravity
+    # F_in − m_p g ramps as 0.1 t: l'' = 0.8 t, so l(t) = l0 + 0.8 t³ / 6 exactly.
+    _, traj = model.simulate(s0, lambda t: (0.0, mg + 0.1 * t), 0.5, p, t_eval=np.array([0.0, 0.5]))
+    assert traj[-1, 4] == pytest.approx(p.link_length_nominal + 0.8 * 0.5**3 / 6, abs=1e-9)

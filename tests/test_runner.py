@@ -144,3 +144,15 @@ def test_log_validates_shapes():
     with pytest.raises(ValueError, match="state"):
         EpisodeLog(t=np.zeros(3), state=np.zeros((3, 9)), reference=np.zeros((3, 2)),
                    action=np.zeros((3, 2)), compute_time=np.zeros(3))
+
+
+def test_a_non_finite_physics_state_ends_the_episode_as_a_fall():
+    from ewip_bullet.controllers import LQRController
+
+    def blow_up(sim, t):
+        if t >= 0.05 - 1e-12:
+            sim.state = lambda: np.full(10, np.nan)  # what a diverged simulation reports
+
+    log = run_episode(LQRController(), duration=0.2, hook=blow_up)
+    assert log.fell and log.info["physics_error"][-1] and not any(log.info["physics_error"][:-1])
+    assert len(log) == 5 and np.all(np.isfinite(log.state))

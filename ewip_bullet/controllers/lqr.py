@@ -24,8 +24,7 @@ from .base import Controller
 
 __all__ = ["LQRController", "REDUCED_INDICES", "reduced_model", "reduced_state", "dlqr", "check_state"]
 
-#: Indices of the reduced state (x, θ, l, ẋ, θ̇, l̇) in the 10-state.
-REDUCED_INDICES = (0, 2, 4, 5, 7, 9)
+REDUCED_INDICES = model.REDUCED_INDICES
 
 
 def reduced_model(params: EWIPParams = EWIPParams(), dt: float = 0.01,
@@ -37,9 +36,7 @@ def reduced_model(params: EWIPParams = EWIPParams(), dt: float = 0.01,
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be positive, got {dt!r}")
-    A, B = model.linearize(params, l0)
-    idx = list(REDUCED_INDICES)
-    Ar, Br = A[np.ix_(idx, idx)], B[idx]
+    Ar, Br = model.reduced_linearization(params, l0)
     n, m = Br.shape
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = Ar, Br
@@ -59,7 +56,7 @@ def check_state(state: Sequence[float], t: float) -> np.ndarray:
     return s
 
 
-def reduced_state(state: np.ndarray, params: EWIPParams, l0: float) -> np.ndarray:
+def reduced_state(state: np.ndarray, l0: float) -> np.ndarray:
     """The deviation ``(x, θ, l − l0, ẋ, θ̇, l̇)`` of a 10-state from the linearisation point."""
     r = state[list(REDUCED_INDICES)].copy()
     r[2] -= l0
@@ -107,7 +104,7 @@ class LQRController(Controller):
 
     def feedback(self, state: np.ndarray, t: float) -> np.ndarray:
         """Unclipped ``u_eq − K (s − s_ref(t))`` for a validated 10-state."""
-        err = reduced_state(state, self.params, self.l0)
+        err = reduced_state(state, self.l0)
         err[0] -= float(self.trajectory.x_ref(t))
         err[3] -= float(self.trajectory.velocity(t)[0])
         return self.u_eq - self.K @ err

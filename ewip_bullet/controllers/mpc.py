@@ -16,7 +16,8 @@ the control horizon held at the last one (MATLAB's blocking), subject to the act
 
 The rolling constraint keeps z at the wheel radius, so z's predicted error does not depend on the moves: its
 term is a constant and is left out. The link length is not tracked in the paper; here a small optional weight
-``link_weight`` on l − l_nominal (default 0, i.e. the paper's: only the constraint keeps l in range).
+``link_weight`` on l − l_nominal (default 1; 0 is the paper's strict reading, where only the constraint keeps
+l in range, and the link then drifts into its margin — see docs/paper-notes.md).
 
 Condensed formulation: the only decision variables are the 15 × 2 moves and the two slacks. The predicted
 states are affine in the measured state and the moves, through matrices precomputed once, so the cost is a
@@ -228,7 +229,7 @@ class MPCController(Controller):
     def act(self, state: np.ndarray, t: float) -> tuple[float, float]:
         s = check_state(state, t)
         t = float(t)
-        x0 = reduced_state(s, self.params, self.l0)
+        x0 = reduced_state(s, self.l0)
         status, U = self._solve(x0, self.reference_preview(t), self._u_prev_value)
         if U is not None:
             seq = (self.qp["T"] @ U).reshape(self.p, 2)
@@ -289,10 +290,10 @@ class MPCController(Controller):
         except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
             return f"error:{type(exc).__name__}", None
         status = str(self.problem.status)
-        stats = self.problem.solver_stats
-        self.last_solve_time = None if stats is None else stats.solve_time
         U = self._U.value
         if status not in _ACCEPTED or U is None or not np.all(np.isfinite(U)):
             return status, None
+        stats = self.problem.solver_stats
+        self.last_solve_time = None if stats is None else stats.solve_time
         self.last_slack = None if self._eps.value is None else np.asarray(self._eps.value, dtype=float)
         return status, np.asarray(U, dtype=float)
