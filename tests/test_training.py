@@ -237,3 +237,16 @@ def test_train_is_a_cli_command():
     from ewip_bullet.cli import COMMANDS
 
     assert COMMANDS["train"][:2] == ("ewip_bullet.train_cli", "main")
+
+
+def test_exploring_starts_wrapper():
+    from ewip_bullet.training.trainer import make_env
+
+    env = make_env("EWIP-v0", {"control_dt": 0.05}, start_x_range=[0.5, 1.5])
+    xs = [env.reset(seed=0)[0][0]] + [env.reset()[0][0] for _ in range(5)]
+    assert all(0.5 <= x <= 1.5 for x in xs) and len(set(np.round(xs, 6))) == 6
+    obs, info = env.reset(seed=0)
+    assert obs[3] == pytest.approx(obs[0] / 0.1, rel=1e-5)  # wheel angle rolled to x
+    env.close()
+    with pytest.raises(ConfigError, match="start_x_range"):
+        parse_config(_small("ppo", start_x_range=[2.0, 1.0]))

@@ -44,6 +44,8 @@ RUN_KEYS: dict[str, Any] = {
     "eval_freq": 10_000,           # env steps between evaluations on the paper trajectory
     "checkpoint_freq": 50_000,     # env steps between checkpoints
     "stop_on_success": False,      # stop once an evaluation completes the paper trajectory
+    "start_x_range": None,         # training episodes start at rest at x ~ U[lo, hi] (exploring starts);
+                                   # null: the env's own start (x = 0 +- 1 cm). Evaluation always starts at 0.
     "torch_threads": 1,            # torch intra-op threads (1: the machine has 2 cores for everything)
 }
 
@@ -106,6 +108,7 @@ class TrainConfig:
     checkpoint_freq: int
     stop_on_success: bool
     torch_threads: int
+    start_x_range: list[float] | None = None
     hyperparams: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
@@ -169,6 +172,11 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
          f"noise_type must be null, 'normal' or 'ornstein-uhlenbeck', got {run['noise_type']!r}")
     need(isinstance(run["noise_std"], (int, float)) and run["noise_std"] >= 0, "noise_std must be >= 0")
     need(isinstance(run["stop_on_success"], bool), "stop_on_success must be true or false")
+    sxr = run["start_x_range"]
+    if sxr is not None:
+        need(isinstance(sxr, (list, tuple)) and len(sxr) == 2 and all(isinstance(v, (int, float)) for v in sxr)
+             and sxr[0] <= sxr[1], f"start_x_range must be [lo, hi] with lo <= hi, got {sxr!r}")
+        run["start_x_range"] = [float(sxr[0]), float(sxr[1])]
     norm = run["normalize"]
     if norm is True:
         norm = {}
@@ -198,7 +206,7 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         n_envs=run["n_envs"], vec_env=run["vec_env"], policy=run["policy"], normalize=norm,
         noise_type=run["noise_type"], noise_std=float(run["noise_std"]), eval_freq=run["eval_freq"],
         checkpoint_freq=run["checkpoint_freq"], stop_on_success=run["stop_on_success"],
-        torch_threads=run["torch_threads"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
+        torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
     )
 
 

@@ -27,6 +27,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import yaml
 
@@ -40,13 +41,38 @@ from .config import TrainConfig, algorithm_class, build_policy_kwargs, load_conf
 SCORE_WINDOW = 5
 
 
-def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, start_x_range: list[float] | None = None):
     """Create one env (module-level, so SubprocVecEnv workers can pickle it)."""
-    import gymnasium as gym
-
     import ewip_bullet  # noqa: F401  (registers EWIP-v0 / EWIP-EH-v0)
 
-    return gym.make(env_id, **(env_kwargs or {}))
+    env = gym.make(env_id, **(env_kwargs or {}))
+    if start_x_range is not None:
+        env = RandomStartX(env, start_x_range)
+    return env
+
+
+class RandomStartX(gym.Wrapper):
+    """Exploring starts: each episode starts upright at rest at x ~ U[lo, hi] (φ = x / R_w, rolled
+    there), with the env's own θ / θ̇ perturbation amplitudes; the reference is unchanged."""
+
+    def __init__(self, env, x_range) -> None:
+        super().__init__(env)
+        self.lo, self.hi = float(x_range[0]), float(x_range[1])
+
+    def reset(self, *, seed=None, options=None):
+        if options and options.get("state") is not None:
+            return self.env.reset(seed=seed, options=options)
+        if seed is not None:
+            self.env.reset(seed=seed)  # seed the env's generator, then draw the start from it
+        u = self.env.unwrapped
+        rng = u.np_random
+        s = u.sim.rest_state()
+        s[0] = rng.uniform(self.lo, self.hi)
+        s[3] = s[0] / u.params.wheel_radius
+        scale = getattr(u, "reset_noise_scale", 1.0)
+        s[2] = 0.02 * scale * rng.uniform(-1, 1)
+        s[7] = 0.05 * scale * rng.uniform(-1, 1)
+        return self.env.reset(options={"state": s})
 
 
 def make_eval_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
@@ -141,11 +167,13 @@ def write_summary(run_dir: Path) -> dict[str, Any]:
         "variant": meta.get("variant"), "algo": meta.get("algo"), "config": meta.get("config_path"),
         "seed": meta.get("seed"),
         "sample_time_s": meta.get("env", {}).get("control_dt"),
-        "episodes": meta.get("episodes"),
+        # A run killed without a chance to write run.json (kill -9) is summarised from its logs.
+        "episodes": max(int(meta.get("episodes") or 0), len(eps)),
         "mean_max_reward": mean_max_reward(returns),
         "mean_max_reward_window": SCORE_WINDOW,
-        "env_steps": meta.get("num_timesteps"),
-        "wall_clock_min": round(meta.get("wall_s", 0.0) / 60, 2),
+        "env_steps": max([int(meta.get("num_timesteps") or 0)] + [int(r["timesteps"]) for r in eps[-1:] + evals[-1:]]),
+        "wall_clock_min": round(max([float(meta.get("wall_s") or 0.0)]
+                                    + [float(r["wall_s"]) for r in eps[-1:] + evals[-1:]]) / 60, 2),
         "best_eval_return": float(best_eval["return"]) if best_eval else None,
         "first_success": None if first is None else {
             "env_steps": int(first["timesteps"]), "episodes": int(first["episodes"]),
@@ -244,7 +272,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     set_random_seed(env_seed)
     vec_cls = SubprocVecEnv if (cfg.n_envs > 1 and cfg.vec_env == "subproc") else DummyVecEnv
     venv = make_vec_env(functools.partial(make_env, cfg.env_id), n_envs=cfg.n_envs, seed=env_seed,
-                        env_kwargs={"env_kwargs": cfg.env_kwargs}, vec_env_cls=vec_cls)
+                        env_kwargs={"env_kwargs": cfg.env_kwargs, "start_x_range": cfg.start_x_range},
+                        vec_env_cls=vec_cls)
     if cfg.normalize is not None:
         if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
