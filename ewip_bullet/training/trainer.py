@@ -45,7 +45,13 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, start_x_rang
     """Create one env (module-level, so SubprocVecEnv workers can pickle it)."""
     import ewip_bullet  # noqa: F401  (registers EWIP-v0 / EWIP-EH-v0)
 
-    env = gym.make(env_id, **(env_kwargs or {}))
+    kwargs = dict(env_kwargs or {})
+    if isinstance(kwargs.get("trajectory"), (list, tuple)):
+        # A YAML config gives a training reference as waypoints [[t, x, z], ...].
+        from ..trajectory import Trajectory
+
+        kwargs["trajectory"] = Trajectory.from_waypoints(kwargs["trajectory"], name="config")
+    env = gym.make(env_id, **kwargs)
     if start_x_range is not None:
         env = RandomStartX(env, start_x_range)
     return env
