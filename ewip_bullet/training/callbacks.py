@@ -164,8 +164,8 @@ class PaperEval(BaseCallback):
 
     Success = no fall for the whole episode and ``|x_ref − x| < goal_tol`` at the end.
     Saved: ``best_model`` (highest eval return), ``first_success`` (the first
-    successful evaluation) and ``best_success`` (the successful evaluation with the
-    lowest RMS x-tracking error), each a folder with ``model.zip`` and, when used,
+    successful evaluation) and ``best_success`` (among successful evaluations, those
+    ending within half the tolerance first, then the lowest RMS x-tracking error), each a folder with ``model.zip`` and, when used,
     ``vecnormalize.pkl``.
     """
 
@@ -219,6 +219,11 @@ class PaperEval(BaseCallback):
                 "return": total, "length": n, "fell": int(fell), "final_error_x": err, "tracking_rms_x": rms,
                 "success": int(success)}
 
+    def _success_key(self, res: dict[str, Any]) -> tuple[bool, float]:
+        """Order of successful evaluations for ``best_success``: ending within half the goal
+        tolerance first (a margin against a marginal pass), then the lowest RMS x error."""
+        return (abs(res["final_error_x"]) >= 0.5 * self.goal_tol, res["tracking_rms_x"])
+
     def _save(self, name: str) -> None:
         from .checkpoint import save_model_dir
 
@@ -240,7 +245,7 @@ class PaperEval(BaseCallback):
             if st.first_success is None:
                 st.first_success = res
                 self._save("first_success")
-            if st.best_success is None or res["tracking_rms_x"] < st.best_success["tracking_rms_x"]:
+            if st.best_success is None or self._success_key(res) < self._success_key(st.best_success):
                 st.best_success = res
                 self._save("best_success")
         if self.verbose:

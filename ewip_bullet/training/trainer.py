@@ -167,7 +167,8 @@ def write_summary(run_dir: Path) -> dict[str, Any]:
     returns = [float(r["return"]) for r in eps]
     first = next((e for e in evals if int(e["success"])), None)
     successes = [e for e in evals if int(e["success"])]
-    best_success = min(successes, key=lambda e: float(e["tracking_rms_x"])) if successes else None
+    best_success = (min(successes, key=lambda e: (abs(float(e["final_error_x"])) >= 0.05, float(e["tracking_rms_x"])))
+                    if successes else None)
     best_eval = max(evals, key=lambda e: float(e["return"])) if evals else None
     summary = {
         "variant": meta.get("variant"), "algo": meta.get("algo"), "config": meta.get("config_path"),
