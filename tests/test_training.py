@@ -250,3 +250,14 @@ def test_exploring_starts_wrapper():
     env.close()
     with pytest.raises(ConfigError, match="start_x_range"):
         parse_config(_small("ppo", start_x_range=[2.0, 1.0]))
+    # A training reference given as waypoints; evaluation stays on the paper's trajectory.
+    from ewip_bullet.training.trainer import make_eval_env
+    from ewip_bullet.trajectory import PAPER_TRAJECTORY
+
+    kw = {"control_dt": 0.05, "trajectory": [[0.0, 0.0, 0.1], [4.0, 2.0, 0.1], [10.0, 2.0, 0.1]]}
+    env = make_env("EWIP-v0", kw)
+    assert env.unwrapped.trajectory.x_ref(4.0) == 2.0
+    env.close()
+    env = make_eval_env("EWIP-v0", kw)
+    assert env.unwrapped.trajectory == PAPER_TRAJECTORY and env.unwrapped.reset_noise_scale == 0.0
+    env.close()
