@@ -2,8 +2,8 @@
 # Why: the 10-state observation holds no time and no reference, so this policy can only be
 # a fixed state feedback that drives to x = 2 m (it cannot know when the hold ends). With
 # the env's weights (x error 0.75, velocity error 0.5) the tanh-saturated cost is flat far
-# from the reference: standing still is a strong local optimum
-# (ddpg_tuned.yaml: no success in 110k steps, 17 min; its x at 10 s swung between -2.6 and +4.4 m).
+# from the reference, and ddpg_tuned.yaml found no success in 210k steps / 37.6 min (its
+# final x ranged from -3.7 m to past +4 m); PPO got stuck standing still at x = 0.
 # Returns measured in the env for the LQR driven along stand-ins for such policies
 # (0.01 s; default weights / these weights): stand at 0: 92 / 162; ramp 0->2 m over
 # 0-10 s: 69 / 227; over 1.5-8.5 s: 132 / 247; the paper's trajectory: 238 / 268. With the

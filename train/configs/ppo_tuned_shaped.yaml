@@ -5,8 +5,8 @@
 # x_error_weight per metre and step, and, by a policy that stands, during the 7 s after it,
 # where moving forward gains x_error_weight x the slope of the saturated cost,
 # 1 - tanh^2(cost / 0.3). With the env's weights (0.75, 0.5) that slope is ~0 far from the
-# reference, so standing is a local optimum: ppo_tuned.yaml stood still at x = 0 for 1.0e6
-# steps (12 min). With the weights / 5 (0.15, 0.1) the slope is still only ~0.4 at 2 m and
+# reference, so standing is a local optimum: ppo_tuned.yaml stood still at x = 0 (no success
+# in 2.9e6 steps, 44.7 min). With the weights / 5 (0.15, 0.1) the slope is still only ~0.4 at 2 m and
 # 7 x 0.4 ~ 3 x 1: PPO moved at first, then went back to standing, with gamma 0.99 (run
 # ppo_tuned_shaped015_s0) and with 0.999 (ppo_tuned_shaped015g999_s0); weights 0.05 gave
 # too little to gain (ppo_tuned_shaped005_s0). So: weights / 5 and the unsaturated cost
