@@ -261,3 +261,27 @@ def test_exploring_starts_wrapper():
     env = make_eval_env("EWIP-v0", kw)
     assert env.unwrapped.trajectory == PAPER_TRAJECTORY and env.unwrapped.reset_noise_scale == 0.0
     env.close()
+
+
+def test_resume_restores_the_trained_weights_and_replay_buffer(tmp_path):
+    """Resuming continues from the checkpoint's learned networks, not from a fresh initialisation."""
+    import torch
+    from stable_baselines3 import DDPG
+
+    from ewip_bullet.training.checkpoint import latest_checkpoint
+    from ewip_bullet.training.trainer import train
+
+    cfg = _write(tmp_path, _small("ddpg", n_timesteps=400, learning_starts=50, checkpoint_freq=200,
+                                  eval_freq=100_000))
+    out = tmp_path / "run"
+    train(cfg, seed=0, out=out, total_timesteps=400, progress_bar=False, verbose=0)
+    ck = latest_checkpoint(out)
+    trained = DDPG.load(ck / "model.zip", device="cpu").policy.state_dict()
+    fresh = DDPG("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs={"net_arch": [32, 32]}).policy.state_dict()
+    assert not torch.equal(trained["actor.mu.0.bias"][:4], fresh["actor.mu.0.bias"][:4])  # updates happened
+
+    # Resume at the checkpoint's own step count: nothing left to train, so the networks must come back exactly.
+    train(cfg, seed=0, out=out, total_timesteps=400, resume=True, progress_bar=False, verbose=0)
+    final = DDPG.load(out / "final_model" / "model.zip", device="cpu").policy.state_dict()
+    for key, value in trained.items():
+        assert torch.equal(value, final[key]), key

@@ -330,7 +330,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         print("[train] interrupted: saving a checkpoint", flush=True)
     finally:
         episode_logger.flush()
-        checkpointer.save()
+        if getattr(checkpointer, "model", None) is not None:  # learn() ran (a resume at the end does not)
+            checkpointer.save()
         from .checkpoint import save_model_dir
 
         save_model_dir(model, out / "final_model")
