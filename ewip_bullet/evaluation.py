@@ -22,6 +22,7 @@ import yaml
 
 from .controllers import Controller
 from .params import EWIPParams
+from .plotting import pyplot, save_figure
 from .runner import EpisodeLog, run_episode
 from .trajectory import PAPER_TRAJECTORY, Trajectory, paper_trajectory
 
@@ -256,18 +257,9 @@ def compare(controllers: Sequence[Controller], trajectory: Trajectory = PAPER_TR
 # ---------------------------------------------------------------------------- figures
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_paper_figures(logs: Sequence[EpisodeLog], out: Path) -> list[Path]:
     """Fig. 7 (states), Fig. 8 (torque) and Fig. 9 (rotational power τ φ̇) as PNGs."""
-    plt = _pyplot()
+    plt = pyplot()
     paths = []
     ref = max(logs, key=len)
     # Fig. 7: x with the reference, ẋ, θ, θ̇, l.
@@ -284,9 +276,7 @@ def plot_paper_figures(logs: Sequence[EpisodeLog], out: Path) -> list[Path]:
     axes[0].set_title("Fig. 7 — state variables")
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    paths.append(out / "fig7_states.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig7_states.png"))
 
     for number, title, ylabel, name, series in (
         (8, "torque input", "τ [N·m]", "fig8_torque.png", lambda lg: lg.action[:, 0]),
@@ -301,9 +291,7 @@ def plot_paper_figures(logs: Sequence[EpisodeLog], out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(ncol=3, fontsize=8)
         fig.tight_layout()
-        paths.append(out / name)
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / name))
     return paths
 
 
@@ -332,7 +320,7 @@ def torque_grid(controller: Controller, axis_a: tuple[int, np.ndarray], axis_b: 
 def torque_heatmaps(controllers: Sequence[Controller], spec: HeatmapSpec, out: Path,
                     params: EWIPParams = EWIPParams()) -> list[Path]:
     """Figs. 10–11: torque response over x × θ and θ̇ × θ initial conditions, one panel per controller."""
-    plt = _pyplot()
+    plt = pyplot()
     theta = np.linspace(*spec.theta_range, spec.grid)
     grids = {
         10: ("x", 0, np.linspace(*spec.x_range, spec.grid), "x₀ [m]", "fig10_torque_x_theta.png"),
@@ -352,9 +340,7 @@ def torque_heatmaps(controllers: Sequence[Controller], spec: HeatmapSpec, out: P
             fig.colorbar(im, ax=ax, label="τ [N·m]")
         fig.suptitle(f"Fig. {number} — first torque command over {label} vs θ initial conditions")
         fig.tight_layout()
-        paths.append(out / name)
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / name))
     return paths
 
 

@@ -12,14 +12,12 @@ import math
 from pathlib import Path
 
 from .runner import EpisodeLog, run_episode
+from .plotting import pyplot, save_figure
 
 
 def plot_log(log: EpisodeLog, path: str | Path, title: str | None = None) -> Path:
     """PNG of x (reference dashed), ẋ, θ (with the ±π/6 bound) and τ against time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     axes[0].plot(log.t, log.state[:, 0], label="x")
@@ -39,11 +37,7 @@ def plot_log(log: EpisodeLog, path: str | Path, title: str | None = None) -> Pat
         ax.grid(alpha=0.3)
     fig.suptitle(title or f"{log.controller_name} on the paper trajectory")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,6 +32,7 @@ import scipy.linalg
 from . import model
 from .params import EWIPParams
 from .sim import EWIPSim
+from .plotting import pyplot, save_figure
 
 #: Bounds of the agreement required at a 1 kHz physics rate.
 TOLERANCE = {"x": 1e-3, "theta": 2e-3, "l": 1e-3}
@@ -156,10 +157,7 @@ def error_table(results: list[AgreementResult]) -> str:
 
 def plot(results: list[AgreementResult], path: str | Path) -> Path:
     """Overlay PyBullet (solid) and model (dashed) trajectories of x, θ and l per case."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
     labels = [("x", "x [m]"), ("theta", "θ [rad]"), ("l", "l [m]")]
@@ -175,11 +173,7 @@ def plot(results: list[AgreementResult], path: str | Path) -> Path:
     axes[0].legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
