@@ -111,11 +111,10 @@ class EWIPSim:
 
     # ------------------------------------------------------------------ state
     def rest_state(self, l: float | None = None) -> np.ndarray:
-        """Upright at rest on the ground at x = 0 with link length ``l`` (nominal by default)."""
-        state = np.zeros(STATE_DIM)
-        state[1] = self.params.wheel_radius
-        state[4] = self.params.link_length_nominal if l is None else l
-        return state
+        """:func:`ewip_bullet.task.rest_state` of this robot."""
+        from .task import rest_state
+
+        return rest_state(self.params, l)
 
     def reset(self, state: Sequence[float]) -> np.ndarray:
         """Set the 10-state exactly and zero the clock; returns the state read back."""

@@ -1,0 +1,308 @@
+"""The tracking task's definitions, in one place: what a policy observes, what it is
+rewarded for, when the robot has fallen, where it starts, and what counts as a success.
+
+Every user reads them from here: the Gymnasium env (both backends), the controller
+returned by :func:`~ewip_bullet.controllers.load_policy`, the runner, the training
+callbacks, the evaluation and the tests.
+
+The functions work on one robot (a ``(10,)`` state) or on a batch (``(N, 10)``), so the
+batched analytic backend shares them with the PyBullet env instead of copying them.
+
+=====================  ==========================================================
+name                   definition
+=====================  ==========================================================
+:data:`FALL_ANGLE`     |θ| beyond which the robot has fallen (the paper's eq. 29)
+:data:`MAX_ABS_X`      |x| beyond which the robot is out of bounds (eq. 29)
+:data:`SUCCESS_TOLERANCE`  final |x − goal| of a successful episode [m]
+:data:`SETTLE_BAND`    |x − goal| within which the robot counts as arrived [m]
+:func:`rest_state`     upright at rest on the ground, nominal link length
+:class:`StartDistribution`  the start perturbation (uniform θ, θ̇, x)
+:func:`final_x_error`  |x − goal|, the goal being the trajectory's last waypoint
+:func:`is_success`     no fall and a final error within :data:`SUCCESS_TOLERANCE`
+:class:`Observation`   the observation: 10-state + ``error_history`` error pairs
+:class:`Reward`        the per-step reward and its terms
+=====================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from .params import EWIPParams
+from .trajectory import Trajectory
+
+__all__ = [
+    "STATE_DIM", "FALL_ANGLE", "MAX_ABS_X", "SUCCESS_TOLERANCE", "SETTLE_BAND", "rest_state",
+    "StartDistribution", "DEFAULT_START", "fell", "out_of_bounds", "final_x_error", "is_success",
+    "Observation", "Reward", "REWARD_KINDS", "COST_TERMS",
+]
+
+#: Length of the state ``(x, z, θ, φ, l, ẋ, ż, θ̇, φ̇, l̇)``.
+STATE_DIM = 10
+#: |θ| [rad] beyond which the robot has fallen: the paper's done signal (eq. 29).
+FALL_ANGLE = math.pi / 4
+#: |x| [m] beyond which the robot is out of bounds (eq. 29, 32).
+MAX_ABS_X = 4.0
+#: Final |x − goal| [m] within which an episode that did not fall is a success.
+SUCCESS_TOLERANCE = 0.10
+#: |x − goal| [m] within which the robot counts as arrived (settling time).
+SETTLE_BAND = 0.05
+
+
+def rest_state(params: EWIPParams = EWIPParams(), l: float | None = None) -> np.ndarray:
+    """Upright at rest on the ground at x = 0 with link length ``l`` (default: the nominal one)."""
+    s = np.zeros(STATE_DIM)
+    s[1] = params.wheel_radius
+    s[4] = params.link_length_nominal if l is None else float(l)
+    return s
+
+
+@dataclass(frozen=True)
+class StartDistribution:
+    """Where episodes start: :func:`rest_state` plus uniform perturbations.
+
+    Attributes (amplitudes of the uniform ± perturbation, or ``x_range`` for x):
+        theta: θ [rad].
+        theta_dot: θ̇ [rad/s].
+        x: x [m] around 0 (φ = x / R_w, rolled there); ignored when ``x_range`` is given.
+        x_range: ``(lo, hi)``: x ~ U[lo, hi] instead (exploring starts).
+        l: link length [m] around the nominal one (clipped to the link's range).
+    """
+
+    theta: float = 0.02
+    theta_dot: float = 0.05
+    x: float = 0.01
+    x_range: tuple[float, float] | None = None
+    l: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in ("theta", "theta_dot", "x", "l"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"StartDistribution.{f} must be a non-negative number, got {v!r}")
+        if self.x_range is not None:
+            r = tuple(self.x_range)
+            if len(r) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in r) or r[0] > r[1]:
+                raise ValueError(f"StartDistribution.x_range must be (lo, hi) with lo <= hi, got {self.x_range!r}")
+            object.__setattr__(self, "x_range", (float(r[0]), float(r[1])))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "start") -> "StartDistribution":
+        """Build from a config mapping; unknown keys are errors naming them."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{where}: {err}") from None
+
+    def scaled(self, scale: float) -> "StartDistribution":
+        """The same distribution with every amplitude times ``scale`` (``x_range`` kept)."""
+        return StartDistribution(self.theta * scale, self.theta_dot * scale, self.x * scale, self.x_range,
+                                 self.l * scale)
+
+    def sample(self, rng: np.random.Generator, params: EWIPParams = EWIPParams(), n: int | None = None) -> np.ndarray:
+        """A start state ``(10,)`` (or ``(n, 10)``) drawn from ``rng``.
+
+        The draws are made in a fixed order (x, θ, θ̇, then l when it varies), so a seed gives the
+        same start wherever this is used."""
+        shape = () if n is None else (n,)
+        s = np.broadcast_to(rest_state(params), shape + (STATE_DIM,)).copy()
+        u = rng.uniform(-1.0, 1.0, size=shape + (3,))
+        if self.x_range is None:
+            s[..., 0] = self.x * u[..., 0]
+        else:
+            s[..., 0] = self.x_range[0] + (self.x_range[1] - self.x_range[0]) * 0.5 * (u[..., 0] + 1.0)
+        s[..., 3] = s[..., 0] / params.wheel_radius
+        s[..., 2] = self.theta * u[..., 1]
+        s[..., 7] = self.theta_dot * u[..., 2]
+        if self.l > 0:
+            dl = self.l * rng.uniform(-1.0, 1.0, size=shape)
+            s[..., 4] = np.clip(params.link_length_nominal + dl, params.link_length_min, params.link_length_max)
+        return s
+
+
+#: The env's own start noise (``reset_noise_scale=1``).
+DEFAULT_START = StartDistribution()
+
+
+def fell(theta) -> Any:
+    """Whether |θ| exceeds :data:`FALL_ANGLE` (works on arrays)."""
+    return np.abs(theta) > FALL_ANGLE
+
+
+def out_of_bounds(x, max_abs_x: float = MAX_ABS_X) -> Any:
+    """Whether |x| exceeds ``max_abs_x`` (works on arrays)."""
+    return np.abs(x) > max_abs_x
+
+
+def final_x_error(x_final: float, trajectory: Trajectory) -> float:
+    """|x − goal| [m], the goal being the trajectory's last waypoint (where it ends and holds)."""
+    return float(abs(float(x_final) - trajectory.x[-1]))
+
+
+def is_success(did_fall: bool, final_error: float, tolerance: float = SUCCESS_TOLERANCE) -> bool:
+    """An episode succeeds when the robot did not fall and ends within ``tolerance`` of the goal."""
+    return (not bool(did_fall)) and math.isfinite(final_error) and abs(final_error) <= tolerance
+
+
+class Observation:
+    """The observation a policy sees: the 10-state, then ``error_history`` pairs
+    ``(x_ref − x, z_ref − z)``, most recent first (the paper's eq. 28 for 6 pairs).
+
+    ``reset`` fills the whole history with the current error; each ``step`` ages it by one
+    control step. Works on one robot (``state`` of shape ``(10,)``, ``reference`` ``(2,)``)
+    or a batch (``(N, 10)``, ``(N, 2)``; ``reset(..., mask)`` resets only the masked rows).
+    The returned array is the builder's own float64 buffer: copy or cast it before keeping it.
+    """
+
+    def __init__(self, error_history: int = 0) -> None:
+        if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
+            raise ValueError(f"error_history must be a non-negative integer, got {error_history!r}")
+        self.error_history = int(error_history)
+        self.dim = STATE_DIM + 2 * self.error_history
+        self._buf: np.ndarray | None = None
+
+    def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        state = np.asarray(state, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        if state.shape[-1] != STATE_DIM or reference.shape[-1] != 2 or state.shape[:-1] != reference.shape[:-1]:
+            raise ValueError(f"Observation.reset: need state (..., 10) and reference (..., 2), got "
+                             f"{state.shape} and {reference.shape}")
+        shape = state.shape[:-1] + (self.dim,)
+        if self._buf is None or self._buf.shape != shape:
+            self._buf, mask = np.zeros(shape), None
+        fresh = np.empty(shape)
+        fresh[..., :STATE_DIM] = state
+        e = reference - state[..., :2]
+        fresh[..., STATE_DIM::2] = e[..., :1]
+        fresh[..., STATE_DIM + 1::2] = e[..., 1:2]
+        if mask is None:
+            self._buf[...] = fresh
+        else:
+            self._buf[mask] = fresh[mask]
+        return self._buf
+
+    def step(self, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        if self._buf is None:
+            raise RuntimeError("Observation.step before reset")
+        buf = self._buf
+        buf[..., :STATE_DIM] = state
+        if self.error_history:
+            buf[..., STATE_DIM + 2:] = buf[..., STATE_DIM:-2]  # age by one step (numpy handles the overlap)
+            buf[..., STATE_DIM] = reference[..., 0] - state[..., 0]
+            buf[..., STATE_DIM + 1] = reference[..., 1] - state[..., 1]
+        return buf
+
+
+#: The reward terms reported in ``info`` (each also ``cost_<term>``).
+COST_TERMS = ("theta", "theta_dot", "action", "x_error", "z_error", "velocity_error")
+#: ``"default"``: the env's reading of eq. 30–32 (absolute values, a velocity-tracking error,
+#: saturated); ``"paper"``: eq. 30–32 as printed (signed terms, raw velocities, unsaturated).
+REWARD_KINDS = ("default", "paper")
+
+
+@dataclass(frozen=True)
+class Reward:
+    """The per-step reward (see :mod:`ewip_bullet.envs.ewip_env` for the table and the readings).
+
+    ``kind="default"``::
+
+        cost = θw·θ² + θ̇w·θ̇² + aw·(|a0| + |a1|) + xw·|e_x| + zw·|e_z| + vw·(|ẋ − ẋ_ref| + |ż − ż_ref|)
+        reward = alive − alive·tanh(cost / alive) + penalty        (saturate_cost=True)
+        reward = alive − cost + penalty                            (saturate_cost=False)
+
+    ``kind="paper"`` (eq. 31 as printed, unsaturated)::
+
+        cost = θw·θ² + θ̇w·θ̇² + aw·(τ + F_in) + xw·e_x + zw·e_z + vw·(ẋ + ż)
+
+    with τ, F_in the normalised actions and ẋ, ż the velocities of the previous state. The penalty
+    (eq. 32) is ``−fall_penalty`` for a fall, else ``−out_of_bounds_penalty`` out of bounds.
+    """
+
+    theta_weight: float = 0.2
+    theta_dot_weight: float = 0.25
+    action_weight: float = 0.02
+    x_error_weight: float = 0.75
+    z_error_weight: float = 0.05
+    velocity_error_weight: float = 0.5
+    alive_bonus: float = 0.3
+    fall_penalty: float = 50.0
+    out_of_bounds_penalty: float = 100.0
+    saturate_cost: bool = True
+    kind: str = "default"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "kind":
+                if v not in REWARD_KINDS:
+                    raise ValueError(f"reward must be one of {REWARD_KINDS}, got {v!r}")
+            elif f.name == "saturate_cost":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"saturate_cost must be true or false, got {v!r}")
+            elif isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{f.name} must be a non-negative number, got {v!r}")
+        if self.kind == "default" and self.saturate_cost and not self.alive_bonus > 0:
+            raise ValueError("saturate_cost=True needs alive_bonus > 0 (the cost saturates at alive_bonus)")
+
+    @property
+    def saturated(self) -> bool:
+        return self.kind == "default" and self.saturate_cost
+
+    def __call__(self, state, prev_state, action, reference, ref_velocity, did_fall, out) -> tuple[Any, dict[str, Any]]:
+        """Reward and its terms for the step that led to ``state`` (one robot or a batch).
+
+        Args:
+            state: the state after the step, ``(..., 10)``.
+            prev_state: the state before it (the paper's reward uses its velocities).
+            action: the normalised, clipped action ``(..., 2)``.
+            reference: ``(x_ref, z_ref)`` at the new state's time.
+            ref_velocity: ``(ẋ_ref, ż_ref)`` there.
+            did_fall, out: the termination flags of :func:`fell` and :func:`out_of_bounds`.
+        Returns:
+            ``(reward, terms)``; ``terms`` holds ``cost_<term>`` for :data:`COST_TERMS`, ``cost_total``,
+            ``cost_saturated``, ``reward_alive`` and ``reward_penalty``, so that
+            ``reward == reward_alive − cost_saturated + reward_penalty``.
+        """
+        th, thd = state[..., 2], state[..., 7]
+        e_x = reference[..., 0] - state[..., 0]
+        e_z = reference[..., 1] - state[..., 1]
+        if self.kind == "default":
+            act = np.abs(action[..., 0]) + np.abs(action[..., 1])
+            ex, ez = np.abs(e_x), np.abs(e_z)
+            vel = np.abs(state[..., 5] - ref_velocity[..., 0]) + np.abs(state[..., 6] - ref_velocity[..., 1])
+        else:
+            act = action[..., 0] + action[..., 1]
+            ex, ez = e_x, e_z
+            vel = prev_state[..., 5] + prev_state[..., 6]
+        terms = {
+            "cost_theta": self.theta_weight * th * th,
+            "cost_theta_dot": self.theta_dot_weight * thd * thd,
+            "cost_action": self.action_weight * act,
+            "cost_x_error": self.x_error_weight * ex,
+            "cost_z_error": self.z_error_weight * ez,
+            "cost_velocity_error": self.velocity_error_weight * vel,
+        }
+        cost = sum(terms.values())
+        bonus = self.alive_bonus
+        cost_sat = bonus * np.tanh(cost / bonus) if self.saturated else cost
+        penalty = np.where(did_fall, -self.fall_penalty, np.where(out, -self.out_of_bounds_penalty, 0.0))
+        if np.ndim(penalty) == 0:
+            penalty = float(penalty)
+        terms.update(cost_total=cost, cost_saturated=cost_sat, reward_alive=bonus, reward_penalty=penalty)
+        return bonus - cost_sat + penalty, terms
+
+    @property
+    def physics_error_penalty(self) -> float:
+        """The reward of a step whose physics stopped being finite."""
+        return -max(self.fall_penalty, self.out_of_bounds_penalty)
