@@ -191,6 +191,13 @@ class Observation:
             self._buf[mask] = fresh[mask]
         return self._buf
 
+    @property
+    def current(self) -> np.ndarray:
+        """The last observation built (the builder's buffer)."""
+        if self._buf is None:
+            raise RuntimeError("Observation.current before reset")
+        return self._buf
+
     def step(self, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
         if self._buf is None:
             raise RuntimeError("Observation.step before reset")

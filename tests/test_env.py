@@ -22,6 +22,7 @@ STEP_INFO_KEYS = {
     "reward_alive", "cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
     "cost_velocity_error", "cost_total", "cost_saturated", "reward_penalty", "tracking_error_x",
     "tracking_error_z", "time", "reference", "action_physical", "action_scale", "state", "physics_error",
+    "model_invalid",
 }
 
 

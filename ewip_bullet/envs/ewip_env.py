@@ -89,14 +89,17 @@ actually subtracted: ``alive_bonus·tanh(cost_total/alive_bonus)``, or ``cost_to
 and ``reward_penalty``, so that ``reward == reward_alive − cost_saturated +
 reward_penalty``. Also: ``tracking_error_x``, ``tracking_error_z``, ``time`` [s],
 ``reference`` ``(x_ref, z_ref)``, ``action_physical`` ``(tau, f_in)`` as applied,
-``action_scale``, ``state`` (a float64 copy of the 10-state) and ``physics_error``.
+``action_scale``, ``state`` (a float64 copy of the 10-state), ``physics_error`` and
+``model_invalid``. The observation, the reward and the fall test are those of
+:mod:`ewip_bullet.task`, shared with the controllers and the evaluation.
 
 ## Starting State
 
-Upright at rest on the ground at x = 0 with the nominal link length
-(:meth:`EWIPSim.rest_state`), plus uniform perturbations drawn from ``self.np_random``:
-θ ± 0.02 rad, θ̇ ± 0.05 rad/s, x ± 0.01 m (φ = x / R_w, rolled there), each amplitude
-times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-state
+Drawn from ``start`` (a :class:`ewip_bullet.task.StartDistribution`, by default
+:data:`ewip_bullet.task.DEFAULT_START`) with ``self.np_random``: upright at rest on the ground
+at x = 0 with the nominal link length (:func:`ewip_bullet.task.rest_state`), plus uniform
+perturbations θ ± 0.02 rad, θ̇ ± 0.05 rad/s, x ± 0.01 m (φ = x / R_w, rolled there), each
+amplitude times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-state
 ``s`` instead (shape (10,), finite, within the joint limits: |θ| ≤ π/2 and l in
 [link_length_min, link_length_max]; ``ValueError`` otherwise).
 
@@ -107,6 +110,9 @@ times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-s
   sets ``info["physics_error"] = True``, gives the reward ``−max(fall_penalty,
   out_of_bounds_penalty)``, returns the last finite observation and never raises.
   The next ``reset`` rebuilds the simulation.
+- **Model invalid** (``backend="analytic"`` only): the no-slip model stopped holding (the
+  friction it needs exceeds μ·N, or N ≤ 0): terminated with ``info["model_invalid"] = True``
+  and the fall penalty, so that no policy learns physics that PyBullet does not have.
 - **Truncation**: the trajectory ends, ``t ≥ trajectory.duration`` (10 s: 200 steps at
   ``control_dt`` 0.05, 1000 at 0.01). ``truncated`` is False when the same step
   terminates.
@@ -124,6 +130,10 @@ argument                   default                        meaning
 ``error_history``          0                              number of (e_x, e_z) pairs observed
 ``render_mode``            None                           None, ``"rgb_array"`` or ``"human"``
 ``reset_noise_scale``      1.0                            scales the start perturbations
+``start``                  ``task.DEFAULT_START``         the start distribution
+``reward``                 ``"default"``                  ``"default"`` (the reading above) or
+                                                          ``"paper"`` (eq. 30–32 as printed, see
+                                                          :class:`ewip_bullet.task.Reward`)
 ``theta_weight``           0.2                            weight of θ²
 ``theta_dot_weight``       0.25                           weight of θ̇²
 ``action_weight``          0.02                           weight of |a0| + |a1|
@@ -136,6 +146,8 @@ argument                   default                        meaning
 ``max_abs_theta``          π/4                            fall threshold [rad]
 ``max_abs_x``              4.0                            bounds on x [m]
 ``saturate_cost``          True                           tanh-saturate the cost (see Rewards)
+``backend``                ``"pybullet"``                 ``"pybullet"`` or ``"analytic"`` (the
+                                                          no-slip model, :mod:`ewip_bullet.analytic`)
 =========================  =============================  ======================================
 
 ``render_mode="rgb_array"`` returns 640×480 uint8 frames from PyBullet's TinyRenderer
@@ -144,8 +156,9 @@ argument                   default                        meaning
 
 ## Version History
 
-- v0: first version (PyBullet physics; the paper's eq. 28–32 as read in
-  ``docs/paper-notes.md``).
+- v0: first version (PyBullet physics; the paper's eq. 28–32 as read in ``docs/paper-notes.md``).
+  Later additions keep its default behaviour: ``reward="paper"``, ``start``,
+  ``backend="analytic"``, ``info["model_invalid"]``.
 """
 
 from __future__ import annotations
@@ -159,21 +172,13 @@ import numpy as np
 import pybullet
 from gymnasium import spaces
 
+from .. import task
 from ..params import EWIPParams
 from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
+from ..task import DEFAULT_START, Observation, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 
 __all__ = ["EWIPEnv"]
-
-# Start perturbation amplitudes (uniform ±), multiplied by reset_noise_scale.
-_NOISE_THETA = 0.02  # rad
-_NOISE_THETA_DOT = 0.05  # rad/s
-_NOISE_X = 0.01  # m
-
-_WEIGHTS = (
-    "theta_weight", "theta_dot_weight", "action_weight", "x_error_weight", "z_error_weight",
-    "velocity_error_weight", "alive_bonus", "fall_penalty", "out_of_bounds_penalty",
-)
 
 
 class EWIPEnv(gym.Env):
@@ -190,6 +195,8 @@ class EWIPEnv(gym.Env):
         error_history: int = 0,
         render_mode: str | None = None,
         reset_noise_scale: float = 1.0,
+        start: StartDistribution = DEFAULT_START,
+        reward: str = "default",
         theta_weight: float = 0.2,
         theta_dot_weight: float = 0.25,
         action_weight: float = 0.02,
@@ -199,15 +206,20 @@ class EWIPEnv(gym.Env):
         alive_bonus: float = 0.3,
         fall_penalty: float = 50.0,
         out_of_bounds_penalty: float = 100.0,
-        max_abs_theta: float = math.pi / 4,
-        max_abs_x: float = 4.0,
+        max_abs_theta: float = task.FALL_ANGLE,
+        max_abs_x: float = task.MAX_ABS_X,
         saturate_cost: bool = True,
+        backend: str = "pybullet",
     ) -> None:
         # --- validate everything before a physics client is opened ----------
         if not isinstance(params, EWIPParams):
             raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
         if not isinstance(trajectory, Trajectory):
             raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
+        if not isinstance(start, StartDistribution):
+            raise TypeError(f"start must be a StartDistribution, got {type(start).__name__}")
+        if backend not in ("pybullet", "analytic"):
+            raise ValueError(f"backend must be 'pybullet' or 'analytic', got {backend!r}")
         if not (_is_real(physics_dt) and 0 < physics_dt <= 0.05):
             raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
         if not (_is_real(control_dt) and control_dt > 0):
@@ -217,80 +229,92 @@ class EWIPEnv(gym.Env):
             raise ValueError(
                 f"control_dt ({control_dt!r}) must be a positive integer multiple of physics_dt ({physics_dt!r})"
             )
-        if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
-            raise ValueError(f"error_history must be a non-negative integer, got {error_history!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if not (_is_real(reset_noise_scale) and reset_noise_scale >= 0):
             raise ValueError(f"reset_noise_scale must be a non-negative number, got {reset_noise_scale!r}")
-        weights = dict(
-            theta_weight=theta_weight, theta_dot_weight=theta_dot_weight, action_weight=action_weight,
-            x_error_weight=x_error_weight, z_error_weight=z_error_weight,
-            velocity_error_weight=velocity_error_weight, alive_bonus=alive_bonus, fall_penalty=fall_penalty,
-            out_of_bounds_penalty=out_of_bounds_penalty,
-        )
-        for name, value in weights.items():
-            if not (_is_real(value) and value >= 0):
-                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
-        if saturate_cost and not alive_bonus > 0:
-            raise ValueError("saturate_cost=True needs alive_bonus > 0 (the cost saturates at alive_bonus)")
         for name, value in (("max_abs_theta", max_abs_theta), ("max_abs_x", max_abs_x)):
             if not (_is_real(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        # Observation and Reward check their own arguments (error_history, weights, reward kind).
+        self.observation_builder = Observation(error_history)
+        self.reward_fn = Reward(
+            theta_weight=theta_weight, theta_dot_weight=theta_dot_weight, action_weight=action_weight,
+            x_error_weight=x_error_weight, z_error_weight=z_error_weight,
+            velocity_error_weight=velocity_error_weight, alive_bonus=alive_bonus, fall_penalty=fall_penalty,
+            out_of_bounds_penalty=out_of_bounds_penalty, saturate_cost=saturate_cost, kind=reward,
+        )
 
         self.params = params
         self.trajectory = trajectory
         self.control_dt = float(control_dt)
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(n_substeps)
-        self.error_history = int(error_history)
+        self.error_history = self.observation_builder.error_history
         self.render_mode = render_mode
         self.reset_noise_scale = float(reset_noise_scale)
-        for name, value in weights.items():
-            setattr(self, name, float(value))
+        self.start = start
+        self.backend = backend
         self.max_abs_theta = float(max_abs_theta)
         self.max_abs_x = float(max_abs_x)
-        self.saturate_cost = bool(saturate_cost)
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_dt}
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.obs_dim = STATE_DIM + 2 * self.error_history
+        self.obs_dim = self.observation_builder.dim
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
         self.action_scale = (float(params.tau_max), float(params.f_in_max))
+        self._set_reference(trajectory)
 
-        # The reference at every control instant t_k = k·control_dt, k = 0 … max_steps,
-        # looked up by index on the hot path (the last entry is the held end point).
-        self.max_steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
-        ts = np.arange(self.max_steps + 1) * self.control_dt
-        vel = trajectory.velocity(ts)
-        self._x_ref = np.asarray(trajectory.x_ref(ts), dtype=float).tolist()
-        self._z_ref = np.asarray(trajectory.z_ref(ts), dtype=float).tolist()
-        self._vx_ref = vel[:, 0].tolist()
-        self._vz_ref = vel[:, 1].tolist()
-
-        self._sim: EWIPSim | None = None
+        self._sim = None
         self._renderer = None
         self._sim_broken = False
         self._k = 0
-        self._obs = np.zeros(self.obs_dim)  # float64 working copy of the observation
+        self._state = np.zeros(STATE_DIM)
         self._last_render_wall = None
         self._sim = self._make_sim()
 
     # ----------------------------------------------------------------- helpers
-    def _make_sim(self) -> EWIPSim:
+    def _set_reference(self, trajectory: Trajectory) -> None:
+        """Tabulate the reference at every control instant t_k = k·control_dt, k = 0 … max_steps (the
+        last entry is the held end point), looked up by index on the hot path."""
+        self.trajectory = trajectory
+        self.max_steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
+        ts = np.arange(self.max_steps + 1) * self.control_dt
+        self._ref = np.stack([trajectory.x_ref(ts), trajectory.z_ref(ts)], axis=1).astype(float)
+        self._ref_vel = np.asarray(trajectory.velocity(ts), dtype=float)
+
+    def set_trajectory(self, trajectory: Trajectory) -> None:
+        """Track ``trajectory`` from the next :meth:`reset` on (the reference sampler wrapper uses this)."""
+        if not isinstance(trajectory, Trajectory):
+            raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
+        self._set_reference(trajectory)
+
+    def set_params(self, params: EWIPParams) -> None:
+        """Simulate ``params`` from the next :meth:`reset` on; the simulation is rebuilt when they change
+        (the robot randomization wrapper uses this). The action scale stays that of the nominal robot."""
+        if not isinstance(params, EWIPParams):
+            raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
+        if params != self.params:
+            self.params = params
+            self._sim_broken = True  # rebuild on the next reset
+
+    def _make_sim(self):
+        if self.backend == "analytic":
+            from ..analytic import AnalyticSim
+
+            return AnalyticSim(self.params, num_envs=1, physics_dt=self.physics_dt)
         return EWIPSim(self.params, physics_dt=self.physics_dt, gui=self.render_mode == "human")
 
+    def _read_state(self) -> np.ndarray:
+        s = self._sim.state()
+        return s[0] if s.ndim == 2 else s
+
     @property
-    def sim(self) -> EWIPSim:
-        """The environment's own :class:`EWIPSim` (one physics client per env)."""
+    def sim(self):
+        """The environment's own simulation (:class:`EWIPSim`, one physics client per env)."""
         if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
         return self._sim
-
-    @property
-    def time(self) -> float:
-        """Trajectory time [s] of the current observation."""
-        return self._k * self.control_dt
 
     def _ref_index(self) -> int:
         k = self._k
@@ -302,7 +326,8 @@ class EWIPEnv(gym.Env):
         if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
         if self._sim_broken:
-            # After non-finite physics, start from a fresh world rather than trust Bullet's caches.
+            # After non-finite physics (or new parameters), start from a fresh world rather than trust
+            # Bullet's caches.
             self._close_renderer()
             self._sim.close()
             self._sim = self._make_sim()
@@ -311,31 +336,24 @@ class EWIPEnv(gym.Env):
         unknown = set(options) - {"state"}
         if unknown:
             raise ValueError(f"EWIPEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
-        sim = self._sim
         if options.get("state") is not None:
             start = self._validate_state(options["state"])
         else:
-            start = sim.rest_state()
-            noise = self.np_random.uniform(-1.0, 1.0, size=3) * self.reset_noise_scale
-            start[0] = _NOISE_X * noise[0]
-            start[3] = start[0] / self.params.wheel_radius
-            start[2] = _NOISE_THETA * noise[1]
-            start[7] = _NOISE_THETA_DOT * noise[2]
-        state = sim.reset(start)
+            start = self.start.scaled(self.reset_noise_scale).sample(self.np_random, self.params)
+        self._sim.reset(start)
+        state = self._read_state()
+        self._state = state
         self._k = 0
-        x_ref, z_ref = self._x_ref[0], self._z_ref[0]
-        e_x, e_z = x_ref - float(state[0]), z_ref - float(state[1])
-        buf = self._obs
-        buf[:STATE_DIM] = state
-        buf[STATE_DIM::2] = e_x
-        buf[STATE_DIM + 1::2] = e_z
+        ref = self._ref[0]
+        obs = self.observation_builder.reset(state, ref)
         info = {
-            "time": 0.0, "reference": (x_ref, z_ref), "tracking_error_x": e_x, "tracking_error_z": e_z,
-            "state": state, "action_scale": self.action_scale, "physics_error": False,
+            "time": 0.0, "reference": (float(ref[0]), float(ref[1])), "tracking_error_x": float(ref[0] - state[0]),
+            "tracking_error_z": float(ref[1] - state[1]), "state": state, "action_scale": self.action_scale,
+            "physics_error": False, "model_invalid": False,
         }
         if self.render_mode == "human":
             self._render_human()
-        return buf.astype(np.float32), info
+        return obs.astype(np.float32), info
 
     def _validate_state(self, state) -> np.ndarray:
         try:
@@ -378,65 +396,54 @@ class EWIPEnv(gym.Env):
         sim = self._sim
         if sim is None:
             raise RuntimeError("this EWIPEnv is closed")
-        sim.step(tau, f_in, self.n_substeps)
+        prev = self._state
+        if self.backend == "analytic":
+            sim.step(np.array([tau]), np.array([f_in]), self.n_substeps)
+        else:
+            sim.step(tau, f_in, self.n_substeps)
         self._k += 1
-        state = sim.state()
-        s = state.tolist()
+        state = self._read_state()
         k = self._k if self._k <= self.max_steps else self.max_steps
-        x_ref, z_ref = self._x_ref[k], self._z_ref[k]
+        ref = self._ref[k]
         t = self._k * self.control_dt
 
-        if not math.isfinite(sum(s)):  # NaN or inf anywhere (or an absurd 1e308 state)
-            return self._physics_error(state, t, x_ref, z_ref, tau, f_in)
+        if not np.isfinite(state).all():  # NaN or inf anywhere
+            return self._physics_error(state, t, ref, tau, f_in)
+        self._state = state
 
-        x, z, th, _, _, xd, zd, thd, _, _ = s
-        e_x, e_z = x_ref - x, z_ref - z
-        c_th = self.theta_weight * th * th
-        c_thd = self.theta_dot_weight * thd * thd
-        c_a = self.action_weight * (abs(a0) + abs(a1))
-        c_ex = self.x_error_weight * abs(e_x)
-        c_ez = self.z_error_weight * abs(e_z)
-        c_v = self.velocity_error_weight * (abs(xd - self._vx_ref[k]) + abs(zd - self._vz_ref[k]))
-        cost = c_th + c_thd + c_a + c_ex + c_ez + c_v
-        bonus = self.alive_bonus
-        cost_sat = bonus * math.tanh(cost / bonus) if self.saturate_cost else cost
-
-        fell = abs(th) > self.max_abs_theta
-        out = abs(x) > self.max_abs_x
-        terminated = fell or out
-        penalty = -self.fall_penalty if fell else (-self.out_of_bounds_penalty if out else 0.0)
+        did_fall = abs(state[2]) > self.max_abs_theta
+        out = abs(state[0]) > self.max_abs_x
+        model_invalid = bool(self.backend == "analytic" and sim.model_invalid[0])
+        terminated = did_fall or out or model_invalid
+        reward, info = self.reward_fn(state, prev, np.array((a0, a1)), ref,
+                                      self._ref_vel[k], did_fall, out)
+        if model_invalid and not (did_fall or out):
+            # The no-slip model stopped holding: end as a fall, so no policy learns physics PyBullet lacks.
+            info["reward_penalty"] = -self.reward_fn.fall_penalty
+            reward = reward - self.reward_fn.fall_penalty
         truncated = (not terminated) and self._k >= self.max_steps
-        reward = bonus - cost_sat + penalty
-
-        buf = self._obs
-        buf[:STATE_DIM] = state
-        if self.error_history:
-            buf[STATE_DIM + 2:] = buf[STATE_DIM:-2]  # age the history by one step (numpy handles the overlap)
-            buf[STATE_DIM] = e_x
-            buf[STATE_DIM + 1] = e_z
-        info = {
-            "reward_alive": bonus, "cost_theta": c_th, "cost_theta_dot": c_thd, "cost_action": c_a,
-            "cost_x_error": c_ex, "cost_z_error": c_ez, "cost_velocity_error": c_v, "cost_total": cost,
-            "cost_saturated": cost_sat, "reward_penalty": penalty, "tracking_error_x": e_x,
-            "tracking_error_z": e_z, "time": t, "reference": (x_ref, z_ref), "action_physical": (tau, f_in),
-            "action_scale": self.action_scale, "state": state, "physics_error": False,
-        }
+        obs = self.observation_builder.step(state, ref)
+        info.update(
+            tracking_error_x=float(ref[0] - state[0]), tracking_error_z=float(ref[1] - state[1]), time=t,
+            reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
+            state=state, physics_error=False, model_invalid=model_invalid,
+        )
         if self.render_mode == "human":
             self._render_human()
-        return buf.astype(np.float32), reward, terminated, truncated, info
+        return obs.astype(np.float32), float(reward), terminated, truncated, info
 
-    def _physics_error(self, state, t, x_ref, z_ref, tau, f_in):
+    def _physics_error(self, state, t, ref, tau, f_in):
         """A non-finite simulation state: terminate with a penalty, keep the last finite observation."""
         self._sim_broken = True
-        penalty = -max(self.fall_penalty, self.out_of_bounds_penalty)
-        info = {
-            "reward_alive": 0.0, "cost_theta": 0.0, "cost_theta_dot": 0.0, "cost_action": 0.0,
-            "cost_x_error": 0.0, "cost_z_error": 0.0, "cost_velocity_error": 0.0, "cost_total": 0.0,
-            "cost_saturated": 0.0, "reward_penalty": penalty, "tracking_error_x": math.nan,
-            "tracking_error_z": math.nan, "time": t, "reference": (x_ref, z_ref), "action_physical": (tau, f_in),
-            "action_scale": self.action_scale, "state": state, "physics_error": True,
-        }
-        return self._obs.astype(np.float32), penalty, True, False, info
+        penalty = self.reward_fn.physics_error_penalty
+        info = {name: 0.0 for name in ("reward_alive", "cost_total", "cost_saturated")}
+        info.update({f"cost_{term}": 0.0 for term in task.COST_TERMS})
+        info.update(
+            reward_penalty=penalty, tracking_error_x=math.nan, tracking_error_z=math.nan, time=t,
+            reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
+            state=state, physics_error=True, model_invalid=False,
+        )
+        return self.observation_builder.current.astype(np.float32), penalty, True, False, info
 
     # ------------------------------------------------------------------ render
     def render(self):
@@ -452,7 +459,7 @@ class EWIPEnv(gym.Env):
             from ..render import Renderer  # lazy: only when a frame is asked for
 
             self._renderer = Renderer(self.sim)
-        return self._renderer.render(reference_x=self._x_ref[self._ref_index()])
+        return self._renderer.render(reference_x=float(self._ref[self._ref_index(), 0]))
 
     def _render_human(self) -> None:
         """GUI mode: keep the camera on the robot and pace the simulation at real time."""
