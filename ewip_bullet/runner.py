@@ -1,8 +1,9 @@
-"""Run any controller through the PyBullet simulation along a trajectory, and log the episode.
+"""Run any controller through the E-WIP env along a trajectory, and log the episode.
 
 :func:`run_episode` resets the controller, then every ``controller.control_dt`` it reads the state, asks the
 controller for ``(tau, f_in)``, clips it to the actuator limits and holds it (zero-order hold) for
-``control_dt / physics_dt`` physics steps. Each row of the :class:`EpisodeLog` is one control step: the
+``control_dt / physics_dt`` physics steps, through :class:`~ewip_bullet.envs.EWIPEnv` and any disturbance
+wrappers, so that training and evaluation share one simulation, one fall test and one set of disturbances. Each row of the :class:`EpisodeLog` is one control step: the
 time, the true state, the reference, the action as applied and the wall time of the ``act`` call.
 """
 
@@ -13,18 +14,16 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Sequence
 
 import numpy as np
 
 from .params import EWIPParams
-from .sim import EWIPSim
+from .task import FALL_ANGLE, StartDistribution, is_success, rest_state
+from .task import goal as task_goal
 from .trajectory import Trajectory
 
 __all__ = ["EpisodeLog", "run_episode", "FALL_ANGLE"]
-
-#: |θ| beyond which the robot counts as fallen and the episode stops (the paper's done signal, eq. 29).
-FALL_ANGLE = math.pi / 4
 
 
 @dataclass
@@ -42,8 +41,9 @@ class EpisodeLog:
         fell: whether |θ| exceeded :data:`FALL_ANGLE` (the episode then stopped at that row), or the
             simulation state stopped being finite (``info["physics_error"]``; the episode stopped before it).
         control_dt, physics_dt: the periods used [s].
+        goal: x_ref at the planned end of the run [m] (:func:`ewip_bullet.task.goal`).
         info: per-step extras, each a length-N list or array (``solver_status`` when the controller has
-            a ``last_status``; ``observed_state`` when an ``observe`` function was given).
+            a ``last_status``; ``observed_state`` when an observation-noise wrapper was used).
     """
 
     t: np.ndarray
@@ -55,6 +55,7 @@ class EpisodeLog:
     fell: bool = False
     control_dt: float = float("nan")
     physics_dt: float = float("nan")
+    goal: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -91,8 +92,15 @@ class EpisodeLog:
 
     @property
     def final_x_error(self) -> float:
-        """|x − x_ref| at the last row [m]."""
-        return float(abs(self.x_error[-1]))
+        """|x − goal| at the last row [m] (:func:`ewip_bullet.task.final_x_error`; ``goal`` is where the
+        run should have ended, so a fall is judged against it, not the reference where it fell)."""
+        goal = self.goal if math.isfinite(self.goal) else float(self.reference[-1, 0])
+        return float(abs(self.state[-1, 0] - goal))
+
+    @property
+    def success(self) -> bool:
+        """No fall and a final error within :data:`ewip_bullet.task.SUCCESS_TOLERANCE` (:func:`~ewip_bullet.task.is_success`)."""
+        return is_success(self.fell, self.final_x_error)
 
     def summary(self) -> dict[str, float]:
         """The headline figures: RMS/final x error, max |θ|, and act time median / p99 (s)."""
@@ -103,6 +111,7 @@ class EpisodeLog:
             "compute_median": float(np.median(self.compute_time)),
             "compute_p99": float(np.percentile(self.compute_time, 99)),
             "fell": bool(self.fell),
+            "success": self.success,
         }
 
     # ------------------------------------------------------------------ IO
@@ -134,6 +143,7 @@ class EpisodeLog:
         kwargs["fell"] = bool(kwargs["fell"])
         kwargs["control_dt"] = float(kwargs["control_dt"])
         kwargs["physics_dt"] = float(kwargs["physics_dt"])
+        kwargs["goal"] = float(kwargs.get("goal", math.nan))
         return cls(info=info, **kwargs)
 
 
@@ -142,14 +152,19 @@ def run_episode(
     trajectory: Trajectory | None = None,
     params: EWIPParams | None = None,
     physics_dt: float = 1e-3,
-    initial_state: np.ndarray | None = None,
+    initial_state: np.ndarray | StartDistribution | None = None,
     duration: float | None = None,
-    hook: Callable[[EWIPSim, float], None] | None = None,
-    observe: Callable[[np.ndarray, np.random.Generator], np.ndarray] | None = None,
+    wrappers: Sequence[Any] | None = None,
     seed: int | None = None,
     stop_on_fall: bool = True,
+    backend: str = "pybullet",
 ) -> EpisodeLog:
-    """Drive ``controller`` through a fresh :class:`EWIPSim` and log every control step.
+    """Drive ``controller`` through a fresh :class:`~ewip_bullet.envs.EWIPEnv` and log every control step.
+
+    The env is the training env (same physics, same fall test, same disturbance wrappers), so that an
+    evaluation judges a controller as training did. The controller sees the env's measured state
+    (``info["state"]``, in float64: the true state unless an :class:`~ewip_bullet.envs.wrappers.ObservationNoise` is in
+    ``wrappers``) and its ``(tau, f_in)`` is applied through the env's normalised action.
 
     Args:
         controller: anything with ``reset()``, ``act(state, t) -> (tau, f_in)``, ``control_dt`` and
@@ -159,16 +174,19 @@ def run_episode(
         params: the simulated robot; defaults to the controller's ``params`` (``EWIPParams()`` for the
             default controllers). Pass other values to test a controller against a mismatched plant.
         physics_dt: physics step [s]; ``controller.control_dt`` must be a whole multiple of it.
-        initial_state: the 10-state to start from (default: upright at rest, nominal link length).
+        initial_state: the 10-state to start from, or a :class:`~ewip_bullet.task.StartDistribution`
+            to draw it from with ``seed`` (default: :func:`~ewip_bullet.task.rest_state`, exactly).
         duration: episode length [s] (default: the trajectory's duration). Rows run at
             t = 0, dt, …, duration inclusive, so the last row holds the state at ``duration``.
-        hook: ``hook(sim, t)`` called at every control step before the state is read — for pushes
-            (``sim.apply_impulse_to_bob``) or other disturbances.
-        observe: ``observe(state, rng) -> state`` applied to what the controller sees (sensor noise);
-            the log keeps the true state and puts the observed one in ``info["observed_state"]``.
-        seed: seed of the ``rng`` passed to ``observe``.
+        wrappers: a ``wrappers:`` list of :func:`~ewip_bullet.envs.wrappers.apply_wrappers`
+            (``[{"push": {...}}, {"observation_noise": {}}]``) or callables ``env -> env``.
+        seed: seeds the env (the start draw and every wrapper's draws).
         stop_on_fall: stop at the first row with |θ| > :data:`FALL_ANGLE` (``fell`` is set either way).
+        backend: the env's physics, ``"pybullet"`` or ``"analytic"``.
     """
+    from .envs import EWIPEnv
+    from .envs.wrappers import apply_wrappers
+
     dt = float(controller.control_dt)
     if trajectory is None:
         trajectory = getattr(controller, "trajectory", None)
@@ -188,52 +206,66 @@ def run_episode(
     if not (np.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be non-negative, got {duration!r}")
     n_steps = int(round(duration / dt))
-    rng = np.random.default_rng(seed)
+    if isinstance(initial_state, StartDistribution):
+        start = initial_state.sample(np.random.default_rng(seed), params)
+    else:
+        start = rest_state(params) if initial_state is None else np.asarray(initial_state, dtype=float)
 
+    # Only a fall ends a run here (no |x| bound): the evaluation judges the rest.
+    env = EWIPEnv(params=params, trajectory=trajectory, control_dt=dt, physics_dt=physics_dt,
+                  max_abs_x=math.inf, backend=backend)
+    for w in wrappers or ():
+        env = w(env) if callable(w) else apply_wrappers(env, [w])
+    scale = np.array(env.unwrapped.action_scale)
     ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
     has_status = hasattr(controller, "last_status")
+    has_noise = False
     fell = physics_error = False
-    with EWIPSim(params, physics_dt) as sim:
-        sim.reset(sim.rest_state() if initial_state is None else initial_state)
+    try:
+        obs, info = env.reset(seed=seed, options={"state": start})
         controller.reset()
         for k in range(n_steps + 1):
             t = k * dt
-            if hook is not None:
-                hook(sim, t)
-            state = sim.state()
-            if not np.all(np.isfinite(state)):
-                # The physics blew up: end the episode as a fall instead of blaming the controller.
-                physics_error, fell = True, True
-                break
-            seen = state if observe is None else np.asarray(observe(state.copy(), rng), dtype=float)
+            state = np.array(info["state"], dtype=float)
+            # float64 measurements (the observation itself is float32)
+            seen = np.array(info.get("observed_state", state), dtype=float)
+            has_noise = has_noise or "observed_state" in info
             t0 = time.perf_counter()
             tau, f_in = controller.act(seen, t)
             elapsed = time.perf_counter() - t0
-            tau, f_in = sim.clip_action(tau, f_in)
+            a = np.clip(np.array([tau, f_in], dtype=float) / scale, -1.0, 1.0)
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{getattr(controller, 'name', 'controller')}.act returned a non-finite "
+                                 f"action {(tau, f_in)} at t = {t:.3f} s")
             ts.append(t)
             states.append(state)
-            refs.append(trajectory.reference(t))
-            actions.append((tau, f_in))
+            refs.append(info["reference"])
+            actions.append(a * scale)
             times.append(elapsed)
             if has_status:
                 statuses.append(str(controller.last_status))
-            if observe is not None:
-                observed.append(seen)
+            observed.append(seen)
             if abs(state[2]) > FALL_ANGLE:
                 fell = True
                 if stop_on_fall:
                     break
             if k < n_steps:
-                sim.step(tau, f_in, n_sub)
-    info: dict[str, Any] = {}
+                obs, _, _, _, info = env.step(a)
+                if info["physics_error"]:
+                    # The physics blew up: end the episode as a fall instead of blaming the controller.
+                    physics_error = fell = True
+                    break
+    finally:
+        env.close()
+    info_out: dict[str, Any] = {}
     if physics_error:
-        info["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
+        info_out["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
     if has_status:
-        info["solver_status"] = statuses
-    if observe is not None:
-        info["observed_state"] = np.asarray(observed)
+        info_out["solver_status"] = statuses
+    if has_noise:
+        info_out["observed_state"] = np.asarray(observed)
     return EpisodeLog(
         t=np.asarray(ts), state=np.asarray(states), reference=np.asarray(refs), action=np.asarray(actions),
         compute_time=np.asarray(times), controller_name=str(getattr(controller, "name", "controller")),
-        fell=fell, control_dt=dt, physics_dt=float(physics_dt), info=info,
+        fell=fell, control_dt=dt, physics_dt=float(physics_dt), goal=task_goal(trajectory, duration), info=info_out,
     )

@@ -17,7 +17,8 @@ name                   definition
 :data:`SETTLE_BAND`    |x − goal| within which the robot counts as arrived [m]
 :func:`rest_state`     upright at rest on the ground, nominal link length
 :class:`StartDistribution`  the start perturbation (uniform θ, θ̇, x)
-:func:`final_x_error`  |x − goal|, the goal being the trajectory's last waypoint
+:func:`goal`           ``x_ref`` at the planned end of a run (the trajectory's end)
+:func:`final_x_error`  |x − goal|
 :func:`is_success`     no fall and a final error within :data:`SUCCESS_TOLERANCE`
 :class:`Observation`   the observation: 10-state + ``error_history`` error pairs
 :class:`Reward`        the per-step reward and its terms
@@ -37,7 +38,7 @@ from .trajectory import Trajectory
 
 __all__ = [
     "STATE_DIM", "FALL_ANGLE", "MAX_ABS_X", "SUCCESS_TOLERANCE", "SETTLE_BAND", "rest_state",
-    "StartDistribution", "DEFAULT_START", "fell", "out_of_bounds", "final_x_error", "is_success",
+    "StartDistribution", "DEFAULT_START", "fell", "out_of_bounds", "goal", "final_x_error", "is_success",
     "Observation", "Reward", "REWARD_KINDS", "COST_TERMS",
 ]
 
@@ -144,9 +145,16 @@ def out_of_bounds(x, max_abs_x: float = MAX_ABS_X) -> Any:
     return np.abs(x) > max_abs_x
 
 
-def final_x_error(x_final: float, trajectory: Trajectory) -> float:
-    """|x − goal| [m], the goal being the trajectory's last waypoint (where it ends and holds)."""
-    return float(abs(float(x_final) - trajectory.x[-1]))
+def goal(trajectory: Trajectory, t_end: float | None = None) -> float:
+    """Where a run that ends at ``t_end`` (default: the trajectory's end) should be: ``x_ref(t_end)``.
+
+    A run that falls early is judged against this planned goal, not the reference where it fell."""
+    return float(trajectory.x_ref(trajectory.duration if t_end is None else min(float(t_end), trajectory.duration)))
+
+
+def final_x_error(x_final: float, trajectory: Trajectory, t_end: float | None = None) -> float:
+    """|x − goal| [m] with :func:`goal`: the final tracking error of every table, test and callback."""
+    return float(abs(float(x_final) - goal(trajectory, t_end)))
 
 
 def is_success(did_fall: bool, final_error: float, tolerance: float = SUCCESS_TOLERANCE) -> bool:

@@ -105,3 +105,62 @@ def paper_trajectory(params: EWIPParams = EWIPParams(), hold: float = 3.0, move:
 
 #: The paper's reference: hold x = 0 for 3 s, move to 2 m over 4 s, hold 3 s.
 PAPER_TRAJECTORY = paper_trajectory()
+
+
+@dataclass(frozen=True)
+class ReferenceFamily:
+    """A family of hold–move references to draw training and test trajectories from.
+
+    A drawn reference starts with a hold at x = 0, then ``segments`` moves, each followed by a
+    hold; each move goes forward or backward (``backward_probability``) by a distance in
+    ``distance`` [m] at a speed in ``speed`` [m/s]; each hold lasts a time in ``hold`` [s]. z stays
+    at the wheel radius. The paper's trajectory (hold 3 s, 2 m at 0.5 m/s, hold 3 s) is a member of
+    the default family. Draws come from the generator passed to :meth:`sample` (an env's
+    ``np_random``), so a seed fixes the reference.
+    """
+
+    hold: tuple[float, float] = (0.5, 3.0)
+    distance: tuple[float, float] = (0.3, 3.0)
+    speed: tuple[float, float] = (0.1, 0.8)
+    segments: tuple[int, int] = (1, 3)
+    backward_probability: float = 0.5
+    max_abs_x: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("hold", "distance", "speed", "segments"):
+            r = getattr(self, name)
+            ok = isinstance(r, (tuple, list)) and len(r) == 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in r)
+            if not ok or r[0] > r[1] or r[0] < 0:
+                raise ValueError(f"ReferenceFamily.{name} must be (lo, hi) with 0 <= lo <= hi, got {r!r}")
+            object.__setattr__(self, name, (type(r[0])(r[0]), type(r[1])(r[1])) if name == "segments"
+                               else (float(r[0]), float(r[1])))
+        if not all(isinstance(v, int) for v in self.segments) or self.segments[0] < 1:
+            raise ValueError(f"ReferenceFamily.segments must be whole numbers >= 1, got {self.segments!r}")
+        if self.speed[0] <= 0 or self.distance[0] <= 0:
+            raise ValueError("ReferenceFamily: speed and distance must be positive")
+        if not 0.0 <= self.backward_probability <= 1.0:
+            raise ValueError(f"ReferenceFamily.backward_probability must be in [0, 1], got {self.backward_probability!r}")
+        if not self.max_abs_x >= self.distance[0]:
+            raise ValueError(f"ReferenceFamily.max_abs_x ({self.max_abs_x}) must be at least distance[0]")
+
+    def sample(self, rng: np.random.Generator, params: EWIPParams = EWIPParams(), name: str = "sampled") -> Trajectory:
+        """One reference drawn from ``rng``. A move that would leave |x| ≤ ``max_abs_x`` is turned round
+        (and shortened if it still would)."""
+        r = params.wheel_radius
+        t, x = 0.0, 0.0
+        points = [(0.0, 0.0, r)]
+        t += rng.uniform(*self.hold)
+        points.append((t, x, r))
+        for _ in range(int(rng.integers(self.segments[0], self.segments[1] + 1))):
+            d = rng.uniform(*self.distance)
+            v = rng.uniform(*self.speed)
+            sign = -1.0 if rng.uniform() < self.backward_probability else 1.0
+            if abs(x + sign * d) > self.max_abs_x:
+                sign = -sign  # turn toward the side with room, then shorten the move to fit
+            d = min(d, self.max_abs_x - sign * x)
+            t, x = t + d / v, x + sign * d
+            points.append((t, x, r))
+            t += rng.uniform(*self.hold)
+            points.append((t, x, r))
+        return Trajectory.from_waypoints(points, name=name)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 import pytest
 
@@ -106,27 +107,22 @@ def test_trajectory_mismatch_is_an_error():
     np.testing.assert_allclose(log.reference[-1], other.reference(0.2))
 
 
-def test_hook_and_observe():
-    seen_hook = []
-
-    def hook(sim, t):
-        seen_hook.append(t)
-        if abs(t - 0.1) < 1e-9:
-            sim.apply_impulse_to_bob(0.05)
-
-    def observe(state, rng):
-        return state + rng.normal(0.0, 1e-3, size=10)
-
+def test_push_and_noise_wrappers():
     ctrl = Scripted(scale=0.0)
-    log = run_episode(ctrl, duration=0.3, hook=hook, observe=observe, seed=3)
-    np.testing.assert_allclose(seen_hook, log.t)
+    wrappers = [{"push": {"impulse": [0.05, 0.05], "time": [0.1, 0.1]}},
+                {"observation_noise": {"std": [1e-3] * 10}}]
+    log = run_episode(ctrl, duration=0.3, wrappers=wrappers, seed=3)
     assert abs(log.state[-1, 2]) > 1e-3  # the push tilted it
+    quiet = run_episode(Scripted(scale=0.0), duration=0.3)
+    assert abs(quiet.state[-1, 2]) < 1e-6
     obs = log.info["observed_state"]
     assert obs.shape == log.state.shape
     np.testing.assert_array_equal(np.stack([c[1] for c in ctrl.calls]), obs)
     assert 0 < np.abs(obs - log.state).max() < 0.01
-    again = run_episode(Scripted(scale=0.0), duration=0.3, hook=hook, observe=observe, seed=3)
+    again = run_episode(Scripted(scale=0.0), duration=0.3, wrappers=wrappers, seed=3)
     np.testing.assert_array_equal(again.info["observed_state"], obs)
+    other = run_episode(Scripted(scale=0.0), duration=0.3, wrappers=wrappers, seed=4)
+    assert not np.array_equal(other.info["observed_state"], obs)
 
 
 def test_save_load_roundtrip(tmp_path):
@@ -149,10 +145,12 @@ def test_log_validates_shapes():
 def test_a_non_finite_physics_state_ends_the_episode_as_a_fall():
     from ewip_bullet.controllers import LQRController
 
-    def blow_up(sim, t):
-        if t >= 0.05 - 1e-12:
-            sim.state = lambda: np.full(10, np.nan)  # what a diverged simulation reports
+    class BlowUp(gymnasium.Wrapper):
+        def step(self, action):
+            if self.env.unwrapped._k >= 4:  # the state after row 4 is what a diverged simulation reports
+                self.env.unwrapped.sim.state = lambda: np.full(10, np.nan)
+            return self.env.step(action)
 
-    log = run_episode(LQRController(), duration=0.2, hook=blow_up)
+    log = run_episode(LQRController(), duration=0.2, wrappers=[BlowUp])
     assert log.fell and log.info["physics_error"][-1] and not any(log.info["physics_error"][:-1])
     assert len(log) == 5 and np.all(np.isfinite(log.state))

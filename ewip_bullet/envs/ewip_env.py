@@ -234,7 +234,9 @@ class EWIPEnv(gym.Env):
         if not (_is_real(reset_noise_scale) and reset_noise_scale >= 0):
             raise ValueError(f"reset_noise_scale must be a non-negative number, got {reset_noise_scale!r}")
         for name, value in (("max_abs_theta", max_abs_theta), ("max_abs_x", max_abs_x)):
-            if not (_is_real(value) and value > 0):
+            # inf is allowed: no bound (the runner uses it for |x|)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not value > 0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         # Observation and Reward check their own arguments (error_history, weights, reward kind).
         self.observation_builder = Observation(error_history)

@@ -1,0 +1,293 @@
+"""Disturbances and randomization as small Gymnasium wrappers of :class:`EWIPEnv`.
+
+The same classes serve ``ewip train`` (a config's ``wrappers:`` list) and ``ewip eval``'s
+robustness scenarios, so a policy is trained and judged under the same definitions. Every
+draw comes from the wrapped env's ``np_random``: a seed passed to ``reset`` fixes the episode,
+disturbances included.
+
+==========================  ======================================================  ===========================
+wrapper                     what it does, per episode or per step                   config name
+==========================  ======================================================  ===========================
+:class:`ObservationNoise`   Gaussian noise on the measured state; the error         ``observation_noise``
+                            history is rebuilt from the noisy measurement
+:class:`RandomPush`         one impulse on the bob at a random time, magnitude,     ``push``
+                            and sign
+:class:`RobotRandomization` any :class:`EWIPParams` field drawn from a range,       ``robot_randomization``
+                            relative to the nominal robot; the simulation is
+                            rebuilt when the parameters change
+:class:`StartStates`        the start state drawn from a                            ``start_states``
+                            :class:`~ewip_bullet.task.StartDistribution`
+:class:`ReferenceSampler`   a new reference per episode from a                      ``reference_sampler``
+                            :class:`~ewip_bullet.trajectory.ReferenceFamily`
+==========================  ======================================================  ===========================
+
+Example::
+
+    env = gymnasium.make("EWIP-EH-v0", control_dt=0.01)
+    env = apply_wrappers(env, [{"reference_sampler": {"distance": [0.3, 3.0]}},
+                               {"robot_randomization": {"bob_mass": [0.8, 1.2]}},
+                               {"observation_noise": {}}, {"push": {"impulse": [0.02, 0.04]}}])
+
+Order matters only in that :class:`ObservationNoise` should come last of those that change
+what is observed; :func:`apply_wrappers` applies them in the order given.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from ..params import EWIPParams
+from ..task import STATE_DIM, Observation, StartDistribution
+from ..trajectory import ReferenceFamily
+
+__all__ = ["ObservationNoise", "RandomPush", "RobotRandomization", "StartStates", "ReferenceSampler",
+           "WRAPPERS", "apply_wrappers", "NOISE_STD"]
+
+#: Default sensor-noise standard deviations of the 10-state (x, z, θ, φ, l, then the rates), in SI units.
+NOISE_STD = (0.002, 0.0005, 0.005, 0.01, 0.002, 0.01, 0.005, 0.02, 0.05, 0.01)
+
+
+def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
+    ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if not ok or value[0] > value[1] or (positive and value[0] < 0):
+        raise ValueError(f"{name} must be [lo, hi] with lo <= hi{' and lo >= 0' if positive else ''}, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+class ObservationNoise(gym.Wrapper):
+    """Sensor noise: ``measured = state + scale · std · N(0, 1)`` each control step.
+
+    The observation is rebuilt from the measured state by the env's own
+    :class:`~ewip_bullet.task.Observation` definition, so the error history holds the errors
+    a robot with noisy sensors would compute. ``info["state"]`` stays the true state and
+    ``info["observed_state"]`` is the measurement.
+
+    Args:
+        std: per-state standard deviations (10 values, SI units); default :data:`NOISE_STD`.
+        scale: multiplies ``std``.
+    """
+
+    def __init__(self, env: gym.Env, std: Sequence[float] = NOISE_STD, scale: float = 1.0) -> None:
+        super().__init__(env)
+        std = np.asarray(std, dtype=float)
+        if std.shape != (STATE_DIM,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ValueError(f"ObservationNoise: std must be 10 non-negative numbers, got {std.tolist()}")
+        if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
+            raise ValueError(f"ObservationNoise: scale must be a non-negative number, got {scale!r}")
+        self.std = std * float(scale)
+        self._obs = Observation(env.unwrapped.error_history)
+
+    def _measure(self, info: dict[str, Any]) -> np.ndarray:
+        measured = info["state"] + self.std * self.env.unwrapped.np_random.standard_normal(STATE_DIM)
+        info["observed_state"] = measured
+        return measured
+
+    def reset(self, **kwargs):
+        _, info = self.env.reset(**kwargs)
+        obs = self._obs.reset(self._measure(info), np.asarray(info["reference"]))
+        return obs.astype(np.float32), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if info.get("physics_error"):
+            return obs, reward, terminated, truncated, info
+        obs = self._obs.step(self._measure(info), np.asarray(info["reference"]))
+        return obs.astype(np.float32), reward, terminated, truncated, info
+
+
+class RandomPush(gym.Wrapper):
+    """One push on the bob per episode: an impulse of random magnitude and sign at a random time.
+
+    The impulse [N·s] is applied over the first physics step of the control step that starts at
+    or after the push time (``sim.apply_impulse_to_bob``). ``info["push"]`` is the impulse applied
+    at that step (0 elsewhere).
+
+    Args:
+        impulse: ``[lo, hi]`` magnitude range [N·s], uniform.
+        time: ``[lo, hi]`` push time range [s], uniform; ``None``: the middle of the trajectory.
+        probability: chance that an episode has a push at all.
+    """
+
+    def __init__(self, env: gym.Env, impulse: Sequence[float] = (0.02, 0.04), time: Sequence[float] | None = None,
+                 probability: float = 1.0) -> None:
+        super().__init__(env)
+        self.impulse = _pair(impulse, "RandomPush: impulse", positive=True)
+        self.time = None if time is None else _pair(time, "RandomPush: time", positive=True)
+        if not (isinstance(probability, (int, float)) and 0.0 <= probability <= 1.0):
+            raise ValueError(f"RandomPush: probability must be in [0, 1], got {probability!r}")
+        self.probability = float(probability)
+        self.push_time = math.inf
+        self.push_impulse = 0.0
+        self._k = 0
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        u, rng = self.env.unwrapped, self.env.unwrapped.np_random
+        # Always draw all three, so the episode's other draws do not depend on the probability.
+        when = rng.uniform(*self.time) if self.time is not None else 0.5 * u.trajectory.duration
+        size, sign, happens = rng.uniform(*self.impulse), rng.choice([-1.0, 1.0]), rng.uniform() < self.probability
+        self.push_time = when if happens else math.inf
+        self.push_impulse = float(size * sign)
+        self._k = 0
+        return obs, info
+
+    def step(self, action):
+        u = self.env.unwrapped
+        t = self._k * u.control_dt
+        push = self.push_time <= t < self.push_time + u.control_dt - 1e-9
+        if push:
+            u.sim.apply_impulse_to_bob(self.push_impulse)
+        self._k += 1
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["push"] = self.push_impulse if push else 0.0
+        return obs, reward, terminated, truncated, info
+
+
+class RobotRandomization(gym.Wrapper):
+    """Per-episode robot randomization: each named :class:`EWIPParams` field is drawn uniformly
+    from ``[lo, hi]`` times its nominal value (``relative=True``) or from ``[lo, hi]`` itself.
+
+    ``RobotRandomization(env, bob_mass=(0.8, 1.2), ground_friction=(0.7, 1.3))`` is ±20 % bob mass and
+    ±30 % friction. A range ``(0.8, 0.8)`` fixes the field (the robustness scenarios do that).
+    ``info["params"]`` holds the episode's drawn values.
+    """
+
+    def __init__(self, env: gym.Env, relative: bool = True, **ranges: Sequence[float]) -> None:
+        super().__init__(env)
+        if not ranges:
+            raise ValueError("RobotRandomization: name at least one EWIPParams field with a range")
+        known = {f.name for f in dataclasses.fields(EWIPParams)}
+        unknown = set(ranges) - known
+        if unknown:
+            raise ValueError(f"RobotRandomization: unknown EWIPParams field(s) {sorted(unknown)}")
+        self.ranges = {k: _pair(v, f"RobotRandomization: {k}") for k, v in ranges.items()}
+        self.relative = bool(relative)
+        self.nominal: EWIPParams = env.unwrapped.params
+        self.nominal.replace(**{k: self._value(k, hi) for k, (_, hi) in self.ranges.items()})  # checks the ranges
+
+    def _value(self, name: str, draw: float) -> float:
+        return getattr(self.nominal, name) * draw if self.relative else draw
+
+    def reset(self, **kwargs):
+        u = self.env.unwrapped
+        if kwargs.get("seed") is not None:
+            u.reset(seed=kwargs["seed"])  # seed the generator first, then draw this episode's robot
+            kwargs = {**kwargs, "seed": None}
+        draws = {k: self._value(k, u.np_random.uniform(lo, hi)) for k, (lo, hi) in self.ranges.items()}
+        u.set_params(self.nominal.replace(**draws))
+        obs, info = self.env.reset(**kwargs)
+        info["params"] = draws
+        return obs, info
+
+
+class StartStates(gym.Wrapper):
+    """Episodes start from a :class:`~ewip_bullet.task.StartDistribution` (e.g. exploring starts over
+    x, larger θ); ``reset(options={"state": s})`` still sets an exact start.
+
+    Args are those of :class:`~ewip_bullet.task.StartDistribution`: ``theta``, ``theta_dot``, ``x``,
+    ``x_range``, ``l``.
+    """
+
+    def __init__(self, env: gym.Env, **distribution: Any) -> None:
+        super().__init__(env)
+        self.distribution = StartDistribution.from_dict(distribution, "StartStates")
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options and options.get("state") is not None:
+            return self.env.reset(seed=seed, options=options)
+        u = self.env.unwrapped
+        if seed is not None:
+            u.reset(seed=seed)  # seed the env's generator, then draw the start from it
+        return self.env.reset(options={**(options or {}), "state": self.distribution.sample(u.np_random, u.params)})
+
+
+class ReferenceSampler(gym.Wrapper):
+    """A new reference per episode, drawn from a :class:`~ewip_bullet.trajectory.ReferenceFamily`
+    (args: its fields ``hold``, ``distance``, ``speed``, ``segments``, ``backward_probability``,
+    ``max_abs_x``). The episode lasts the drawn reference's duration. ``info["trajectory"]`` is it.
+
+    Args:
+        paper_probability: chance of the paper trajectory itself instead of a draw.
+    """
+
+    def __init__(self, env: gym.Env, paper_probability: float = 0.0, **family: Any) -> None:
+        super().__init__(env)
+        known = {f.name for f in dataclasses.fields(ReferenceFamily)}
+        unknown = set(family) - known
+        if unknown:
+            raise ValueError(f"ReferenceSampler: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+        try:
+            self.family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in family.items()})
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"ReferenceSampler: {err}") from None
+        if not (isinstance(paper_probability, (int, float)) and 0.0 <= paper_probability <= 1.0):
+            raise ValueError(f"ReferenceSampler: paper_probability must be in [0, 1], got {paper_probability!r}")
+        self.paper_probability = float(paper_probability)
+
+    def reset(self, **kwargs):
+        from ..trajectory import paper_trajectory
+
+        u = self.env.unwrapped
+        if kwargs.get("seed") is not None:
+            u.reset(seed=kwargs["seed"])
+            kwargs = {**kwargs, "seed": None}
+        rng = u.np_random
+        paper = rng.uniform() < self.paper_probability
+        u.set_trajectory(paper_trajectory(u.params) if paper else self.family.sample(rng, u.params))
+        obs, info = self.env.reset(**kwargs)
+        info["trajectory"] = u.trajectory
+        return obs, info
+
+
+#: Config names of the wrappers (``wrappers:`` in training configs and robustness scenarios).
+WRAPPERS: dict[str, type[gym.Wrapper]] = {
+    "observation_noise": ObservationNoise,
+    "push": RandomPush,
+    "robot_randomization": RobotRandomization,
+    "start_states": StartStates,
+    "reference_sampler": ReferenceSampler,
+}
+
+
+def check_wrapper_specs(specs: Any, where: str = "wrappers") -> list[tuple[str, dict[str, Any]]]:
+    """Validate a ``wrappers:`` list (``[{name: {arg: value}}, …]``) without building anything."""
+    if specs is None:
+        return []
+    if not isinstance(specs, (list, tuple)):
+        raise ValueError(f"{where}: expected a list of {{name: {{args}}}}, got {type(specs).__name__}")
+    out = []
+    for i, spec in enumerate(specs):
+        if not (isinstance(spec, Mapping) and len(spec) == 1):
+            raise ValueError(f"{where}[{i}]: expected one {{name: {{args}}}} mapping, got {spec!r}")
+        (name, args), = spec.items()
+        if name not in WRAPPERS:
+            raise ValueError(f"{where}[{i}]: unknown wrapper {name!r}; known: {sorted(WRAPPERS)}")
+        args = {} if args is None else args
+        if not isinstance(args, Mapping):
+            raise ValueError(f"{where}[{i}] ({name}): arguments must be a mapping, got {args!r}")
+        sig = inspect.signature(WRAPPERS[name].__init__)
+        takes_any = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+        allowed = {p for p in sig.parameters if p not in ("self", "env")} - {
+            p.name for p in sig.parameters.values() if p.kind is p.VAR_KEYWORD}
+        unknown = set(args) - allowed
+        if unknown and not takes_any:
+            raise ValueError(f"{where}[{i}] ({name}): unknown argument(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+        out.append((name, dict(args)))
+    return out
+
+
+def apply_wrappers(env: gym.Env, specs: Any, where: str = "wrappers") -> gym.Env:
+    """Wrap ``env`` with each wrapper of a ``wrappers:`` list, in order; errors name the entry."""
+    for i, (name, args) in enumerate(check_wrapper_specs(specs, where)):
+        try:
+            env = WRAPPERS[name](env, **args)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{where}[{i}] ({name}): {err}") from None
+    return env
