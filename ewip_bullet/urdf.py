@@ -17,7 +17,10 @@ joint          type        meaning (paper symbol)
                            [link_length_min, link_length_max]
 =============  ==========  =========================================================
 
-``world``, ``x_carriage`` and ``axle`` are massless frames. The wheel collides as a
+``world``, ``x_carriage`` and ``axle`` are virtual frames: the fixed root ``world`` is
+massless, the two moving ones carry a negligible :data:`VIRTUAL_MASS` (1e-6 kg) and
+:data:`VIRTUAL_INERTIA` (1e-9 kg m²), because MuJoCo refuses massless moving bodies.
+The file loads in PyBullet, yourdfpy, MuJoCo and pinocchio. The wheel collides as a
 sphere of the wheel radius: in this planar robot a sphere touches the ground at the
 same single point as a disc, and Bullet rolls a sphere on a plane cleanly where a
 cylinder's edge contact bounces and slips. Inertias are written explicitly; load
@@ -43,6 +46,10 @@ _COLORS = {
     "rod": (0.70, 0.72, 0.75, 1.0),
     "bob": (0.85, 0.20, 0.15, 1.0),
 }
+#: Mass [kg] and principal inertia [kg m²] of the moving virtual frames
+#: ``x_carriage`` and ``axle`` (tiny, not zero: see :func:`build_urdf`).
+VIRTUAL_MASS = 1e-6
+VIRTUAL_INERTIA = 1e-9
 # A slider whose travel is effectively unbounded (URDF requires limits on prismatic joints).
 _FREE_TRAVEL = 1000.0
 
@@ -101,9 +108,14 @@ def build_urdf(params: EWIPParams = EWIPParams()) -> str:
         material = ET.SubElement(robot, "material", name=name)
         ET.SubElement(material, "color", rgba=_vec(*rgba))
 
-    for frame in ("world", "x_carriage", "axle"):
-        # Explicitly massless: without an <inertial>, PyBullet assumes 1 kg.
-        _inertial(ET.SubElement(robot, "link", name=frame), 0.0, 0.0, 0.0, 0.0)
+    # The root is fixed, so it stays massless. An explicit inertial is needed even
+    # there: without one, PyBullet assumes 1 kg.
+    _inertial(ET.SubElement(robot, "link", name="world"), 0.0, 0.0, 0.0, 0.0)
+    for frame in ("x_carriage", "axle"):
+        # Moving virtual frames get a negligible mass rather than zero: MuJoCo rejects
+        # massless moving bodies, and this changes PyBullet's dynamics by ~1e-6 kg.
+        m, i = VIRTUAL_MASS, VIRTUAL_INERTIA
+        _inertial(ET.SubElement(robot, "link", name=frame), m, i, i, i)
 
     wheel = ET.SubElement(robot, "link", name="wheel")
     r, w, m = p.wheel_radius, p.wheel_width, p.wheel_mass

@@ -12,9 +12,8 @@ frames. The expensive part is the rendering (~50–120 ms a 640×480 frame), so:
 * :func:`write_rollout_videos` renders every controller's frames once and writes
   each controller's video *and* the side-by-side video in one streaming pass
   (memory stays bounded: a few chunks of frames at a time). Use it in evaluations.
-* :func:`write_rollout_video` and :func:`write_side_by_side_video` are the
-  one-video conveniences; :func:`render_rollout_frames`, :func:`side_by_side`
-  and :func:`encode_frames` are the pieces, for callers that keep frames.
+* :func:`write_rollout_video` is the one-video convenience; :class:`VideoWriter`,
+  :func:`overlay_text` and :func:`side_by_side` are the pieces.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -231,16 +230,6 @@ def _fps_fraction(fps: float):
     from fractions import Fraction
 
     return Fraction(fps).limit_denominator(1001)
-
-
-def encode_frames(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = FPS, **kwargs) -> Path:
-    """Write a sequence of RGB frames to ``path``; returns the path."""
-    with VideoWriter(path, fps=fps, **kwargs) as writer:
-        for frame in frames:
-            writer.write(frame)
-    if writer.frames_written == 0:
-        raise ValueError(f"no frames to write to {str(path)!r}")
-    return writer.path
 
 
 # ---------------------------------------------------------------- drawing
@@ -569,37 +558,3 @@ def write_rollout_video(path: str | os.PathLike, params: EWIPParams, t, states, 
     result = write_rollout_videos(None, params, [Rollout(name, t, states, references)], side_by_side_name=None,
                                   paths=[path], fps=fps, width=width, height=height, workers=workers, **kwargs)
     return result.individual[name]
-
-
-def write_side_by_side_video(path: str | os.PathLike, rollouts: Sequence, params: EWIPParams = EWIPParams(),
-                             fps: float = FPS, width: int = WIDTH, height: int = HEIGHT, workers: int = 2,
-                             **kwargs) -> Path:
-    """Render rollouts ``(name, t, states, references)`` and write only the side-by-side grid video.
-
-    To write the individual videos too without rendering twice, use
-    :func:`write_rollout_videos`.
-    """
-    result = write_rollout_videos(None, params, rollouts, individual=False, side_by_side_path=path, fps=fps,
-                                  width=width, height=height, workers=workers, **kwargs)
-    return result.side_by_side
-
-
-def render_rollout_frames(params: EWIPParams, t, states, references=None, fps: float = FPS,
-                          width: int = WIDTH, height: int = HEIGHT, workers: int = 2,
-                          pool: RenderPool | None = None, name: str = "",
-                          overlay: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Frame times and frames ``(n, height, width, 3)`` of one rollout at ``fps`` (kept in memory).
-
-    With ``overlay`` the time, name and reference are drawn in. Use with
-    :func:`side_by_side` and :func:`encode_frames` when frames are reused.
-    """
-    r = Rollout(name, t, states, references)
-    r.resample(fps)
-    if pool is None:
-        with RenderPool(workers) as own:
-            frames = own.render(params, r._frame_states, r._frame_refs, width, height)
-    else:
-        frames = pool.render(params, r._frame_states, r._frame_refs, width, height)
-    if overlay:
-        frames = np.stack([overlay_text(f, _rollout_lines(r, k)) for k, f in enumerate(frames)])
-    return r._frame_times, frames

@@ -58,7 +58,7 @@ def test_torque_maps_pair_the_policy_with_the_mpc(results):
 
 
 def test_videos_decode_to_the_expected_frames(results):
-    cv2 = pytest.importorskip("cv2")
+    import cv2
     duration = 0.3 + 0.8 + 0.3
     for name in ("MPC.mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):
         cap = cv2.VideoCapture(str(results / "videos" / name))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+import av
+import cv2
 import numpy as np
 import pybullet
 import pytest
@@ -20,8 +22,6 @@ from ewip_bullet.video import (
     write_rollout_video,
     write_rollout_videos,
 )
-
-cv2 = pytest.importorskip("cv2")
 
 P = EWIPParams()
 W, H = 320, 240
@@ -53,7 +53,6 @@ def decode(path):
 
 
 def codec_name(path) -> str:
-    av = pytest.importorskip("av")
     with av.open(str(path)) as container:
         return container.streams.video[0].codec_context.name
 
@@ -149,8 +148,9 @@ def test_write_rollout_video_decodes(tmp_path):
     frames = decode(path)
     assert len(frames) == 30
     assert frames[0].shape == (H, W, 3)
-    assert codec_name(path) in ("h264", "vp9")
-    assert video_backend()[0] in ("pyav", "opencv")
+    # The README promises H.264: PyAV is a dependency, so the VP9 fallback must not be what runs.
+    assert codec_name(path) == "h264"
+    assert video_backend()[0] == "pyav"
 
 
 def test_individual_and_side_by_side_in_one_pass(tmp_path):
@@ -167,6 +167,7 @@ def test_individual_and_side_by_side_in_one_pass(tmp_path):
     assert len(decode(out.individual["RL policy"])) == 9
     grid = decode(out.side_by_side)
     assert len(grid) == 15 and grid[0].shape == (120, 480, 3)
+    assert codec_name(out.side_by_side) == codec_name(out.individual["MPC"]) == "h264"
 
 
 def test_opencv_vp9_fallback(tmp_path):

@@ -46,10 +46,18 @@ def _write(tmp_path: Path, data: dict, name: str = "cfg.yaml") -> Path:
 
 
 # ----------------------------------------------------------------------------- configs
-@pytest.mark.parametrize("name", ["ddpg", "ddpg_eh", "ppo", "ppo_eh",
-                                  "ddpg_tuned", "ddpg_eh_tuned", "ppo_tuned", "ppo_eh_tuned"])
-def test_shipped_configs_load(name):
-    cfg = load_config(CONFIGS / f"{name}.yaml")
+SHIPPED_CONFIGS = sorted(CONFIGS.glob("*.yaml"))
+
+
+def test_the_paper_and_tuned_configs_are_shipped():
+    names = {p.stem for p in SHIPPED_CONFIGS}
+    assert {"ddpg", "ddpg_eh", "ppo", "ppo_eh", "ddpg_tuned", "ddpg_eh_tuned", "ppo_tuned", "ppo_eh_tuned"} <= names
+
+
+@pytest.mark.parametrize("path", SHIPPED_CONFIGS, ids=lambda p: p.stem)
+def test_shipped_configs_load(path):
+    name = path.stem
+    cfg = load_config(path)
     assert cfg.env_id == ("EWIP-EH-v0" if "_eh" in name else "EWIP-v0")
     assert cfg.hyperparams["gamma"] == 0.99
     if cfg.algo == "ddpg":
@@ -271,14 +279,19 @@ def test_resume_restores_the_trained_weights_and_replay_buffer(tmp_path):
     from ewip_bullet.training.checkpoint import latest_checkpoint
     from ewip_bullet.training.trainer import train
 
-    cfg = _write(tmp_path, _small("ddpg", n_timesteps=400, learning_starts=50, checkpoint_freq=200,
+    # Checkpoints at steps 200 and 400 (both kept); gradient updates start after step 200,
+    # so the first holds the initial networks and the second the trained ones.
+    cfg = _write(tmp_path, _small("ddpg", n_timesteps=400, learning_starts=200, checkpoint_freq=200,
                                   eval_freq=100_000))
     out = tmp_path / "run"
     train(cfg, seed=0, out=out, total_timesteps=400, progress_bar=False, verbose=0)
     ck = latest_checkpoint(out)
+    assert ck.name == "step_0000000400"
+    before = DDPG.load(out / "checkpoints" / "step_0000000200" / "model.zip", device="cpu").policy.state_dict()
     trained = DDPG.load(ck / "model.zip", device="cpu").policy.state_dict()
-    fresh = DDPG("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs={"net_arch": [32, 32]}).policy.state_dict()
-    assert not torch.equal(trained["actor.mu.0.bias"][:4], fresh["actor.mu.0.bias"][:4])  # updates happened
+    assert before.keys() == trained.keys()
+    for net in ("actor.", "critic."):  # updates happened to both networks of this model
+        assert any(not torch.equal(before[k], trained[k]) for k in before if k.startswith(net)), net
 
     # Resume at the checkpoint's own step count: nothing left to train, so the networks must come back exactly.
     train(cfg, seed=0, out=out, total_timesteps=400, resume=True, progress_bar=False, verbose=0)

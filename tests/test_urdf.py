@@ -3,13 +3,15 @@ import shutil
 import subprocess
 import xml.etree.ElementTree as ET
 
+import mujoco
 import numpy as np
+import pinocchio
 import pybullet
 import pytest
 import yourdfpy
 
 from ewip_bullet import EWIPParams
-from ewip_bullet.urdf import DEFAULT_URDF_PATH, JOINT_NAMES, build_urdf, main
+from ewip_bullet.urdf import DEFAULT_URDF_PATH, JOINT_NAMES, VIRTUAL_MASS, build_urdf, main
 
 
 def test_committed_urdf_is_in_sync_with_the_defaults():
@@ -60,8 +62,35 @@ def test_loads_in_pybullet_with_inertia_from_file():
         info = pybullet.getDynamicsInfo(body, wheel, physicsClientId=cid)
         assert info[0] == pytest.approx(0.25)
         assert np.allclose(info[2], [0.00064375, 0.00125, 0.00064375])
+        carriage = pybullet.getDynamicsInfo(body, names.index("x_slider"), physicsClientId=cid)
+        assert carriage[0] == pytest.approx(VIRTUAL_MASS)  # not PyBullet's 1 kg default
     finally:
         pybullet.disconnect(physicsClientId=cid)
+
+
+def test_loads_in_mujoco():
+    model = mujoco.MjModel.from_xml_path(str(DEFAULT_URDF_PATH))
+    joints = [model.joint(j).name for j in range(model.njnt)]
+    bodies = [model.body(b).name for b in range(model.nbody)]
+    print(f"MuJoCo: nq={model.nq} nv={model.nv} nbody={model.nbody} bodies={bodies} joints={joints}")
+    # One coordinate per joint; the link named "world" becomes MuJoCo's world body.
+    assert model.nq == model.nv == 5 and sorted(joints) == sorted(JOINT_NAMES)
+    assert model.nbody == 6 and bodies[0] == "world"
+    mass = {name: float(model.body(name).mass[0]) for name in bodies}
+    assert mass["wheel"] == pytest.approx(0.25) and mass["bob"] == pytest.approx(0.125)
+    assert mass["x_carriage"] == mass["axle"] == pytest.approx(VIRTUAL_MASS)
+    assert sum(mass.values()) == pytest.approx(EWIPParams().total_mass, abs=1e-4)
+
+
+def test_loads_in_pinocchio():
+    model = pinocchio.buildModelFromUrdf(str(DEFAULT_URDF_PATH))
+    joints = list(model.names)[1:]  # names[0] is pinocchio's "universe"
+    total = sum(inertia.mass for inertia in model.inertias)
+    print(f"pinocchio: nq={model.nq} nv={model.nv} joints={joints} total mass={total:.7f} kg")
+    # The continuous wheel joint is stored as (cos φ, sin φ): one more position than velocities.
+    assert (model.nq, model.nv) == (6, 5)
+    assert sorted(joints) == sorted(JOINT_NAMES)
+    assert total == pytest.approx(EWIPParams().total_mass, abs=1e-4)
 
 
 def test_check_urdf_accepts_it():
