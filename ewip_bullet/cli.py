@@ -14,6 +14,7 @@ COMMANDS = {
     "validate": ("ewip_bullet.validation", "main", "compare PyBullet with the analytic model (table + PNG)"),
     "mpc": ("ewip_bullet.mpc_cli", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),
+    "study": ("ewip_bullet.study", "main", "run a grid of training runs (variants x seeds) on Ray"),
 }
 
 

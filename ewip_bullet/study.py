@@ -1,0 +1,456 @@
+"""``ewip study``: run a grid of training runs (variants x seeds) as Ray tasks.
+
+    ewip study STUDY.yaml --out DIR [--address ADDR] [--max-concurrent N] [--dry-run]
+
+A study file (checked strictly: an unknown key, a wrong type or a missing config
+file is an error that names it)::
+
+    name: smoke                      # optional (default: the file's stem)
+    description: two tiny runs       # optional
+    seeds: 3                         # a count (seeds 0..2) or a list of ints; the default for variants
+    num_cpus: 1                      # optional: CPUs Ray reserves per run (default 1)
+    overrides:                       # optional, per algorithm: merged over every config of that algorithm
+      ppo: {n_timesteps: 2000}
+    variants:                        # name -> variant (name: letters, digits, _ . -)
+      ppo:
+        config: ../configs/ppo.yaml  # relative to this study file
+        overrides:                   # optional: a nested mapping merged over the config's YAML
+          ppo: {eval_freq: 500}
+        seeds: [0, 1]                # optional: this variant's seeds
+
+Each run is ``DIR/<variant>/seed_<s>/``: the merged config is written there as
+``<variant>.yaml`` and trained with ``python -m ewip_bullet.cli train <that file>
+--seed S --out <run dir> [--resume]`` in a subprocess of a Ray task, so a run can be
+repeated from its folder alone and the study does not depend on the trainer's internals.
+A run whose ``run.json`` says finished (or stopped: stop_on_success) is skipped; any
+other run folder with a ``run.json`` (killed, interrupted, failed) continues with
+``--resume``. At the end ``DIR/summary.csv`` has one row per run and ``DIR/study.json``
+records the study as run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import datetime as _dt
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: run.json statuses of a run that needs no more training ("stopped": stop_on_success / time limit).
+DONE_STATUSES = ("finished", "stopped")
+
+STUDY_KEYS = {"name": str, "description": str, "seeds": (int, list), "num_cpus": (int, float),
+              "overrides": dict, "variants": dict}
+VARIANT_KEYS = {"config": str, "overrides": dict, "seeds": (int, list)}
+ALGORITHMS = ("ddpg", "ppo")
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+SUMMARY_FIELDS = ("variant", "seed", "config", "overrides", "status", "action", "env_steps", "episodes",
+                  "minutes", "success", "rms_x_error", "final_x_error", "return", "first_success_steps",
+                  "best_success_rms_x_error", "mean_max_reward", "run_dir", "log")
+
+
+class StudyError(ValueError):
+    """A study file is malformed, or a run folder does not match its study."""
+
+
+@dataclass
+class Run:
+    """One training run of a study: a variant's merged config and one seed."""
+
+    variant: str
+    seed: int
+    config_path: Path                 # the variant's base config
+    overrides: dict[str, Any]         # study-level + variant overrides, as merged
+    merged: dict[str, Any]            # the config trained: base YAML with the overrides merged over it
+    run_dir: Path
+    action: str = "new"               # new | resume | skip
+
+    @property
+    def merged_path(self) -> Path:
+        return self.run_dir / f"{self.variant}.yaml"
+
+    @property
+    def log_path(self) -> Path:
+        return self.run_dir / "study.log"
+
+
+@dataclass
+class Study:
+    name: str
+    path: Path
+    spec: dict[str, Any]
+    runs: list[Run] = field(default_factory=list)
+    num_cpus: float = 1.0
+
+
+# --------------------------------------------------------------------------- loading and planning
+
+def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` merged into a copy of ``base``: mappings merge key by key, anything else replaces."""
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _check_keys(data: dict[str, Any], schema: dict[str, Any], where: str) -> None:
+    unknown = [k for k in data if k not in schema]
+    if unknown:
+        raise StudyError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(schema)}")
+    for k, types in schema.items():
+        v = data.get(k)
+        if v is not None and (not isinstance(v, types) or isinstance(v, bool)):
+            names = " or ".join(t.__name__ for t in (types if isinstance(types, tuple) else (types,)))
+            raise StudyError(f"{where}: {k} must be {names}, got {v!r}")
+
+
+def parse_seeds(value: Any, where: str) -> list[int]:
+    """Seeds as a count ``n`` (0..n-1) or a list of distinct ints."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value < 1:
+            raise StudyError(f"{where}: seeds must be a count >= 1 or a list of ints, got {value!r}")
+        return list(range(value))
+    if (isinstance(value, list) and value
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)):
+        if len(set(value)) != len(value):
+            raise StudyError(f"{where}: seeds has duplicates: {value!r}")
+        return list(value)
+    raise StudyError(f"{where}: seeds must be a count >= 1 or a non-empty list of ints >= 0, got {value!r}")
+
+
+def _load_yaml(path: Path, what: str) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise StudyError(f"{what} not found: {path}") from None
+    except yaml.YAMLError as e:
+        raise StudyError(f"{what} {path} is not valid YAML: {e}") from None
+
+
+def _display_path(path: Path) -> str:
+    """``path`` relative to the working directory where it lies below it, else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path.resolve())
+
+
+def load_study(path: str | Path, out: str | Path) -> Study:
+    """Read and check a study file and plan its runs under ``out`` (nothing is written)."""
+    from .training.config import ConfigError, parse_config
+
+    path = Path(path)
+    spec = _load_yaml(path, "study file")
+    if not isinstance(spec, dict):
+        raise StudyError(f"{path}: a study is a mapping with 'variants' (and 'seeds'), got {spec!r}")
+    _check_keys(spec, STUDY_KEYS, str(path))
+    if not spec.get("variants"):
+        raise StudyError(f"{path}: 'variants' is required (a mapping name -> {{config, overrides, seeds}})")
+    study_overrides = spec.get("overrides") or {}
+    bad = [k for k in study_overrides if k not in ALGORITHMS]
+    if bad:
+        raise StudyError(f"{path}: overrides: keys are algorithms ({', '.join(ALGORITHMS)}), got {bad!r}")
+    for algo, body in study_overrides.items():
+        if not isinstance(body, dict):
+            raise StudyError(f"{path}: overrides.{algo} must be a mapping of settings, got {body!r}")
+    num_cpus = spec.get("num_cpus", 1)
+    if num_cpus <= 0:
+        raise StudyError(f"{path}: num_cpus must be > 0, got {num_cpus!r}")
+    default_seeds = parse_seeds(spec["seeds"], f"{path}: seeds") if "seeds" in spec else None
+
+    out = Path(out).resolve()
+    study = Study(name=spec.get("name") or path.stem, path=path, spec=spec, num_cpus=float(num_cpus))
+    for name, var in spec["variants"].items():
+        where = f"{path}: variants.{name}"
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise StudyError(f"{path}: variant name {name!r} must be letters, digits, '_', '.' or '-'")
+        if name == "config":  # the trainer writes config.yaml into the run folder itself
+            raise StudyError(f"{path}: variant name 'config' is reserved")
+        if not isinstance(var, dict):
+            raise StudyError(f"{where}: expected a mapping with 'config', got {var!r}")
+        _check_keys(var, VARIANT_KEYS, where)
+        if not var.get("config"):
+            raise StudyError(f"{where}: 'config' (a training config path) is required")
+        config_path = (path.parent / var["config"]).resolve()
+        base = _load_yaml(config_path, f"{where}: config file")
+        if not isinstance(base, dict) or len(base) != 1:
+            raise StudyError(f"{where}: config {config_path} must have one top-level key, the algorithm")
+        algo = next(iter(base))
+        overrides = deep_merge({algo: study_overrides[algo]} if algo in study_overrides else {},
+                               var.get("overrides") or {})
+        merged = deep_merge(base, overrides)
+        try:
+            parse_config(merged, source=f"{where} ({_display_path(config_path)} + overrides)")
+        except ConfigError as e:
+            raise StudyError(str(e)) from None
+        if "seeds" in var:
+            seeds = parse_seeds(var["seeds"], f"{where}: seeds")
+        elif default_seeds is not None:
+            seeds = default_seeds
+        else:
+            raise StudyError(f"{where}: no seeds (give 'seeds' in the study or the variant)")
+        for s in seeds:
+            run = Run(name, s, config_path, overrides, merged, out / name / f"seed_{s}")
+            run.action = plan_action(run)
+            study.runs.append(run)
+    return study
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(Path(path).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def plan_action(run: Run) -> str:
+    """``skip`` a finished run, ``resume`` any other started one, else ``new``.
+
+    A started run must have been started from the same merged config: a study edited
+    since would otherwise mix two configs in one folder."""
+    meta = read_json(run.run_dir / "run.json")
+    if not meta:
+        return "new"
+    if run.merged_path.exists():
+        previous = yaml.safe_load(run.merged_path.read_text())
+        if previous != run.merged:
+            raise StudyError(f"{run.run_dir} was trained from a different config than the study now gives "
+                             f"(compare {run.merged_path}); use another --out or remove that folder")
+    return "skip" if meta.get("status") in DONE_STATUSES else "resume"
+
+
+# --------------------------------------------------------------------------- one run (a Ray task)
+
+def train_command(run: Run, python: str) -> list[str]:
+    cmd = [python, "-m", "ewip_bullet.cli", "train", str(run.merged_path), "--seed", str(run.seed),
+           "--out", str(run.run_dir), "--no-progress-bar"]
+    return cmd + (["--resume"] if run.action == "resume" else [])
+
+
+def execute_run(run: Run) -> dict[str, Any]:
+    """Train one run in a subprocess (log in ``study.log``); returns its exit code and wall time."""
+    run.run_dir.mkdir(parents=True, exist_ok=True)
+    run.merged_path.write_text(yaml.safe_dump(run.merged, sort_keys=False))
+    env = dict(os.environ)
+    # torch threads come from the config (torch_threads, default 1); this caps BLAS/OpenMP too.
+    env.setdefault("OMP_NUM_THREADS", "1")
+    env.setdefault("MKL_NUM_THREADS", "1")
+    t0 = time.monotonic()
+    with open(run.log_path, "a") as log:
+        log.write(f"\n=== {_now()} {' '.join(train_command(run, sys.executable))}\n")
+        log.flush()
+        proc = subprocess.Popen(train_command(run, sys.executable), stdout=log, stderr=subprocess.STDOUT,
+                                env=env, cwd=run.run_dir)
+        try:
+            rc = proc.wait()
+        except BaseException:  # cancelled (Ctrl-C on the driver): let the trainer checkpoint
+            proc.terminate()
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            raise
+    return {"returncode": rc, "wall_s": time.monotonic() - t0}
+
+
+# --------------------------------------------------------------------------- results
+
+def _float(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def last_evaluation(run_dir: Path) -> dict[str, str]:
+    path = run_dir / "evaluations.csv"
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rows[-1] if rows else {}
+
+
+def summary_row(run: Run, result: dict[str, Any] | None) -> dict[str, Any]:
+    """One summary.csv row from the run folder (summary.json, run.json, evaluations.csv)."""
+    meta = read_json(run.run_dir / "run.json")
+    summ = read_json(run.run_dir / "summary.json")
+    last = last_evaluation(run.run_dir)
+    status = meta.get("status") or "not started"
+    if result is not None and result["returncode"] != 0:
+        status = "failed"
+    first, best = summ.get("first_success") or {}, summ.get("best_success") or {}
+    minutes = summ.get("wall_clock_min")
+    if minutes is None and result is not None:
+        minutes = round(result["wall_s"] / 60, 2)
+    return {
+        "variant": run.variant, "seed": run.seed, "config": _display_path(run.config_path),
+        "overrides": json.dumps(run.overrides, sort_keys=True), "status": status, "action": run.action,
+        "env_steps": summ.get("env_steps", meta.get("num_timesteps")), "episodes": summ.get("episodes"),
+        "minutes": minutes,
+        # The last evaluation on the paper trajectory: the policy the run ended with.
+        "success": int(last["success"]) if last else None,
+        "rms_x_error": _float(last.get("tracking_rms_x")), "final_x_error": _float(last.get("final_error_x")),
+        "return": _float(last.get("return")),
+        "first_success_steps": first.get("env_steps"), "best_success_rms_x_error": best.get("tracking_rms_x"),
+        "mean_max_reward": _float(summ.get("mean_max_reward")),
+        "run_dir": _display_path(run.run_dir), "log": _display_path(run.log_path) if run.log_path.exists() else "",
+    }
+
+
+def write_summary_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=SUMMARY_FIELDS)
+        w.writeheader()
+        w.writerows({k: ("" if v is None else v) for k, v in r.items()} for r in rows)
+
+
+def log_tail(path: Path, lines: int = 15) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except FileNotFoundError:
+        return "(no log)"
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _fmt_min(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min"
+
+
+# --------------------------------------------------------------------------- driver
+
+def init_ray(address: str | None, max_concurrent: int | None) -> str:
+    """Start a local Ray (quiet, temp files in a temp dir) or connect to ``address``; returns the address."""
+    import logging
+
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
+    if address:
+        ray.init(address=address, **quiet)
+    else:
+        ray.init(num_cpus=max_concurrent or os.cpu_count(), _temp_dir=tempfile.mkdtemp(prefix="ewip-ray-"),
+                 **quiet)
+    return ray.get_runtime_context().gcs_address
+
+
+def run_study(study: Study, out: Path, address: str | None = None, max_concurrent: int | None = None) -> int:
+    """Run the study's pending runs on Ray; write summary.csv and study.json; 1 if any run failed."""
+    import ray
+
+    out.mkdir(parents=True, exist_ok=True)
+    started, t0 = _now(), time.monotonic()
+    todo = [i for i, r in enumerate(study.runs) if r.action != "skip"]   # indices into study.runs
+    skipped = len(study.runs) - len(todo)
+    print(f"[study] {study.name}: {len(study.runs)} runs, {skipped} finished already, {len(todo)} to run",
+          flush=True)
+    results: dict[int, dict[str, Any]] = {}
+    ray_address = ""
+    if todo:
+        ray_address = init_ray(address, max_concurrent)
+        task = ray.remote(num_cpus=study.num_cpus, max_retries=0)(execute_run)
+        limit = max_concurrent or len(todo)
+        pending = list(todo)
+        in_flight: dict[Any, int] = {}
+        try:
+            while pending or in_flight:
+                while pending and len(in_flight) < limit:  # keep at most ``limit`` runs in flight
+                    i = pending.pop(0)
+                    in_flight[task.remote(study.runs[i])] = i
+                ready, _ = ray.wait(list(in_flight), num_returns=1)
+                i = in_flight.pop(ready[0])
+                try:
+                    results[i] = ray.get(ready[0])
+                except Exception as e:  # the task itself broke (not the trainer): report, keep going
+                    results[i] = {"returncode": -1, "wall_s": 0.0, "error": repr(e)}
+                _report_progress(study.runs[i], results[i], len(results), len(todo), time.monotonic() - t0)
+        except KeyboardInterrupt:
+            print("[study] interrupted: stopping the runs (they checkpoint; rerun the study to resume)",
+                  file=sys.stderr, flush=True)
+            for ref in in_flight:
+                ray.cancel(ref)
+            raise
+        finally:
+            ray.shutdown()
+
+    rows = [summary_row(r, results.get(i)) for i, r in enumerate(study.runs)]
+    write_summary_csv(out / "summary.csv", rows)
+    failed = [row for row in rows if row["status"] not in DONE_STATUSES]
+    record = {"name": study.name, "study_file": _display_path(study.path), "study": study.spec,
+              "out": str(out), "ray_address": ray_address or None, "requested_address": address,
+              "max_concurrent": max_concurrent, "started": started, "ended": _now(),
+              "wall_s": round(time.monotonic() - t0, 1), "n_runs": len(rows), "n_skipped": skipped,
+              "n_failed": len(failed), "python": sys.executable,
+              "runs": [{k: row[k] for k in ("variant", "seed", "config", "action", "status", "run_dir")}
+                       for row in rows]}
+    (out / "study.json").write_text(json.dumps(record, indent=2) + "\n")
+    print(f"[study] done in {_fmt_min(time.monotonic() - t0)}: {len(rows) - len(failed)}/{len(rows)} runs "
+          f"complete; {out / 'summary.csv'}", flush=True)
+    for row in failed:
+        print(f"[study] {row['variant']}/seed_{row['seed']}: {row['status']} (log: {row['log']})", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _report_progress(run: Run, result: dict[str, Any], done: int, total: int, elapsed: float) -> None:
+    eta = elapsed / done * (total - done)
+    what = "ok" if result["returncode"] == 0 else f"FAILED (exit {result['returncode']}; log {run.log_path})"
+    print(f"[study] {done}/{total} {run.variant}/seed_{run.seed} {what} in {_fmt_min(result['wall_s'])}; "
+          f"elapsed {_fmt_min(elapsed)}, ETA {_fmt_min(eta)}", flush=True)
+    if result["returncode"] != 0:
+        print(result.get("error") or log_tail(run.log_path), file=sys.stderr, flush=True)
+
+
+def print_plan(study: Study) -> None:
+    print(f"[study] {study.name}: {len(study.runs)} runs ({study.num_cpus:g} CPU each)")
+    for r in study.runs:
+        print(f"  {r.action:6s} {r.variant}/seed_{r.seed}  {_display_path(r.config_path)}"
+              f"  overrides={json.dumps(r.overrides, sort_keys=True)}  -> {_display_path(r.run_dir)}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ewip study", description="Run a grid of training runs (variants x seeds) "
+                                "on Ray, locally or on a cluster; finished runs are skipped, killed ones resumed.")
+    p.add_argument("study", help="study YAML, e.g. train/studies/smoke.yaml")
+    p.add_argument("--out", required=True, help="study folder: runs go to OUT/<variant>/seed_<s>/")
+    p.add_argument("--address", default=None, help="an existing Ray cluster ('auto' or host:port); "
+                   "default: start a local Ray")
+    p.add_argument("--max-concurrent", type=int, default=None,
+                   help="at most N runs at once (local Ray: also its CPU count; default: all CPUs)")
+    p.add_argument("--dry-run", action="store_true", help="check the study and print the plan; run nothing")
+    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.max_concurrent is not None and args.max_concurrent < 1:
+        p.error("--max-concurrent must be >= 1")
+    try:
+        study = load_study(args.study, args.out)
+    except StudyError as e:
+        print(f"ewip study: {e}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        print_plan(study)
+        return 0
+    return run_study(study, Path(args.out).resolve(), address=args.address, max_concurrent=args.max_concurrent)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,165 @@
+"""``ewip study``: strict study files, the skip/resume plan, and the smoke study end to end on Ray."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ewip_bullet.study import StudyError, load_study, main, parse_seeds, plan_action, train_command
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ROOT / "train" / "studies"
+CONFIGS = ROOT / "train" / "configs"
+
+
+def _study(tmp_path: Path, data: dict, name: str = "study.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    return p
+
+
+def _ok(**extra) -> dict:
+    return {"seeds": 2, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml")}}, **extra}
+
+
+def _rows(path: Path) -> dict[tuple[str, int], dict[str, str]]:
+    with open(path, newline="") as f:
+        return {(r["variant"], int(r["seed"])): r for r in csv.DictReader(f)}
+
+
+@pytest.mark.parametrize("path", sorted(STUDIES.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_study_file_plans(path: Path, tmp_path: Path, capsys) -> None:
+    assert main([str(path), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    assert "new" in capsys.readouterr().out
+    assert not (tmp_path / "out").exists()   # a dry run writes nothing
+
+
+def test_paper_protocol_grid(tmp_path: Path) -> None:
+    study = load_study(STUDIES / "paper_protocol.yaml", tmp_path)
+    counts: dict[str, int] = {}
+    for r in study.runs:
+        counts[r.variant] = counts.get(r.variant, 0) + 1
+    assert counts == {"ddpg": 10, "ddpg_eh": 10, "ppo": 10, "ppo_eh": 10,
+                      "ddpg_paper": 3, "ddpg_eh_paper": 3, "ppo_paper": 3, "ppo_eh_paper": 3}
+    paper = {r.variant: r.config_path.name for r in study.runs if r.variant.endswith("_paper")}
+    assert paper == {"ddpg_paper": "ddpg.yaml", "ddpg_eh_paper": "ddpg_eh.yaml", "ppo_paper": "ppo.yaml",
+                     "ppo_eh_paper": "ppo_eh.yaml"}
+    assert all("_tuned" in r.config_path.name for r in study.runs if not r.variant.endswith("_paper"))
+
+
+def test_seeds() -> None:
+    assert parse_seeds(3, "s") == [0, 1, 2]
+    assert parse_seeds([4, 7], "s") == [4, 7]
+    for bad in (0, True, [], [1, 1], [1, "2"], [-1], "3", 2.0):
+        with pytest.raises(StudyError, match="seeds"):
+            parse_seeds(bad, "s")
+
+
+@pytest.mark.parametrize("data, match", [
+    (_ok(sedes=3), r"unknown key\(s\) 'sedes'"),
+    ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"), "seed": 1}}},
+     r"variants\.ppo: unknown key\(s\) 'seed'"),
+    (_ok(seeds="ten"), r"seeds must be int or list"),
+    (_ok(num_cpus=True), r"num_cpus must be"),
+    ({"seeds": 1}, r"'variants' is required"),
+    ({"seeds": 1, "variants": {"ppo": {"config": "nope/missing.yaml"}}}, r"variants\.ppo: config file not found: .*missing\.yaml"),
+    ({"seeds": 1, "variants": {"ppo": {}}}, r"variants\.ppo: 'config'.*required"),
+    ({"seeds": 1, "variants": {"a b": {"config": str(CONFIGS / "ppo.yaml")}}}, r"variant name 'a b'"),
+    ({"variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml")}}}, r"variants\.ppo: no seeds"),
+    ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"),
+                                       "overrides": {"ppo": {"n_step": 64}}}}}, r"variants\.ppo.*'n_step'"),
+    ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"),
+                                       "overrides": {"ddpg": {"n_timesteps": 5}}}}}, r"variants\.ppo.*one top-level key"),
+    (_ok(overrides={"n_timesteps": 5}), r"overrides: keys are algorithms"),
+    ("just a string", r"a study is a mapping"),
+])
+def test_invalid_studies(tmp_path: Path, data, match: str) -> None:
+    with pytest.raises(StudyError, match=match):
+        load_study(_study(tmp_path, data), tmp_path / "out")
+
+
+def test_overrides_merge(tmp_path: Path) -> None:
+    data = {"seeds": [3], "overrides": {"ppo": {"n_timesteps": 100, "env_kwargs": {"x_error_weight": 0.5}}},
+            "variants": {"v": {"config": str(CONFIGS / "ppo.yaml"), "overrides": {"ppo": {"n_timesteps": 200}}}}}
+    (run,) = load_study(_study(tmp_path, data), tmp_path / "out").runs
+    body = run.merged["ppo"]
+    assert body["n_timesteps"] == 200                                          # the variant's wins
+    assert body["env_kwargs"] == {"control_dt": 0.01, "x_error_weight": 0.5}   # mappings merge
+    assert body["n_steps"] == 512                                              # the rest is the config's
+    assert run.run_dir == (tmp_path / "out" / "v" / "seed_3").resolve()
+    assert run.overrides == {"ppo": {"n_timesteps": 200, "env_kwargs": {"x_error_weight": 0.5}}}
+
+
+def _fake_run_folder(run, status: str | None, checkpoint: bool = False) -> None:
+    """The state a run folder is left in: finished, or killed (status running, checkpoints)."""
+    run.run_dir.mkdir(parents=True)
+    run.merged_path.write_text(yaml.safe_dump(run.merged))
+    if status is not None:
+        (run.run_dir / "run.json").write_text(json.dumps({"status": status}))
+    if checkpoint:
+        (run.run_dir / "checkpoints" / "step_100").mkdir(parents=True)
+
+
+def test_plan_skips_finished_and_resumes_killed(tmp_path: Path) -> None:
+    path = _study(tmp_path, _ok(seeds=5))
+    runs = load_study(path, tmp_path / "out").runs
+    assert [r.action for r in runs] == ["new"] * 5
+    _fake_run_folder(runs[0], "finished")
+    _fake_run_folder(runs[1], "stopped")            # stop_on_success: done too
+    _fake_run_folder(runs[2], "running", checkpoint=True)   # killed -9
+    _fake_run_folder(runs[3], "interrupted", checkpoint=True)
+    _fake_run_folder(runs[4], None)                 # folder made, training never started
+    runs = load_study(path, tmp_path / "out").runs
+    assert [r.action for r in runs] == ["skip", "skip", "resume", "resume", "new"]
+    assert "--resume" in train_command(runs[2], "python") and "--resume" not in train_command(runs[4], "python")
+
+
+def test_plan_refuses_a_folder_of_another_config(tmp_path: Path) -> None:
+    (run,) = load_study(_study(tmp_path, _ok(seeds=1)), tmp_path / "out").runs
+    _fake_run_folder(run, "running", checkpoint=True)
+    changed = _ok(seeds=1)
+    changed["variants"]["ppo"]["overrides"] = {"ppo": {"n_timesteps": 1000}}
+    with pytest.raises(StudyError, match="different config"):
+        load_study(_study(tmp_path, changed), tmp_path / "out")
+    assert plan_action(run) == "resume"
+
+
+def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
+    """The smoke study plus a broken variant on a local Ray (2 CPUs): the broken run fails alone and
+    the study exits 1; a rerun skips the finished run and resumes the one marked killed."""
+    spec = yaml.safe_load((STUDIES / "smoke.yaml").read_text())
+    for var in spec["variants"].values():
+        var["config"] = str((STUDIES / var["config"]).resolve())
+    spec["variants"]["broken"] = {"config": str(CONFIGS / "ddpg_eh.yaml"),  # an env kwarg the env refuses
+                                  "overrides": {"ddpg": {"n_timesteps": 10, "env_kwargs": {"no_such_kwarg": 1}}}}
+    out = tmp_path / "study"
+    assert main([str(_study(tmp_path, spec)), "--out", str(out), "--max-concurrent", "2"]) == 1
+    rows = _rows(out / "summary.csv")
+    assert set(rows) == {("ppo", 0), ("ddpg_eh", 0), ("broken", 0)}
+    for key, steps in ((("ppo", 0), 256), (("ddpg_eh", 0), 300)):
+        r = rows[key]
+        assert (r["status"], r["action"], int(r["env_steps"])) == ("finished", "new", steps), r
+        assert r["success"] in ("0", "1") and float(r["rms_x_error"]) >= 0 and float(r["minutes"]) > 0
+        assert (Path(r["run_dir"]) / f"{key[0]}.yaml").exists()   # the merged config it trained from
+    broken = rows[("broken", 0)]
+    assert broken["status"] == "failed" and "no_such_kwarg" in Path(broken["log"]).read_text()
+    record = json.loads((out / "study.json").read_text())
+    assert record["n_failed"] == 1 and record["ray_address"] and record["started"] <= record["ended"]
+    assert "3/3" in capsys.readouterr().out
+
+    # Simulate a kill of the PPO run: run.json says running, its checkpoints are there.
+    meta_path = out / "ppo" / "seed_0" / "run.json"
+    meta = json.loads(meta_path.read_text())
+    meta["status"] = "running"
+    meta_path.write_text(json.dumps(meta))
+    assert main([str(STUDIES / "smoke.yaml"), "--out", str(out), "--max-concurrent", "2"]) == 0
+    rows = _rows(out / "summary.csv")
+    assert set(rows) == {("ppo", 0), ("ddpg_eh", 0)}
+    assert (rows[("ppo", 0)]["action"], rows[("ppo", 0)]["status"]) == ("resume", "finished")
+    assert (rows[("ddpg_eh", 0)]["action"], rows[("ddpg_eh", 0)]["status"]) == ("skip", "finished")
+    assert "--resume" in (out / "ppo" / "seed_0" / "study.log").read_text()
+    assert (out / "ddpg_eh" / "seed_0" / "study.log").read_text().count("===") == 1   # not run again
