@@ -1,8 +1,11 @@
-# The paper's comparison (ewip eval). Policy paths are relative to the repository root.
+# The paper's comparison (ewip eval). Relative policy paths resolve against the current
+# directory (run from the repository root), or against --policy-root / a policy_root: key
+# (relative to this file) when given.
 trajectory: paper          # hold 3 s, 2 m in 4 s, hold 3 s
 physics_dt: 0.001
 controllers:
-  - {name: MPC, kind: mpc}
+  - {name: MPC (paper), kind: mpc, options: {preview: false}}   # as the paper ran it: no reference preview
+  - {name: MPC (preview), kind: mpc}                            # the same MPC seeing the trajectory ahead
   - {name: LQR, kind: lqr}
   - {name: DDPG, kind: policy, path: policies/ddpg}
   - {name: DDPG-EH, kind: policy, path: policies/ddpg_eh}

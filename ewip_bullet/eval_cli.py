@@ -15,7 +15,8 @@ from pathlib import Path
 from . import evaluation as ev
 from .params import EWIPParams
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "eval" / "paper.yaml"
+#: Relative to the current directory: ``ewip eval`` runs from a checkout (or pass --config).
+DEFAULT_CONFIG = Path("eval") / "paper.yaml"
 
 
 def _say(msg: str) -> None:
@@ -32,11 +33,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", action="append", default=None,
                         help="robustness scenario (repeatable): push, noise, bob_mass±N%%, friction±N%%, or 'all' "
                              "for the config's list")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per robustness scenario")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per robustness scenario (with --scenario)")
+    parser.add_argument("--policy-root", default=None,
+                        help="folder that relative policy paths resolve against (default: the config's "
+                             "policy_root, else the current directory)")
     args = parser.parse_args(argv)
+    if args.seeds is not None and not args.scenario:
+        parser.error("--seeds needs --scenario (it sets the seeds of the robustness scenarios)")
+    if args.seeds is not None and args.seeds < 1:
+        parser.error(f"--seeds must be at least 1, got {args.seeds}")
+    if args.duration is not None and not args.duration > 0:
+        parser.error(f"--duration must be positive, got {args.duration}")
+    if args.config == str(DEFAULT_CONFIG) and not DEFAULT_CONFIG.is_file():
+        print(f"ewip eval: no {DEFAULT_CONFIG} in {Path.cwd()}; run from the repository root or pass --config",
+              file=sys.stderr)
+        return 2
 
     try:
-        config = ev.load_eval_config(args.config)
+        config = ev.load_eval_config(args.config, policy_root=args.policy_root)
         controllers = ev.build_controllers(config)
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
@@ -53,20 +67,28 @@ def main(argv: list[str] | None = None) -> int:
     (out / "logs").mkdir(exist_ok=True)
     for log in logs:
         log.save(out / "logs" / f"{log.controller_name.lower().replace(' ', '_')}.npz")
-    traj = config.trajectory
-    goal = float(traj.x_ref(traj.duration if args.duration is None else min(args.duration, traj.duration)))
-    rows = [ev.metrics(log, goal) for log in logs]  # a fall is judged against the goal, not where it fell
+    rows = [ev.metrics(log) for log in logs]  # a fall is judged against the goal, not where it fell
     table = ev.write_metrics(rows, out)
     _say("figures 7–9")
     ev.plot_paper_figures(logs, out)
 
     if config.heatmaps.enabled and not args.no_heatmaps:
+        # The paper's Figs. 10-11: DDPG-EH (its "best RL controller") and the best RL controller of this
+        # run, each beside the MPC as the paper ran it (no preview) when the line-up has it.
         rl = [(r, c) for r, c in zip(rows, controllers) if type(c).__name__ == "PolicyController" and not r["fell"]]
-        mpc = [c for c in controllers if type(c).__name__ == "MPCController"]
-        pair = ([min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]] if rl else []) + mpc[:1]
+        mpcs = [c for c in controllers if type(c).__name__ == "MPCController"]
+        mpc = next((c for c in mpcs if not getattr(c, "preview", True)), mpcs[0] if mpcs else None)
+        chosen = [c for _, c in rl if c.name == "DDPG-EH"]
+        if rl:
+            best = min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]
+            chosen += [best] if best not in chosen else []
+        pair = chosen + ([mpc] if mpc is not None else [])
         if pair:
             _say(f"figures 10–11: torque maps of {', '.join(c.name for c in pair)}")
-            ev.torque_heatmaps(pair, config.heatmaps, out, params)
+            _, scores = ev.torque_heatmaps(pair, config.heatmaps, out, params,
+                                           reference=len(pair) - 1 if mpc is not None else None)
+            if scores:
+                print(ev.write_similarity(scores, out))
 
     if config.video.enabled and not args.no_video:
         from .video import write_rollout_videos
@@ -92,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = ev.RobustnessSpec(**{**{f: getattr(config.robustness, f) for f in
                                        ("push_impulse", "push_time", "seeds")},
                                     "scenarios": tuple(names),
-                                    **({"seeds": args.seeds} if args.seeds else {})})
+                                    **({"seeds": args.seeds} if args.seeds is not None else {})})
         try:
             for name in spec.scenarios:
                 ev.scenario(name)

@@ -15,6 +15,7 @@ SHORT = f"""
 trajectory: {{hold: 0.3, move: 0.8, distance: 0.3}}
 controllers:
   - {{name: MPC, kind: mpc}}
+  - {{name: MPC (paper), kind: mpc, options: {{preview: false}}}}
   - {{name: LQR, kind: lqr}}
   - {{name: PPO-EH, kind: policy, path: {POLICY}}}
 video: {{fps: 30, width: 320, height: 240, workers: 1}}
@@ -36,8 +37,10 @@ def results(tmp_path_factory):
 def test_writes_metrics_for_every_controller(results):
     with open(results / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["controller"] for r in rows] == ["MPC", "LQR", "PPO-EH"]
-    for r in rows[:2]:  # the model-based controllers track this short move
+    assert [r["controller"] for r in rows] == ["MPC", "MPC (paper)", "LQR", "PPO-EH"]
+    # Without preview the MPC reacts to the reference only once it moves, so it lags behind.
+    assert float(rows[1]["rms_x_error"]) > 1.5 * float(rows[0]["rms_x_error"])
+    for r in rows[:3]:  # the model-based controllers track this short move
         assert r["fell"] == "False"
         assert float(r["final_x_error"]) < 0.1
     assert all(float(r["compute_median_ms"]) > 0 for r in rows)
@@ -55,12 +58,17 @@ def test_torque_maps_pair_the_policy_with_the_mpc(results):
 
     image = matplotlib.image.imread(results / "fig10_torque_x_theta.png")
     assert image.shape[1] > 1.5 * image.shape[0]  # two panels side by side: the RL policy and the MPC
+    with open(results / "torque_map_similarity.csv") as f:
+        scores = list(csv.DictReader(f))
+    # The map is compared with the MPC as the paper ran it (no preview).
+    assert {r["reference"] for r in scores} == {"MPC (paper)"} and {r["figure"] for r in scores} == {"10", "11"}
+    assert all(-1 <= float(r["correlation"]) <= 1 and float(r["rms_difference"]) >= 0 for r in scores)
 
 
 def test_videos_decode_to_the_expected_frames(results):
     import cv2
     duration = 0.3 + 0.8 + 0.3
-    for name in ("MPC.mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):
+    for name in ("MPC.mp4", "MPC (paper).mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):
         cap = cv2.VideoCapture(str(results / "videos" / name))
         assert cap.isOpened(), name
         frames, shape = 0, None
@@ -127,3 +135,63 @@ def test_config_errors_name_the_problem(tmp_path, capsys):
     assert "pid" in capsys.readouterr().err
     with pytest.raises(ValueError, match="scenario"):
         ev.scenario("earthquake")
+
+
+@pytest.mark.parametrize("text, field", [
+    ("video: {fps: 'thirty'}", "video.fps"),
+    ("video: {enabled: 'no'}", "video.enabled"),
+    ("heatmaps: {grid: 2.5}", "heatmaps.grid"),
+    ("heatmaps: {theta_range: [0.3, -0.3]}", "heatmaps.theta_range"),
+    ("robustness: {seeds: 0}", "robustness.seeds"),
+    ("robustness: {scenarios: [quake]}", "quake"),
+    ("physics_dt: fast", "physics_dt"),
+])
+def test_config_types_are_checked(tmp_path, text, field):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"controllers:\n  - {{name: M, kind: mpc}}\n{text}\n")
+    with pytest.raises(ValueError, match=field.replace("(", "\\(").replace("[", "\\[")):
+        ev.load_eval_config(bad)
+
+
+def test_controller_options(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("controllers:\n  - {name: M, kind: mpc, options: {preview: false}}\n")
+    (mpc,) = ev.build_controllers(ev.load_eval_config(cfg))
+    assert mpc.preview is False and mpc.name == "M"
+    cfg.write_text("controllers:\n  - {name: M, kind: mpc, options: {previwe: false}}\n")
+    with pytest.raises(ValueError, match="previwe"):
+        ev.load_eval_config(cfg)
+    cfg.write_text("controllers:\n  - {name: M, kind: lqr, path: x}\n")
+    with pytest.raises(ValueError, match="path"):
+        ev.load_eval_config(cfg)
+
+
+def test_relative_policy_paths(tmp_path, monkeypatch):
+    repo = Path(__file__).resolve().parent.parent
+    copy = tmp_path / "elsewhere" / "paper.yaml"
+    copy.parent.mkdir()
+    copy.write_text((repo / "eval" / "paper.yaml").read_text())
+    monkeypatch.chdir(repo)  # a copy placed anywhere, run from the repository root
+    spec = [c for c in ev.load_eval_config(copy).controllers if c.kind == "policy"][0]
+    assert Path(spec.path) == repo / "policies" / "ddpg"
+    monkeypatch.chdir(tmp_path)  # from another folder, with --policy-root
+    spec = [c for c in ev.load_eval_config(copy, policy_root=repo).controllers if c.kind == "policy"][0]
+    assert Path(spec.path) == repo / "policies" / "ddpg"
+    copy.write_text("policy_root: ../policies_here\ncontrollers:\n  - {name: P, kind: policy, path: p}\n")
+    assert Path(ev.load_eval_config(copy).controllers[0].path) == tmp_path / "policies_here" / "p"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "3"], "--scenario"),
+    (["--scenario", "push", "--seeds", "0"], "at least 1"),
+])
+def test_cli_rejects_meaningless_flags(args, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        eval_main(args)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_default_config_outside_a_checkout_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert eval_main([]) == 2
+    assert "--config" in capsys.readouterr().err

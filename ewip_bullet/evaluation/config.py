@@ -1,0 +1,271 @@
+"""The evaluation config (``eval/paper.yaml``): what to compare, on which trajectory, and how.
+
+Every key is checked against its declared type; an unknown key or a wrong type is an error
+that names the field (``video.fps must be a number, got 'thirty'``).
+
+Relative policy paths resolve against the config's ``policy_root`` when it sets one (itself
+relative to the config file), else against ``policy_root=`` given to :func:`load_eval_config`
+(``ewip eval --policy-root``), else the current working directory. So a copy of
+``eval/paper.yaml`` placed anywhere works when ``ewip eval`` runs from the repository root, or
+from anywhere with ``--policy-root`` pointing at it.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import typing
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Union
+
+import yaml
+
+from ..envs.wrappers import check_wrapper_specs
+from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
+
+__all__ = ["ControllerSpec", "VideoSpec", "HeatmapSpec", "RobustnessSpec", "EvalConfig", "load_eval_config",
+           "build_controllers", "CONTROLLER_KINDS"]
+
+#: The controller kinds and the class each builds (options are its keyword arguments).
+CONTROLLER_KINDS = ("mpc", "lqr", "policy")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of the comparison: ``kind`` is ``mpc``, ``lqr`` or ``policy`` (needs ``path``);
+    ``options`` are keyword arguments of its constructor (``{preview: false}`` for the paper's MPC)."""
+
+    name: str
+    kind: str
+    path: Union[str, None] = None
+    options: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    enabled: bool = True
+    fps: float = 30.0
+    width: int = 640
+    height: int = 480
+    workers: int = 2
+
+
+@dataclass(frozen=True)
+class HeatmapSpec:
+    enabled: bool = True
+    grid: int = 15
+    theta_range: tuple[float, float] = (-0.3, 0.3)
+    x_range: tuple[float, float] = (-0.3, 0.3)
+    theta_dot_range: tuple[float, float] = (-1.5, 1.5)
+
+
+@dataclass(frozen=True)
+class RobustnessSpec:
+    """Scenarios: names (``push``, ``noise``, ``bob_mass±N%``, ``friction±N%``, ``nominal``) or
+    ``{name: ..., wrappers: [...]}`` entries with any wrappers of :mod:`ewip_bullet.envs.wrappers`."""
+
+    seeds: int = 3
+    scenarios: tuple = ("push", "noise", "bob_mass-20%", "bob_mass+20%", "friction-30%", "friction+30%")
+    push_impulse: float = 0.04
+    push_time: Union[float, None] = None  # [s]; None: the middle of the trajectory (mid-move on the paper's)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    controllers: tuple[ControllerSpec, ...]
+    trajectory: Trajectory = PAPER_TRAJECTORY
+    physics_dt: float = 1e-3
+    policy_root: Union[str, None] = None
+    video: VideoSpec = VideoSpec()
+    heatmaps: HeatmapSpec = HeatmapSpec()
+    robustness: RobustnessSpec = RobustnessSpec()
+
+
+# ------------------------------------------------------------------------------ checking
+def _check(value: Any, kind: Any, where: str) -> Any:
+    """``value`` as the declared type ``kind``, or a ValueError naming ``where``."""
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if origin is Union:
+        if value is None and type(None) in args:
+            return None
+        (kind,) = [a for a in args if a is not type(None)]
+        return _check(value, kind, where)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} must be true or false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be a whole number, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where} must be a string, got {value!r}")
+        return value
+    if kind is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{where} must be a mapping, got {value!r}")
+        return dict(value)
+    if origin is tuple and len(args) == 2 and args[1] is not Ellipsis:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise ValueError(f"{where} must be a pair [lo, hi], got {value!r}")
+        lo, hi = (_check(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        if lo > hi:
+            raise ValueError(f"{where} must have lo <= hi, got {value!r}")
+        return (lo, hi)
+    if kind is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{where} must be a list, got {value!r}")
+        return tuple(value)
+    raise TypeError(f"no check for {kind!r}")  # pragma: no cover - a field declared with a new type
+
+
+def _strict(cls, data: Any, where: str):
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = set(data) - known
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+    hints = typing.get_type_hints(cls)
+    out = {name: _check(value, hints[name], f"{where}.{name}") for name, value in data.items()}
+    try:
+        return cls(**out)
+    except TypeError as err:  # a missing required key
+        raise ValueError(f"{where}: {err}") from None
+
+
+def _trajectory_from(data: Any, where: str) -> Trajectory:
+    if data == "paper":
+        return PAPER_TRAJECTORY
+    if isinstance(data, dict) and data and set(data) <= {"hold", "move", "distance"}:
+        return paper_trajectory(**{k: _check(v, float, f"{where}.{k}") for k, v in data.items()})
+    if isinstance(data, dict) and set(data) == {"waypoints"}:
+        return Trajectory.from_waypoints(data["waypoints"], name="custom")
+    if isinstance(data, dict) and set(data) <= {"sampled", "seed"} and "sampled" in data:
+        import numpy as np
+
+        family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in (data["sampled"] or {}).items()})
+        return family.sample(np.random.default_rng(_check(data.get("seed", 0), int, f"{where}.seed")), name="sampled")
+    raise ValueError(f"{where}: trajectory must be 'paper', {{hold, move, distance}}, {{waypoints: [[t, x, z], ...]}} "
+                     f"or {{sampled: {{ReferenceFamily fields}}, seed: N}}")
+
+
+def _check_scenarios(scenarios: tuple, where: str) -> tuple:
+    from .robustness import scenario
+
+    out = []
+    for i, sc in enumerate(scenarios):
+        if isinstance(sc, str):
+            scenario(sc)  # raises on an unknown name
+            out.append(sc)
+        elif isinstance(sc, dict) and set(sc) == {"name", "wrappers"} and isinstance(sc["name"], str):
+            check_wrapper_specs(sc["wrappers"], f"{where}[{i}].wrappers")
+            out.append(sc)
+        else:
+            raise ValueError(f"{where}[{i}]: a scenario is a name or {{name: ..., wrappers: [...]}}, got {sc!r}")
+    return tuple(out)
+
+
+def load_eval_config(path: str | Path, policy_root: str | Path | None = None) -> EvalConfig:
+    """Read an evaluation config; relative policy paths resolve as the module docstring says."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"evaluation config not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML ({err})") from err
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at the top level")
+    known = {f.name for f in fields(EvalConfig)}
+    unknown = set(data) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+    if not isinstance(data.get("controllers"), list) or not data["controllers"]:
+        raise ValueError(f"{path}: 'controllers' must list at least one controller")
+    if data.get("policy_root") is not None:
+        root = path.resolve().parent / _check(data["policy_root"], str, f"{path}: policy_root")
+    else:
+        root = Path(policy_root) if policy_root is not None else Path.cwd()
+    specs = []
+    for i, c in enumerate(data["controllers"]):
+        where = f"{path}: controllers[{i}]"
+        spec = _strict(ControllerSpec, c, where)
+        if spec.kind not in CONTROLLER_KINDS:
+            raise ValueError(f"{where}.kind must be one of {CONTROLLER_KINDS}, got {spec.kind!r}")
+        _check_options(spec, where)
+        if spec.kind == "policy":
+            if not spec.path:
+                raise ValueError(f"{where} ({spec.name}) is a policy but has no 'path'")
+            spec = ControllerSpec(spec.name, spec.kind, str((root / spec.path).resolve()), spec.options)
+        elif spec.path is not None:
+            raise ValueError(f"{where} ({spec.name}): 'path' is only for kind: policy")
+        specs.append(spec)
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: controller names must be unique, got {names}")
+    kwargs: dict[str, Any] = {"controllers": tuple(specs), "policy_root": str(root)}
+    if "trajectory" in data:
+        kwargs["trajectory"] = _trajectory_from(data["trajectory"], f"{path}: trajectory")
+    if "physics_dt" in data:
+        kwargs["physics_dt"] = _check(data["physics_dt"], float, f"{path}: physics_dt")
+    for key, cls in (("video", VideoSpec), ("heatmaps", HeatmapSpec), ("robustness", RobustnessSpec)):
+        if key in data:
+            kwargs[key] = _strict(cls, data[key] or {}, f"{path}: {key}")
+    rob = kwargs.get("robustness", RobustnessSpec())
+    kwargs["robustness"] = RobustnessSpec(rob.seeds, _check_scenarios(rob.scenarios, f"{path}: robustness.scenarios"),
+                                          rob.push_impulse, rob.push_time)
+    if kwargs["robustness"].seeds < 1:
+        raise ValueError(f"{path}: robustness.seeds must be at least 1, got {kwargs['robustness'].seeds}")
+    v = kwargs.get("video", VideoSpec())
+    if v.fps <= 0 or v.width < 16 or v.height < 16 or v.workers < 1:
+        raise ValueError(f"{path}: video needs fps > 0, width and height >= 16 and workers >= 1, got {v}")
+    return EvalConfig(**kwargs)
+
+
+def _controller_class(kind: str):
+    from ..controllers import LQRController, MPCController, load_policy
+
+    return {"mpc": MPCController, "lqr": LQRController, "policy": load_policy}[kind]
+
+
+def _check_options(spec: ControllerSpec, where: str) -> None:
+    """Options must be keyword arguments of the controller's constructor (not the trajectory)."""
+    if not spec.options:
+        return
+    sig = inspect.signature(_controller_class(spec.kind))
+    allowed = {p for p in sig.parameters if p not in ("self", "trajectory", "path", "params")}
+    unknown = set(spec.options) - allowed
+    if unknown:
+        raise ValueError(f"{where} ({spec.name}): unknown option(s) {sorted(unknown)} for kind {spec.kind}; "
+                         f"allowed: {sorted(allowed)}")
+
+
+def build_controllers(config: EvalConfig, trajectory: Trajectory | None = None) -> list:
+    """Instantiate the listed controllers for ``trajectory`` (default: the config's)."""
+    trajectory = trajectory or config.trajectory
+    out = []
+    for spec in config.controllers:
+        make = _controller_class(spec.kind)
+        if spec.kind == "policy":
+            if not Path(spec.path).exists():
+                raise FileNotFoundError(f"policy of {spec.name!r} not found: {spec.path} "
+                                        f"(relative paths resolve against {config.policy_root})")
+            try:
+                c = make(spec.path, trajectory=trajectory, **spec.options)
+            except (OSError, ValueError, KeyError) as err:
+                raise ValueError(f"policy of {spec.name!r} at {spec.path} is unreadable: {err}") from err
+        else:
+            try:
+                c = make(trajectory, **spec.options)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"controller {spec.name!r}: bad options {spec.options}: {err}") from err
+        c.name = spec.name
+        out.append(c)
+    return out
