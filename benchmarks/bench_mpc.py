@@ -1,14 +1,17 @@
 """MPC timing: the whole ``act`` call, the solver's own time, and the same QP solved by DAQP directly.
 
 Runs the paper's MPC in closed loop on the paper trajectory in PyBullet (1 kHz physics, 1001 control steps)
-and reports, per solver:
+and reports, for the fast path (``backend="daqp"``, the default: CVXPY's canonical data solved by DAQP
+directly) and, per solver, the CVXPY path (``backend="cvxpy"``, ``problem.solve`` every step):
 
-* the first compile (CVXPY canonicalises the DPP problem on its first solve; excluded from the act figures),
+* the first compile (CVXPY canonicalises the DPP problem on its first solve, and the fast path reads its
+  affine parameter map; excluded from the act figures),
 * median / p99 / max of the whole ``act`` call (CVXPY's parameter substitution, the solver, our fallback
   logic and the bookkeeping included),
 * median / p99 of the solver's own time (``problem.solver_stats.solve_time``),
 * the floor: the same condensed QP (``MPCController.dense_qp``) at every step's parameters solved by
-  ``daqp.solve`` directly, with the time to form f and b from the parameters in numpy counted too.
+  ``daqp.solve`` directly, with the time to form f and b from the parameters in numpy counted too,
+* max |Δmoves| between the fast path and the CVXPY path, re-solved at every step of the fast path's run.
 
 Usage: ``python benchmarks/bench_mpc.py [--solvers DAQP OSQP CLARABEL] [--no-write]``. Writes the table into
 the "MPC timing" section of ``benchmarks/RESULTS.md`` (replacing that section only).
@@ -54,9 +57,9 @@ class Recorder:
         out = self.mpc.act(state, t)
         self.cpu_times.append(time.thread_time() - c0)
         self.solve_times.append(np.nan if self.mpc.last_solve_time is None else self.mpc.last_solve_time)
-        u = self.mpc._U.value
-        self.records.append((self.mpc._x0.value.copy(), self.mpc._ref.value.copy(), self.mpc._u_prev.value.copy(),
-                             None if u is None else np.asarray(u).copy()))
+        x0, ref, u_prev = self.mpc.last_qp_input
+        u = self.mpc.last_moves
+        self.records.append((x0.copy(), ref.copy(), u_prev.copy(), None if u is None else u.copy()))
         return out
 
 
@@ -78,8 +81,8 @@ def machine_info() -> str:
             f"clarabel {version('clarabel')}, numpy {np.__version__}")
 
 
-def bench_solver(solver: str) -> dict:
-    mpc = MPCController(solver=solver, compile=False)
+def bench_solver(solver: str, backend: str) -> dict:
+    mpc = MPCController(solver=solver, backend=backend, compile=False)
     rest = np.zeros(10)
     rest[1], rest[4] = mpc.params.wheel_radius, mpc.params.link_length_nominal
     t0 = time.perf_counter()
@@ -90,14 +93,17 @@ def bench_solver(solver: str) -> dict:
     ct = log.compute_time
     st = np.asarray(rec.solve_times, dtype=float)
     ok = sum(s in ("optimal", "optimal_inaccurate") for s in log.info["solver_status"])
-    return {"solver": solver, "compile": compile_s, "act": ct, "solve": st, "log": log, "rec": rec, "ok": ok}
+    label = f"{solver}, fast path (default)" if backend == "daqp" else f"{solver} via CVXPY"
+    return {"solver": label, "compile": compile_s, "act": ct, "solve": st, "log": log, "rec": rec, "ok": ok}
 
 
 def bench_floor(rec: Recorder) -> dict:
+    """The dense QP at each recorded step by ``daqp.solve``; and the CVXPY path's moves there."""
     import daqp
 
     mpc = rec.mpc
-    build, solve, diffs = [], [], []
+    reference = MPCController(backend="cvxpy")
+    build, solve, diffs, path_diffs = [], [], [], []
     for x0, ref, u_prev, u_cvx in rec.records:
         t0 = time.perf_counter()
         H, f, A, bu, bl = mpc.dense_qp(x0, ref, u_prev)
@@ -108,7 +114,11 @@ def bench_floor(rec: Recorder) -> dict:
         solve.append(t2 - t1)
         if flag == 1 and u_cvx is not None:
             diffs.append(np.max(np.abs(np.asarray(x)[: mpc.m * 2] - u_cvx)))
-    return {"build": np.asarray(build), "solve": np.asarray(solve), "max_diff": max(diffs) if diffs else np.nan}
+        _, u_ref = reference._solve(x0, ref, u_prev)
+        if u_ref is not None and u_cvx is not None:
+            path_diffs.append(np.max(np.abs(u_ref - u_cvx)))
+    return {"build": np.asarray(build), "solve": np.asarray(solve), "max_diff": max(diffs) if diffs else np.nan,
+            "path_diff": max(path_diffs) if path_diffs else np.nan}
 
 
 def ms(a, q) -> str:
@@ -117,7 +127,7 @@ def ms(a, q) -> str:
 
 def table(results: list[dict], floor: dict) -> str:
     lines = [
-        "| solver (via CVXPY) | first compile [ms] | act median [ms] | act p99 [ms] | act max [ms] "
+        "| path | first compile [ms] | act median [ms] | act p99 [ms] | act max [ms] "
         "| act CPU median [ms] | act CPU p99 [ms] | solver median [ms] | solver p99 [ms] | steps solved "
         "| RMS x err [cm] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
@@ -151,30 +161,48 @@ def main() -> None:
     parser.add_argument("--no-write", action="store_true", help="print only; leave RESULTS.md alone")
     args = parser.parse_args()
 
-    results = []
+    load_before = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print("running DAQP, fast path ...", flush=True)
+    results = [bench_solver("DAQP", "daqp")]
     for solver in args.solvers:
-        print(f"running {solver} ...", flush=True)
-        results.append(bench_solver(solver))
-    floor = bench_floor(next((r for r in results if r["solver"] == "DAQP"), results[0])["rec"])
+        print(f"running {solver} via CVXPY ...", flush=True)
+        results.append(bench_solver(solver, "cvxpy"))
+    floor = bench_floor(results[0]["rec"])
     info = machine_info()
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     body = table(results, floor)
+    fast, floor_total = results[0]["act"], floor["solve"] + floor["build"]
+    ratio = np.median(fast) / np.median(floor_total)
+    cvxpy_daqp = next((r for r in results if r["solver"] == "DAQP via CVXPY"), None)
+    speedup = ("" if cvxpy_daqp is None
+               else f"; {np.median(cvxpy_daqp['act']) / np.median(fast):.1f}× faster than DAQP via CVXPY")
+    fast_cpu = np.asarray(results[0]["rec"].cpu_times)
+    verdict = (f"Fast path: act median = {ratio:.2f}× the floor's (target ≤ 1.5×), p99 {ms(fast, 99)} ms wall, "
+               f"{ms(fast_cpu, 99)} ms CPU (target ≤ 1 ms){speedup}; max |Δmoves| vs the CVXPY path, "
+               "at every step of its run: "
+               f"{floor['path_diff']:.1e} (target ≤ 1e-6).")
     text = (
         f"{SECTION}\n\n"
-        f"`python benchmarks/bench_mpc.py` ({time.strftime('%Y-%m-%d')}). Machine: {info}.\n\n"
+        f"`python benchmarks/bench_mpc.py` ({time.strftime('%Y-%m-%d')}). Machine: {info}; "
+        f"load average (1/5/15 min) {load_before} before the run, {load} after it "
+        "(a shared machine: other jobs ran alongside).\n\n"
         "The paper's MPC (p = 100, m = 15, condensed: 30 moves + 2 slacks, 400 soft θ/l rows, input bounds)\n"
         "in closed loop on the paper trajectory in PyBullet at 1 kHz, 1001 `act` calls at 100 Hz. "
-        "*act* is the whole\n`MPCController.act` call (CVXPY parameter substitution, solver, fallback logic); "
-        "*first compile* is\nthe first solve, when CVXPY canonicalises the DPP problem (excluded from *act*). "
-        "*solver* is\n`problem.solver_stats.solve_time`. The floor solves the same QP, at each step's parameters, "
-        "with\n`daqp.solve` directly; its *act* columns include forming f and b in numpy "
-        f"(max |Δmoves| vs CVXPY+DAQP: {floor['max_diff']:.1e}).\n"
+        "*act* is the whole\n`MPCController.act` call (parameter handling, solver, fallback logic, bookkeeping). "
+        "The *fast path*\n(`backend=\"daqp\"`, the default) reads CVXPY's DAQP problem data once, as an affine "
+        "map of the parameters,\nand each step forms the linear term and bounds with one matrix-vector product "
+        "and solves on a DAQP\nworkspace set up once (`daqp.Model`); *via CVXPY* (`backend=\"cvxpy\"`) calls "
+        "`problem.solve` every step.\n*first compile* is the first solve, when CVXPY canonicalises the DPP "
+        "problem, and the fast path then probes CVXPY's\ndata for its affine map (excluded from *act*). "
+        "*solver* is\nthe solver's own time (`problem.solver_stats.solve_time`, DAQP's `info[\"solve_time\"]`). The floor solves the same QP, at each step's parameters, "
+        "with\n`daqp.solve` directly (its setup, the factorisation of H, every call); its *act* columns "
+        f"include forming f and b in numpy\n(max |Δmoves| vs the fast path: {floor['max_diff']:.1e}).\n"
         "*act CPU* is the same call's thread CPU time (`time.thread_time`), which leaves out the time the\n"
-        "process waited for a core: the wall figures depend on what else runs on the machine "
-        f"(load average\nover 1/5/15 min after the run: {load}).\n"
+        "process waited for a core: the wall figures depend on what else runs on the machine.\n"
         "Requirement: act median ≤ 5 ms and p99 ≤ 10 ms. (Clarabel's self-reported solve time can exceed the\n"
         "whole act call: it is Clarabel's own accounting, not comparable with the other solvers'. DAQP's own\n"
-        "time leaves out its setup and the Python marshalling, which the floor's solver column includes.)\n\n"
+        "time leaves out its setup and the Python marshalling, which the floor's solver column includes.)\n"
+        f"{verdict}\n\n"
         f"{body}\n"
     )
     print("\n" + text)

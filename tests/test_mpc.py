@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import cvxpy as cp
 import numpy as np
@@ -26,6 +27,11 @@ def rest(x=0.0, theta=0.0, l=None, x_dot=0.0, theta_dot=0.0):
 @pytest.fixture(scope="module")
 def mpc():
     return MPCController()
+
+
+@pytest.fixture(scope="module")
+def mpc_cvxpy():
+    return MPCController(backend="cvxpy")
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +72,7 @@ def test_paper_defaults(mpc):
     assert (mpc.control_dt, mpc.p, mpc.m) == (0.01, 100, 15)
     assert mpc.input_weights == (0.0210, 0.2101) and mpc.input_rate_weights == (0.4759, 0.4759)
     assert mpc.theta_max == pytest.approx(math.pi / 6)
-    assert mpc.trajectory is PAPER_TRAJECTORY and mpc.solver == "DAQP"
+    assert mpc.trajectory is PAPER_TRAJECTORY and mpc.solver == "DAQP" and mpc.backend == "daqp"
     assert mpc.problem.is_dpp()
     assert {p.name() for p in mpc.problem.parameters()} == {"x0", "x_ref", "u_prev"}
     # Condensed: only the 15 × 2 moves and the two slacks are variables.
@@ -134,17 +140,30 @@ def test_other_solver_gives_same_first_move(mpc):
 
 
 # --------------------------------------------------------------- fallbacks
+BACKENDS = ["daqp", "cvxpy"]
+
+
 def _fail(ctrl, monkeypatch, how="raise"):
+    """Make every solve fail: raise, or end infeasible (CVXPY's status; DAQP's exit flag -1)."""
     def solve(*args, **kwargs):
         if how == "raise":
             raise cp.SolverError("boom")
-        ctrl.problem._status = cp.INFEASIBLE
+        if ctrl.backend == "cvxpy":
+            ctrl.problem._status = cp.INFEASIBLE
+            return None
+        return np.zeros(32), np.nan, -1, {}
 
-    monkeypatch.setattr(ctrl.problem, "solve", solve)
+    monkeypatch.setattr(*_solve_hook(ctrl), solve)
 
 
-def test_fallback_without_plan_uses_lqr(monkeypatch):
-    ctrl = MPCController()
+def _solve_hook(ctrl):
+    """(object, name) of the call that solves the QP in this backend."""
+    return (ctrl.problem, "solve") if ctrl.backend == "cvxpy" else (ctrl._fast, "solve")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fallback_without_plan_uses_lqr(monkeypatch, backend):
+    ctrl = MPCController(backend=backend)
     _fail(ctrl, monkeypatch)
     tau, f_in = ctrl.act(rest(theta=0.05), 1.0)
     assert np.isfinite([tau, f_in]).all()
@@ -153,9 +172,10 @@ def test_fallback_without_plan_uses_lqr(monkeypatch):
     assert (tau, f_in) == pytest.approx(expected)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("how, status", [("raise", "error:SolverError"), ("infeasible", "infeasible")])
-def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status):
-    ctrl = MPCController(max_plan_age=3)
+def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status, backend):
+    ctrl = MPCController(max_plan_age=3, backend=backend)
     state = rest(x=-0.2)
     ctrl.act(state, 4.0)
     plan = ctrl.last_plan.copy()
@@ -163,6 +183,7 @@ def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status):
     for k in range(1, 4):
         u = ctrl.act(state, 4.0 + 0.01 * k)
         assert ctrl.last_status == f"{status}/plan"
+        assert ctrl.last_slack is None and ctrl.last_solve_time is None and ctrl.last_moves is None
         np.testing.assert_allclose(u, plan[k])
     u = ctrl.act(state, 4.04)
     assert ctrl.last_status == f"{status}/lqr"
@@ -172,9 +193,10 @@ def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status):
     assert ctrl.last_status == "optimal"
 
 
-def test_closed_loop_survives_intermittent_solver_failures(monkeypatch):
-    ctrl = MPCController()
-    real_solve, calls = ctrl.problem.solve, [0]
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_closed_loop_survives_intermittent_solver_failures(monkeypatch, backend):
+    ctrl = MPCController(backend=backend)
+    real_solve, calls = getattr(*_solve_hook(ctrl)), [0]
 
     def flaky(*args, **kwargs):
         calls[0] += 1
@@ -182,7 +204,7 @@ def test_closed_loop_survives_intermittent_solver_failures(monkeypatch):
             raise RuntimeError("flaky solver")
         return real_solve(*args, **kwargs)
 
-    monkeypatch.setattr(ctrl.problem, "solve", flaky)
+    monkeypatch.setattr(*_solve_hook(ctrl), flaky)
     log = run_episode(ctrl, duration=5.0)
     assert not log.fell and log.max_abs_theta < math.pi / 6
     statuses = log.info["solver_status"]
@@ -211,6 +233,13 @@ def test_bad_construction_raises():
         MPCController(solver="NOT_A_SOLVER", compile=False)
     with pytest.raises(ValueError):
         MPCController(input_weights=(-1.0, 0.0), compile=False)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        MPCController(backend="fast", compile=False)
+    with pytest.raises(ValueError, match="backend 'daqp' solves with DAQP"):
+        MPCController(solver="OSQP", backend="daqp", compile=False)
+    with pytest.raises(ValueError, match="unknown DAQP settings"):
+        MPCController(solver_options={"max_iter": 10})
+    assert MPCController(solver="OSQP", compile=False).backend == "cvxpy"  # the default follows the solver
 
 
 def test_lqr_gain_stabilises_the_discrete_model():
@@ -225,7 +254,95 @@ def test_dense_qp_is_the_same_problem(mpc):
     mpc.reset()
     state = rest(x=-0.3, theta=0.1)
     mpc.act(state, 4.0)
-    H, f, A, bu, bl = mpc.dense_qp(mpc._x0.value, mpc._ref.value, mpc._u_prev.value)
+    H, f, A, bu, bl = mpc.dense_qp(*mpc.last_qp_input)
     z, _, flag, _ = daqp.solve(H, f, A, bu, bl)
     assert flag == 1
-    np.testing.assert_allclose(np.asarray(z)[:30], mpc._U.value, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(z)[:30], mpc.last_moves, atol=1e-7)
+
+
+# ------------------------------------------------- fast path vs CVXPY path
+class Twin:
+    """Acts with the fast path; solves the CVXPY path at the same state and records both moves."""
+
+    def __init__(self, fast: MPCController, ref: MPCController) -> None:
+        self.fast, self.ref = fast, ref
+        self.name, self.control_dt = fast.name, fast.control_dt
+        self.trajectory, self.params = fast.trajectory, fast.params
+        self.diffs: list[float] = []
+        self.statuses: list[tuple[str, str]] = []
+
+    @property
+    def last_status(self) -> str:
+        return self.fast.last_status
+
+    def reset(self) -> None:
+        self.fast.reset()
+        self.ref.reset()
+
+    def act(self, state, t):
+        u = self.fast.act(state, t)
+        u_ref = self.ref.act(state, t)
+        # Same QP inputs (the previous inputs agree too), so the moves must agree to the solvers' precision.
+        for a, b in zip(self.fast.last_qp_input, self.ref.last_qp_input):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+        self.diffs.append(max(np.abs(self.fast.last_moves - self.ref.last_moves).max(),
+                              np.abs(np.subtract(u, u_ref)).max(),
+                              np.abs(self.fast.last_slack - self.ref.last_slack).max()))
+        self.statuses.append((self.fast.last_status, self.ref.last_status))
+        return u
+
+
+@pytest.mark.parametrize("preview, duration", [(True, 10.0), (False, 4.0)])
+def test_fast_path_equals_cvxpy_path_in_closed_loop(preview, duration):
+    twin = Twin(MPCController(preview=preview), MPCController(preview=preview, backend="cvxpy"))
+    log = run_episode(twin, duration=duration)
+    assert len(twin.diffs) == len(log) >= 100 * duration
+    assert max(twin.diffs) <= 1e-6
+    assert all(a == b == "optimal" for a, b in twin.statuses)
+    assert not log.fell
+
+
+@pytest.mark.parametrize("preview", [True, False])
+def test_fast_path_equals_cvxpy_path_at_random_states(preview):
+    fast, ref = MPCController(preview=preview), MPCController(preview=preview, backend="cvxpy")
+    rng = np.random.default_rng(1 if preview else 2)
+    worst, active = 0.0, 0
+    for _ in range(60):
+        s = rest(x=rng.uniform(-1, 3), theta=rng.normal(0, 0.25), l=rng.uniform(P.link_length_min, P.link_length_max),
+                 x_dot=rng.normal(0, 0.5), theta_dot=rng.normal(0, 1.0))
+        s[9] = rng.normal(0, 0.2)
+        t = rng.uniform(0, 10)
+        u_prev = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)])  # a random previous input too
+        for c in (fast, ref):
+            c.reset()
+            c._u_prev_value = u_prev.copy()
+        u, u_ref = fast.act(s, t), ref.act(s, t)
+        assert fast.last_status == ref.last_status
+        if fast.last_moves is None:
+            continue
+        worst = max(worst, np.abs(fast.last_moves - ref.last_moves).max(), np.abs(np.subtract(u, u_ref)).max())
+        np.testing.assert_allclose(fast.last_slack, ref.last_slack, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(fast.last_prediction, ref.last_prediction, rtol=0, atol=1e-6)
+        assert fast.last_solve_time is not None and fast.last_solve_time >= 0
+        active += np.abs(fast.last_plan[:, 0]).max() > P.tau_max - 1e-6 or fast.last_slack.max() > 1e-6
+    assert worst <= 1e-6
+    assert active >= 5  # the sample reaches the input bounds and the soft constraints, not just the interior
+
+
+def test_fast_path_solver_options_reach_daqp():
+    ctrl = MPCController(solver_options={"iter_limit": 1})
+    ctrl.act(rest(x=-0.5, theta=0.2), 7.0)  # needs many active-set iterations
+    assert ctrl.last_status.startswith("user_limit/")
+    assert ctrl._fast.model.settings["iter_limit"] == 1
+
+
+def test_fast_path_is_faster_than_cvxpy_path(mpc, mpc_cvxpy):
+    # A loose guard (the strict figures are benchmarks/bench_mpc.py's): interleaved so load hits both alike.
+    fast, slow = [], []
+    state = rest(x=0.1, theta=0.02)
+    for k in range(60):
+        for c, out in ((mpc, fast), (mpc_cvxpy, slow)):
+            t0 = time.perf_counter()
+            c.act(state, 3.0 + 0.01 * k)
+            out.append(time.perf_counter() - t0)
+    assert np.median(fast) < np.median(slow)

@@ -24,6 +24,13 @@ states are affine in the measured state and the moves, through matrices precompu
 constant 30 × 30 Hessian plus a linear term, and the θ and l constraints over the horizon are linear
 inequalities in the moves. The CVXPY problem is built once with Parameters for the state, the reference
 preview and the previous input; it is DPP, so CVXPY compiles it once and each step only substitutes them.
+
+Two backends solve it. ``backend="cvxpy"`` calls ``problem.solve`` every step (the reference; any CVXPY QP
+solver). ``backend="daqp"`` (the default with DAQP) reads CVXPY's own canonicalisation once — the DAQP
+problem data, whose Hessian and constraint matrix do not depend on the parameters and whose linear term and
+constraint bounds are affine in them — and then each step is one matrix-vector product and a DAQP solve on a
+workspace set up once (``daqp.Model``, which keeps H's factorisation). CVXPY's per-step parameter handling
+was ~90 % of the step's time; the QP, the solver and its settings are the same (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations
@@ -44,6 +51,12 @@ from .lqr import LQRController, check_state, reduced_model, reduced_state
 __all__ = ["MPCController", "condensed_matrices"]
 
 _ACCEPTED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+BACKENDS = ("daqp", "cvxpy")
+
+# DAQP's exit flags as CVXPY's DAQP interface reads them (cvxpy/reductions/solvers/qp_solvers/daqp_qpif.py),
+# so both backends report the same status; CVXPY raises SolverError on "solver_error", and so do we.
+_DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -2: cp.SOLVER_ERROR, -3: cp.UNBOUNDED,
+                -4: cp.USER_LIMIT, -5: cp.SOLVER_ERROR, -6: cp.INFEASIBLE}
 
 
 def condensed_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int, control_horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +81,116 @@ def condensed_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int, control_hor
     return Phi, G
 
 
+class _DaqpQP:
+    """A DPP problem's QP at DAQP's level, taken once from CVXPY's canonicalisation.
+
+    ``problem.get_problem_data(cp.DAQP)`` gives the data CVXPY's DAQP interface passes to ``daqp.solve``.
+    Its P, A, F and variable bounds must not depend on the parameters, and q, b, G are affine in them
+    (DPP), so probing the data at zero and at each unit parameter vector gives that affine map exactly.
+    Each :meth:`solve` then forms (q, b, G) with one matrix-vector product and solves on a DAQP workspace
+    set up once. The rows and settings are the ones CVXPY's interface builds (equalities first, sense 5).
+    """
+
+    def __init__(self, problem: cp.Problem, parameters: Sequence[cp.Parameter],
+                 variables: Sequence[cp.Variable], options: Mapping[str, Any]) -> None:
+        import daqp
+
+        self.parameters = list(parameters)
+        self.n_theta = int(sum(p.size for p in self.parameters))
+        if {p.id for p in problem.parameters()} != {p.id for p in self.parameters}:
+            raise ValueError("parameters must be exactly the problem's parameters")
+        saved = [p.value for p in self.parameters]
+        try:
+            base = self._data(problem, np.zeros(self.n_theta))
+            columns = []
+            for k in range(self.n_theta):
+                e = np.zeros(self.n_theta)
+                e[k] = 1.0
+                data = self._data(problem, e)
+                if not self._same_structure(base, data):
+                    raise RuntimeError("the QP's matrices depend on the parameters; use backend='cvxpy'")
+                columns.append(self._vector(data) - self._vector(base))
+        finally:
+            for p, v in zip(self.parameters, saved):
+                p.value = v
+        self.offset = self._vector(base)
+        self.jacobian = np.column_stack(columns) if columns else np.zeros((len(self.offset), 0))
+        n = base[cp.settings.P].shape[0]
+        self.n_q, self.n_eq = n, len(base[cp.settings.B])
+
+        cols = base[cp.settings.PARAM_PROB].var_id_to_col
+        if any(v.id not in cols for v in variables):
+            raise RuntimeError("a variable is not a column of CVXPY's problem data; use backend='cvxpy'")
+        self.slices = [slice(cols[v.id], cols[v.id] + v.size) for v in variables]
+
+        H = np.asarray(base[cp.settings.P].todense(), dtype=float)
+        A = np.asarray(np.vstack([base[cp.settings.A].todense(), base[cp.settings.F].todense()]), dtype=float)
+        lb, ub = base[cp.settings.LOWER_BOUNDS], base[cp.settings.UPPER_BOUNDS]
+        self.var_lower = np.full(n, -np.inf) if lb is None else np.asarray(lb, dtype=float)
+        self.var_upper = np.full(n, np.inf) if ub is None else np.asarray(ub, dtype=float)
+        n_ineq = A.shape[0] - self.n_eq
+        self.sense = np.concatenate([np.zeros(n), np.full(self.n_eq, 5), np.zeros(n_ineq)]).astype(np.intc)
+        self._inf = np.full(n_ineq, -np.inf)
+
+        settings = dict(options)
+        self.model = daqp.Model()
+        unknown = set(settings) - set(self.model.settings)
+        if unknown:
+            raise ValueError(f"unknown DAQP settings {sorted(unknown)}; DAQP has {sorted(self.model.settings)}")
+        if "eps_prox" not in settings:  # as CVXPY's interface: no proximal term when H is positive definite
+            try:
+                np.linalg.cholesky(H)
+                settings["eps_prox"] = 0.0
+            except np.linalg.LinAlgError:
+                settings["eps_prox"] = 1e-5
+        self.model.settings = settings
+        bupper, blower = self._bounds(self.offset)
+        flag, _ = self.model.setup(H, self.offset[:n].copy(), A, bupper, blower, self.sense)
+        if flag < 0:
+            raise RuntimeError(f"DAQP setup failed (exit flag {flag}); use backend='cvxpy'")
+
+    def _data(self, problem: cp.Problem, theta: np.ndarray) -> dict:
+        self.set_parameters(theta)
+        return problem.get_problem_data(cp.DAQP)[0]
+
+    def set_parameters(self, theta: np.ndarray) -> None:
+        k = 0
+        for p in self.parameters:
+            p.value = theta[k:k + p.size].reshape(p.shape, order="F")
+            k += p.size
+
+    @staticmethod
+    def _vector(data: dict) -> np.ndarray:
+        """The parameter-dependent part: (q, b, G)."""
+        s = cp.settings
+        return np.concatenate([data[s.Q], data[s.B], data[s.G]]).astype(float)
+
+    @staticmethod
+    def _same_structure(a: dict, b: dict) -> bool:
+        s = cp.settings
+        for key in (s.P, s.A, s.F):
+            if a[key].shape != b[key].shape or (a[key] != b[key]).nnz:
+                return False
+        for key in (s.LOWER_BOUNDS, s.UPPER_BOUNDS):
+            if (a[key] is None) != (b[key] is None) or (a[key] is not None and not np.array_equal(a[key], b[key])):
+                return False
+        return True
+
+    def _bounds(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """DAQP's (bupper, blower) from (q, b, G): variable bounds, equalities b, inequalities ≤ G."""
+        b, g = v[self.n_q:self.n_q + self.n_eq], v[self.n_q + self.n_eq:]
+        return np.concatenate([self.var_upper, b, g]), np.concatenate([self.var_lower, b, self._inf])
+
+    def solve(self, theta: np.ndarray) -> tuple[np.ndarray, float, int, dict]:
+        """``daqp.solve``'s ``(x, fval, exitflag, info)`` at the stacked parameter vector ``theta``."""
+        v = self.jacobian @ theta + self.offset
+        bupper, blower = self._bounds(v)
+        # Passing sense every time resets DAQP's active set: each solve is a cold start, as daqp.solve's
+        # (so a reset controller repeats itself exactly).
+        self.model.update(f=v[:self.n_q], bupper=bupper, blower=blower, sense=self.sense)
+        return self.model.solve()
+
+
 class MPCController(Controller):
     """The paper's linear MPC (condensed QP in CVXPY, re-solved every ``control_dt``).
 
@@ -87,7 +210,11 @@ class MPCController(Controller):
         preview: use the trajectory's preview; False holds the current reference over the horizon
             (MATLAB's default without look-ahead).
         solver: a CVXPY QP solver name (``"DAQP"`` default; ``"OSQP"``, ``"CLARABEL"`` work too).
-        solver_options: extra keyword arguments for ``problem.solve``.
+        solver_options: extra keyword arguments for ``problem.solve`` (backend "cvxpy"), or DAQP settings
+            (backend "daqp", e.g. ``primal_tol``).
+        backend: ``"daqp"`` solves CVXPY's canonical data with DAQP directly (fast; needs solver "DAQP");
+            ``"cvxpy"`` calls ``problem.solve`` each step (the reference). ``None`` (default): "daqp" for
+            solver "DAQP", else "cvxpy".
         max_plan_age: after a failed solve, the previous plan is used (shifted) for at most this many
             steps since the last good solve; beyond it, or without a plan, the LQR fallback acts.
         compile: compile the problem now (one solve at rest) and record its time in ``compile_time``.
@@ -113,7 +240,7 @@ class MPCController(Controller):
                  theta_max: float = math.pi / 6, link_margin: float | None = 0.02,
                  slack_weight: float = 1e5, preview: bool = True,
                  solver: str = "DAQP", solver_options: Mapping[str, Any] | None = None,
-                 max_plan_age: int = 5, compile: bool = True) -> None:
+                 backend: str | None = None, max_plan_age: int = 5, compile: bool = True) -> None:
         super().__init__(trajectory, params, control_dt)
         p, m = int(prediction_horizon), int(control_horizon)
         if not (p >= 1 and 1 <= m <= p):
@@ -130,12 +257,18 @@ class MPCController(Controller):
             raise ValueError(f"theta_max must be positive, got {theta_max!r}")
         if solver not in cp.installed_solvers():
             raise ValueError(f"solver {solver!r} is not installed; CVXPY has {cp.installed_solvers()}")
+        if backend is None:
+            backend = "daqp" if solver == "DAQP" else "cvxpy"
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "daqp" and solver != "DAQP":
+            raise ValueError(f"backend 'daqp' solves with DAQP; use backend='cvxpy' for solver {solver!r}")
         self.p, self.m = p, m
         self.input_weights, self.input_rate_weights = tuple(wu), tuple(wdu)
         self.output_weight, self.link_weight = float(output_weight), float(link_weight)
         self.theta_max, self.link_margin = float(theta_max), link_margin
         self.preview = bool(preview)
-        self.solver = solver
+        self.solver, self.backend = solver, backend
         self.solver_options = dict(solver_options or {})
         self.max_plan_age = int(max_plan_age)
 
@@ -200,6 +333,9 @@ class MPCController(Controller):
                    "Pl": Pl, "Sx": Sx, "Px": Px, "T": T, "l_lo": l_lo, "l_hi": l_hi,
                    "slack_weight": float(slack_weight)}
 
+        self._plan_index = np.minimum(np.arange(p), m - 1)  # the blocking T as row indices into the moves
+        self._fast: _DaqpQP | None = None  # backend "daqp": built on the first solve (that is its compile)
+
         self._fallback = LQRController(trajectory, params, self.control_dt)
         self.compile_time: float | None = None
         self.reset()
@@ -219,6 +355,8 @@ class MPCController(Controller):
         self.last_prediction = None
         self.last_slack = None
         self.last_solve_time = None
+        self.last_qp_input: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (x0, ref, u_prev)
+        self.last_moves: np.ndarray | None = None  # the solver's moves (deviations), None after a failure
 
     def reference_preview(self, t: float) -> np.ndarray:
         """The x references the QP sees at time ``t``: (p,) at t + dt, …, t + p·dt."""
@@ -232,7 +370,7 @@ class MPCController(Controller):
         x0 = reduced_state(s, self.l0)
         status, U = self._solve(x0, self.reference_preview(t), self._u_prev_value)
         if U is not None:
-            seq = (self.qp["T"] @ U).reshape(self.p, 2)
+            seq = U.reshape(self.m, 2)[self._plan_index]  # = (T U) reshaped, without the product
             self._plan, self._plan_age = seq, 0
             du = seq[0]
             self.last_status = status
@@ -283,8 +421,36 @@ class MPCController(Controller):
     # ------------------------------------------------------------- internals
     def _solve(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
         """Solve the QP; returns ``(status, moves)`` with moves None when there is no usable solution."""
+        self.last_qp_input = (x0, ref, np.array(u_prev, dtype=float))
+        self.last_solve_time = self.last_slack = self.last_moves = None
+        if self.backend == "daqp":
+            status, U = self._solve_daqp(x0, ref, u_prev)
+        else:
+            status, U = self._solve_cvxpy(x0, ref, u_prev)
+        self.last_moves = U
+        return status, U
+
+    def _solve_daqp(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
+        if self._fast is None:
+            self._fast = _DaqpQP(self.problem, [self._x0, self._ref, self._u_prev], [self._U, self._eps],
+                                 self.solver_options)
+        try:
+            z, _, flag, info = self._fast.solve(np.concatenate([x0, ref, u_prev]))
+        except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
+            return f"error:{type(exc).__name__}", None
+        status = _DAQP_STATUS.get(int(flag), cp.SOLVER_ERROR)
+        if status == cp.SOLVER_ERROR:  # what CVXPY raises for it, so both backends report it alike
+            return "error:SolverError", None
+        z = np.asarray(z, dtype=float)
+        U = z[self._fast.slices[0]]
+        if status not in _ACCEPTED or not np.all(np.isfinite(U)):
+            return status, None
+        self.last_solve_time = info.get("solve_time")
+        self.last_slack = z[self._fast.slices[1]].copy()
+        return status, U.copy()
+
+    def _solve_cvxpy(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
         self._x0.value, self._ref.value, self._u_prev.value = x0, ref, u_prev
-        self.last_solve_time = self.last_slack = None
         try:
             self.problem.solve(solver=self.solver, **self.solver_options)
         except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
