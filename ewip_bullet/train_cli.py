@@ -17,8 +17,12 @@ def main(argv: list[str] | None = None) -> int:
         from .training.export import main as export_main
 
         return export_main(argv[1:])
-    p = argparse.ArgumentParser(prog="ewip train", description="Train an RL agent (DDPG/PPO) from a YAML config. "
-                                "'ewip train export RUN DEST' copies a trained model into policies/.")
+    p = argparse.ArgumentParser(
+        prog="ewip train", usage="ewip train CONFIG --out RUN [options]\n       ewip train export RUN DEST [--which ...]",
+        description="Train an RL agent (DDPG/PPO) from a YAML config, or export a trained run as a policy folder.",
+        epilog="subcommands:\n  export RUN DEST   write a run's model as a data-only policy folder "
+               "(see 'ewip train export --help')",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="YAML config, e.g. train/configs/ddpg_eh.yaml")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="run folder (e.g. runs/ddpg_eh_s0)")

@@ -250,7 +250,9 @@ def test_train_is_a_cli_command():
 def test_exploring_starts_wrapper():
     from ewip_bullet.training.trainer import make_env
 
-    env = make_env("EWIP-v0", {"control_dt": 0.05}, start_x_range=[0.5, 1.5])
+    cfg = parse_config(_small("ppo", start_x_range=[0.5, 1.5]))
+    assert cfg.wrappers == [{"start_states": {"x_range": [0.5, 1.5]}}]  # exploring starts are a wrapper
+    env = make_env("EWIP-v0", {"control_dt": 0.05}, cfg.wrappers)
     xs = [env.reset(seed=0)[0][0]] + [env.reset()[0][0] for _ in range(5)]
     assert all(0.5 <= x <= 1.5 for x in xs) and len(set(np.round(xs, 6))) == 6
     obs, info = env.reset(seed=0)
@@ -258,6 +260,12 @@ def test_exploring_starts_wrapper():
     env.close()
     with pytest.raises(ConfigError, match="start_x_range"):
         parse_config(_small("ppo", start_x_range=[2.0, 1.0]))
+    with pytest.raises(ConfigError, match="wrappers\\[0\\].*earthquake"):
+        parse_config(_small("ppo", wrappers=[{"earthquake": {}}]))
+    with pytest.raises(ConfigError, match="push.*unknown argument.*strength"):
+        parse_config(_small("ppo", wrappers=[{"push": {"strength": 1}}]))
+    with pytest.raises(ConfigError, match="backend"):
+        parse_config(_small("ppo", backend="mujoco"))
     # A training reference given as waypoints; evaluation stays on the paper's trajectory.
     from ewip_bullet.training.trainer import make_eval_env
     from ewip_bullet.trajectory import PAPER_TRAJECTORY

@@ -7,16 +7,16 @@ All step counts are total env steps (``model.num_timesteps``), whatever ``n_envs
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
-import shutil
-import time
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+
+from ..task import SUCCESS_TOLERANCE, final_x_error, is_success
+from .runstate import RunState, write_json_atomic  # noqa: F401  (re-exported for the trainer)
 
 #: Reward terms the env reports in ``info`` each step; episode sums are logged.
 REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
@@ -26,55 +26,6 @@ EPISODE_FIELDS = ("episode", "timesteps", "wall_s", "return", "length", "termina
                   *REWARD_TERMS)
 EVAL_FIELDS = ("timesteps", "episodes", "wall_s", "return", "length", "fell", "final_error_x",
                "tracking_rms_x", "success")
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file and ``os.replace`` (never half-written)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=False, default=_json_default)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    return repr(o)
-
-
-class RunState:
-    """Counters shared by the callbacks and saved in every checkpoint."""
-
-    def __init__(self, wall_before: float = 0.0, episodes: int = 0) -> None:
-        self.wall_before = float(wall_before)   # wall-clock seconds of earlier segments (before --resume)
-        self.t_start = time.monotonic()
-        self.episodes = int(episodes)
-        self.first_success: dict[str, Any] | None = None
-        self.best_eval: dict[str, Any] | None = None
-        self.best_success: dict[str, Any] | None = None
-
-    @property
-    def wall_s(self) -> float:
-        return self.wall_before + (time.monotonic() - self.t_start)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"wall_s": self.wall_s, "episodes": self.episodes, "first_success": self.first_success,
-                "best_eval": self.best_eval, "best_success": self.best_success}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RunState":
-        s = cls(d.get("wall_s", 0.0), d.get("episodes", 0))
-        s.first_success, s.best_eval, s.best_success = d.get("first_success"), d.get("best_eval"), d.get("best_success")
-        return s
 
 
 def _append_rows(path: Path, fields: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
@@ -162,7 +113,9 @@ class PaperEval(BaseCallback):
     """Every ``eval_freq`` steps, run the deterministic policy once on the paper
     trajectory (no reset noise) and log the result; keep the best models.
 
-    Success = no fall for the whole episode and ``|x_ref − x| < goal_tol`` at the end.
+    Success is :func:`ewip_bullet.task.is_success` (no fall, final |x − goal| within
+    :data:`~ewip_bullet.task.SUCCESS_TOLERANCE`); with ``eval_episodes > 1`` the first episode starts
+    from rest and the others from the env's start noise, and success needs every one.
     Saved: ``best_model`` (highest eval return), ``first_success`` (the first
     successful evaluation) and ``best_success`` (among successful evaluations, those
     ending within half the tolerance first, then the lowest RMS x-tracking error), each a folder with ``model.zip`` and, when used,
@@ -171,7 +124,7 @@ class PaperEval(BaseCallback):
 
     def __init__(self, eval_env_fn: Callable[[], Any], run_dir: Path, state: RunState, eval_freq: int,
                  episode_logger: EpisodeLogger | None = None, stop_on_success: bool = False,
-                 goal_tol: float = 0.10, verbose: int = 1) -> None:
+                 eval_episodes: int = 1, verbose: int = 1) -> None:
         super().__init__(verbose)
         self.eval_env_fn = eval_env_fn
         self.run_dir = Path(run_dir)
@@ -179,7 +132,8 @@ class PaperEval(BaseCallback):
         self.eval_freq = int(eval_freq)
         self.episode_logger = episode_logger
         self.stop_on_success = stop_on_success
-        self.goal_tol = goal_tol
+        self.goal_tol = SUCCESS_TOLERANCE
+        self.eval_episodes = int(eval_episodes)
         self._env = None
         self._next = None
 
@@ -200,24 +154,29 @@ class PaperEval(BaseCallback):
     def _run(self, env, VecNormalize) -> dict[str, Any]:
         venv = self.model.get_env()
         norm = venv if isinstance(venv, VecNormalize) else None
-        obs, _ = env.reset(seed=0)
-        total, n, sq, fell, err = 0.0, 0, 0.0, False, math.nan
-        while True:
-            o = norm.normalize_obs(obs[None]) if norm is not None else obs[None]
-            action, _ = self.model.predict(o, deterministic=True)
-            obs, r, term, trunc, info = env.step(action[0])
-            total += float(r)
-            n += 1
-            err = float(info.get("tracking_error_x", math.nan))
-            sq += err * err
-            if term or trunc:
-                fell = bool(term)
-                break
-        rms = math.sqrt(sq / max(n, 1))
-        success = (not fell) and abs(err) < self.goal_tol
+        u = env.unwrapped
+        episodes = []
+        for k in range(self.eval_episodes):
+            u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
+            obs, _ = env.reset(seed=k)
+            total, n, sq, fell = 0.0, 0, 0.0, False
+            while True:
+                o = norm.normalize_obs(obs[None]) if norm is not None else obs[None]
+                action, _ = self.model.predict(o, deterministic=True)
+                obs, r, term, trunc, info = env.step(action[0])
+                total += float(r)
+                n += 1
+                e = float(info.get("tracking_error_x", math.nan))
+                sq += e * e
+                if term or trunc:
+                    fell = bool(term)
+                    break
+            err = final_x_error(info["state"][0], u.trajectory)
+            episodes.append((total, n, math.sqrt(sq / max(n, 1)), fell, err, is_success(fell, err)))
+        total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
         return {"timesteps": self.num_timesteps, "episodes": self.state.episodes, "wall_s": round(self.state.wall_s, 2),
-                "return": total, "length": n, "fell": int(fell), "final_error_x": err, "tracking_rms_x": rms,
-                "success": int(success)}
+                "return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
+                "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}
 
     def _success_key(self, res: dict[str, Any]) -> tuple[bool, float]:
         """Order of successful evaluations for ``best_success``: ending within half the goal
@@ -261,14 +220,12 @@ class PaperEval(BaseCallback):
 class Checkpointer(BaseCallback):
     """Every ``freq`` env steps, an atomic checkpoint (see :mod:`.checkpoint`)."""
 
-    def __init__(self, run_dir: Path, state: RunState, freq: int, episode_logger: EpisodeLogger,
-                 meta: Callable[[], dict[str, Any]] | None = None) -> None:
+    def __init__(self, run_dir: Path, state: RunState, freq: int, episode_logger: EpisodeLogger) -> None:
         super().__init__()
         self.run_dir = Path(run_dir)
         self.state = state
         self.freq = int(freq)
         self.episode_logger = episode_logger
-        self.meta = meta
         self._next = None
 
     def _on_training_start(self) -> None:
@@ -278,7 +235,7 @@ class Checkpointer(BaseCallback):
         from .checkpoint import save_checkpoint
 
         self.episode_logger.flush()
-        return save_checkpoint(self.model, self.run_dir, self.state, extra=self.meta() if self.meta else None)
+        return save_checkpoint(self.model, self.run_dir, self.state)
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:

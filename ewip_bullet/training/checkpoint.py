@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .callbacks import RunState, write_json_atomic
+from .runstate import RunState, write_json_atomic
 
 _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 

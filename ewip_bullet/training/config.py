@@ -30,6 +30,8 @@ from typing import Any
 
 import yaml
 
+from ..envs.wrappers import check_wrapper_specs
+
 #: Settings of the run itself (not passed to the SB3 constructor), with their defaults.
 RUN_KEYS: dict[str, Any] = {
     "env_id": None,                # gymnasium id, e.g. EWIP-v0 / EWIP-EH-v0 (required)
@@ -44,8 +46,13 @@ RUN_KEYS: dict[str, Any] = {
     "eval_freq": 10_000,           # env steps between evaluations on the paper trajectory
     "checkpoint_freq": 50_000,     # env steps between checkpoints
     "stop_on_success": False,      # stop once an evaluation completes the paper trajectory
-    "start_x_range": None,         # training episodes start at rest at x ~ U[lo, hi] (exploring starts);
-                                   # null: the env's own start (x = 0 +- 1 cm). Evaluation always starts at 0.
+    "start_x_range": None,         # training episodes start at rest at x ~ U[lo, hi] (exploring starts;
+                                   # short for a start_states wrapper); null: the env's own start.
+    "wrappers": [],                # disturbance wrappers of ewip_bullet.envs.wrappers, in order:
+                                   # [{reference_sampler: {...}}, {robot_randomization: {bob_mass: [0.8, 1.2]}}, ...]
+    "backend": "pybullet",         # "pybullet", or "analytic": the batched no-slip model (fast; check in PyBullet)
+    "eval_episodes": 1,            # evaluation episodes on the paper trajectory: the first from rest, the
+                                   # others from the env's start noise (seeds 1, 2, ...); success = all succeed
     "torch_threads": 1,            # torch intra-op threads (1: the machine has 2 cores for everything)
 }
 
@@ -109,6 +116,9 @@ class TrainConfig:
     stop_on_success: bool
     torch_threads: int
     start_x_range: list[float] | None = None
+    wrappers: list[dict[str, Any]] = field(default_factory=list)
+    backend: str = "pybullet"
+    eval_episodes: int = 1
     hyperparams: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
@@ -162,7 +172,7 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
     need(isinstance(run["env_id"], str) and run["env_id"], "env_id is required (e.g. EWIP-EH-v0)")
     need(isinstance(run["env_kwargs"], dict), f"env_kwargs must be a mapping, got {run['env_kwargs']!r}")
     need(run["n_timesteps"] is not None, "n_timesteps is required")
-    for k in ("n_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads"):
+    for k in ("n_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "eval_episodes"):
         v = run[k]
         need(isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer() and v >= 1,
              f"{k} must be a positive integer, got {v!r}")
@@ -177,6 +187,15 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         need(isinstance(sxr, (list, tuple)) and len(sxr) == 2 and all(isinstance(v, (int, float)) for v in sxr)
              and sxr[0] <= sxr[1], f"start_x_range must be [lo, hi] with lo <= hi, got {sxr!r}")
         run["start_x_range"] = [float(sxr[0]), float(sxr[1])]
+    need(run["backend"] in ("pybullet", "analytic"), f"backend must be 'pybullet' or 'analytic', got {run['backend']!r}")
+    need("backend" not in run["env_kwargs"], "choose the backend with the run key 'backend', not env_kwargs")
+    try:
+        wrappers = check_wrapper_specs(run["wrappers"], "wrappers")
+    except ValueError as err:
+        raise ConfigError(f"{source}: {algo}: {err}") from None
+    if run["start_x_range"] is not None:
+        wrappers.append(("start_states", {"x_range": run["start_x_range"]}))
+    run["wrappers"] = [{name: args} for name, args in wrappers]
     norm = run["normalize"]
     if norm is True:
         norm = {}
@@ -206,7 +225,8 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         n_envs=run["n_envs"], vec_env=run["vec_env"], policy=run["policy"], normalize=norm,
         noise_type=run["noise_type"], noise_std=float(run["noise_std"]), eval_freq=run["eval_freq"],
         checkpoint_freq=run["checkpoint_freq"], stop_on_success=run["stop_on_success"],
-        torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
+        torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], wrappers=run["wrappers"],
+        backend=run["backend"], eval_episodes=run["eval_episodes"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
     )
 
 

@@ -3,22 +3,29 @@
     python -m ewip_bullet.training.export RUN_DIR policies/VARIANT [--which best_success]
     ewip train export RUN_DIR policies/VARIANT [--which ...]
 
-Copies ``model.zip`` (and ``vecnormalize.pkl``) of the chosen model and writes
-``policy.json``: algorithm, env id/kwargs, control period, error-history length,
-the config, seed, env steps / episodes / wall-clock at which that model was saved,
-the run's totals, its evaluation on the paper trajectory and the git commit.
+Converts the chosen model (SB3 ``model.zip`` + ``vecnormalize.pkl``, unpickled here: it is
+the project's own run) into the data-only format of :mod:`ewip_bullet.controllers.policy`
+(``actor.safetensors``, ``policy.onnx``) and writes ``policy.json``: algorithm, env id/kwargs,
+control period, error-history length, the actor, the normalisation statistics, the config,
+seed, env steps / episodes / wall-clock at which that model was saved, the run's totals,
+its evaluation on the paper trajectory and the git commit.
+
+``RUN_DIR`` may also be a policy folder in the old layout (``policy.json`` + ``model.zip``
++ ``vecnormalize.pkl``, no ``run.json``): it is converted with its ``policy.json`` kept.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
+import pickle
 import sys
 from pathlib import Path
 from typing import Any
 
-from .callbacks import write_json_atomic
+import numpy as np
+
+from ..controllers.policy import ActorSpec, Normalization, save_policy
 
 #: Models a run saves, in the order tried when the requested one is missing.
 CHOICES = ("best_success", "first_success", "best_model", "final_model")
@@ -27,8 +34,14 @@ _STATE_KEY = {"best_success": "best_success", "first_success": "first_success", 
 
 def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_success",
                   variant: str | None = None, fallback: bool = False) -> Path:
-    """Copy model ``which`` of ``run_dir`` into ``dest`` with a ``policy.json``; returns ``dest``."""
+    """Convert model ``which`` of ``run_dir`` into the data-only folder ``dest``; returns ``dest``."""
     run_dir, dest = Path(run_dir), Path(dest)
+    if not (run_dir / "run.json").exists() and (run_dir / "policy.json").exists() and (run_dir / "model.zip").exists():
+        # An old-layout shipped policy folder: convert it, keeping its provenance.
+        meta = json.loads((run_dir / "policy.json").read_text())
+        if variant:
+            meta["variant"] = variant
+        return convert_sb3(run_dir, dest, meta)
     if which not in CHOICES:
         raise ValueError(f"which must be one of {CHOICES}, got {which!r}")
     order = [which] + ([c for c in CHOICES if c != which] if fallback else [])
@@ -67,14 +80,75 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "commit": run.get("git_commit"),
         "config": run.get("config"),
     }
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in ("model.zip", "vecnormalize.pkl"):
-        (dest / name).unlink(missing_ok=True)
-        src = run_dir / chosen / name
-        if src.exists():
-            shutil.copyfile(src, dest / name)
-    write_json_atomic(dest / "policy.json", meta)
-    return dest
+    return convert_sb3(run_dir / chosen, dest, meta)
+
+
+def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any]) -> Path:
+    """Write the data-only folder ``dest`` from the SB3 ``src/model.zip`` (+ ``src/vecnormalize.pkl``).
+
+    Unpickles both: only for the project's own, trusted files. ``meta`` (algorithm first) goes into
+    ``policy.json`` with the actor and normalisation entries added. Stale SB3 files in ``dest`` are removed
+    so the folder stays data only."""
+    import stable_baselines3
+
+    src, dest = Path(src), Path(dest)
+    cls = getattr(stable_baselines3, str(meta["algo"]).upper(), None)
+    if cls is None:
+        raise ValueError(f"unknown algorithm {meta['algo']!r}")
+    model = cls.load(src / "model.zip", device="cpu", print_system_info=False)
+    spec, state_dict = sb3_actor(model)
+    norm = None
+    if (src / "vecnormalize.pkl").exists():
+        with open(src / "vecnormalize.pkl", "rb") as f:
+            stats = pickle.load(f)
+        if getattr(stats, "norm_obs", True):
+            norm = Normalization(np.asarray(stats.obs_rms.mean, dtype=np.float64),
+                                 np.asarray(stats.obs_rms.var, dtype=np.float64),
+                                 float(stats.clip_obs), float(stats.epsilon))
+    out = save_policy(dest, spec, state_dict, norm, meta)
+    if src.resolve() != dest.resolve():
+        for name in ("model.zip", "vecnormalize.pkl"):
+            (dest / name).unlink(missing_ok=True)
+    return out
+
+
+def sb3_actor(model: Any) -> tuple[ActorSpec, dict[str, Any]]:
+    """The deterministic actor of an SB3 DDPG/TD3 or PPO/A2C model as ``(spec, state_dict)`` for
+    :func:`~ewip_bullet.controllers.policy.build_actor`.
+
+    DDPG/TD3: ``actor.mu`` = Linear/act/…/Linear/Tanh. PPO/A2C: ``mlp_extractor.policy_net`` then
+    ``action_net``: the Gaussian mean (also with gSDE), which SB3's ``predict`` clips to [-1, 1]."""
+    from torch import nn
+
+    policy = model.policy
+    # TD3Policy keeps its extractor on the actor; ActorCriticPolicy on itself.
+    extractor = getattr(policy, "features_extractor", None) or getattr(getattr(policy, "actor", None),
+                                                                       "features_extractor", None)
+    if type(extractor).__name__ != "FlattenExtractor":
+        raise ValueError(f"only MLP policies on a flat observation are supported, got {type(extractor).__name__}")
+    if hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
+        mods = list(policy.actor.mu)
+        if not isinstance(mods[-1], nn.Tanh):
+            raise ValueError("a DDPG/TD3 actor ending in Tanh was expected")
+        mods, output = mods[:-1], "tanh"
+    elif hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):
+        if getattr(policy, "squash_output", False):
+            raise ValueError("squashed (gSDE squash_output) PPO policies are not supported")
+        mods, output = list(policy.mlp_extractor.policy_net) + [policy.action_net], "clip"
+    else:
+        raise ValueError(f"unsupported SB3 policy {type(policy).__name__}")
+    linears = [m for m in mods if isinstance(m, nn.Linear)]
+    acts = {type(m) for m in mods if not isinstance(m, nn.Linear)}
+    names = {nn.ReLU: "relu", nn.Tanh: "tanh"}
+    if len(acts) > 1 or not acts.issubset(names) or len(mods) != 2 * len(linears) - 1:
+        raise ValueError(f"unsupported actor layers: {[type(m).__name__ for m in mods]}")
+    activation = names[acts.pop()] if acts else "relu"
+    spec = ActorSpec(tuple([linears[0].in_features] + [m.out_features for m in linears]), activation, output)
+    state_dict = {}
+    for i, lin in enumerate(linears):
+        state_dict[f"{2 * i}.weight"] = lin.weight.detach().clone()
+        state_dict[f"{2 * i}.bias"] = lin.bias.detach().clone()
+    return spec, state_dict
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,7 +19,6 @@ import csv
 import datetime as _dt
 import functools
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -41,9 +40,11 @@ from .config import TrainConfig, algorithm_class, build_policy_kwargs, load_conf
 SCORE_WINDOW = 5
 
 
-def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, start_x_range: list[float] | None = None):
-    """Create one env (module-level, so SubprocVecEnv workers can pickle it)."""
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, wrappers: list[dict[str, Any]] | None = None):
+    """Create one env with the config's disturbance wrappers (module-level, so SubprocVecEnv
+    workers can pickle it)."""
     import ewip_bullet  # noqa: F401  (registers EWIP-v0 / EWIP-EH-v0)
+    from ..envs.wrappers import apply_wrappers
 
     kwargs = dict(env_kwargs or {})
     if isinstance(kwargs.get("trajectory"), (list, tuple)):
@@ -51,44 +52,18 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, start_x_rang
         from ..trajectory import Trajectory
 
         kwargs["trajectory"] = Trajectory.from_waypoints(kwargs["trajectory"], name="config")
-    env = gym.make(env_id, **kwargs)
-    if start_x_range is not None:
-        env = RandomStartX(env, start_x_range)
-    return env
-
-
-class RandomStartX(gym.Wrapper):
-    """Exploring starts: each episode starts upright at rest at x ~ U[lo, hi] (φ = x / R_w, rolled
-    there), with the env's own θ / θ̇ perturbation amplitudes; the reference is unchanged."""
-
-    def __init__(self, env, x_range) -> None:
-        super().__init__(env)
-        self.lo, self.hi = float(x_range[0]), float(x_range[1])
-
-    def reset(self, *, seed=None, options=None):
-        if options and options.get("state") is not None:
-            return self.env.reset(seed=seed, options=options)
-        if seed is not None:
-            self.env.reset(seed=seed)  # seed the env's generator, then draw the start from it
-        u = self.env.unwrapped
-        rng = u.np_random
-        s = u.sim.rest_state()
-        s[0] = rng.uniform(self.lo, self.hi)
-        s[3] = s[0] / u.params.wheel_radius
-        scale = getattr(u, "reset_noise_scale", 1.0)
-        s[2] = 0.02 * scale * rng.uniform(-1, 1)
-        s[7] = 0.05 * scale * rng.uniform(-1, 1)
-        return self.env.reset(options={"state": s})
+    return apply_wrappers(gym.make(env_id, **kwargs), wrappers)
 
 
 def make_eval_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
-    """The evaluation env: the paper trajectory from rest, no reset noise."""
+    """The evaluation env: the paper trajectory from rest, no disturbance wrappers
+    (:class:`~ewip_bullet.training.callbacks.PaperEval` adds start noise for its later episodes)."""
     kwargs = dict(env_kwargs or {})
     if env_id.startswith("EWIP"):
         from ..trajectory import PAPER_TRAJECTORY
 
-        kwargs["reset_noise_scale"] = 0.0
         kwargs["trajectory"] = PAPER_TRAJECTORY
+        kwargs["reset_noise_scale"] = 0.0
     return make_env(env_id, kwargs)
 
 
@@ -279,7 +254,7 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     set_random_seed(env_seed)
     vec_cls = SubprocVecEnv if (cfg.n_envs > 1 and cfg.vec_env == "subproc") else DummyVecEnv
     venv = make_vec_env(functools.partial(make_env, cfg.env_id), n_envs=cfg.n_envs, seed=env_seed,
-                        env_kwargs={"env_kwargs": cfg.env_kwargs, "start_x_range": cfg.start_x_range},
+                        env_kwargs={"env_kwargs": cfg.env_kwargs, "wrappers": cfg.wrappers},
                         vec_env_cls=vec_cls)
     if cfg.normalize is not None:
         if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
@@ -305,7 +280,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
 
     episode_logger = EpisodeLogger(out / "episodes.csv", state)
     evaluator = PaperEval(functools.partial(make_eval_env, cfg.env_id, cfg.env_kwargs), out, state,
-                          cfg.eval_freq, episode_logger, stop_on_success=cfg.stop_on_success, verbose=verbose)
+                          cfg.eval_freq, episode_logger, stop_on_success=cfg.stop_on_success,
+                          eval_episodes=cfg.eval_episodes, verbose=verbose)
     checkpointer = Checkpointer(out, state, cfg.checkpoint_freq, episode_logger)
     callbacks = [episode_logger, evaluator, checkpointer]
     if max_minutes is not None:
