@@ -12,6 +12,7 @@ from ..params import EWIPParams
 from ..plotting import pyplot, save_figure
 from ..runner import EpisodeLog
 from ..task import rest_state
+from .config import HeatmapSpec
 
 __all__ = ["plot_paper_figures", "torque_grid", "torque_heatmaps", "map_similarity", "write_similarity"]
 
