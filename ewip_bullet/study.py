@@ -38,6 +38,7 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -339,8 +340,8 @@ def _fmt_min(seconds: float) -> str:
 
 # --------------------------------------------------------------------------- driver
 
-def init_ray(address: str | None, max_concurrent: int | None) -> str:
-    """Start a local Ray (quiet, temp files in a temp dir) or connect to ``address``; returns the address."""
+def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str) -> str:
+    """Start a local Ray (quiet, its files in ``temp_dir``) or connect to ``address``; returns the address."""
     import logging
 
     import ray
@@ -350,8 +351,7 @@ def init_ray(address: str | None, max_concurrent: int | None) -> str:
     if address:
         ray.init(address=address, **quiet)
     else:
-        ray.init(num_cpus=max_concurrent or os.cpu_count(), _temp_dir=tempfile.mkdtemp(prefix="ewip-ray-"),
-                 **quiet)
+        ray.init(num_cpus=max_concurrent or os.cpu_count(), _temp_dir=temp_dir, **quiet)
     return ray.get_runtime_context().gcs_address
 
 
@@ -368,7 +368,8 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
     results: dict[int, dict[str, Any]] = {}
     ray_address = ""
     if todo:
-        ray_address = init_ray(address, max_concurrent)
+        temp_dir = tempfile.mkdtemp(prefix="ewip-ray-")
+        ray_address = init_ray(address, max_concurrent, temp_dir)
         task = ray.remote(num_cpus=study.num_cpus, max_retries=0)(execute_run)
         limit = max_concurrent or len(todo)
         pending = list(todo)
@@ -393,6 +394,7 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
             raise
         finally:
             ray.shutdown()
+            shutil.rmtree(temp_dir, ignore_errors=True)  # Ray's session logs; the runs log to study.log
 
     rows = [summary_row(r, results.get(i)) for i, r in enumerate(study.runs)]
     write_summary_csv(out / "summary.csv", rows)
