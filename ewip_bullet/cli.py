@@ -15,6 +15,7 @@ COMMANDS = {
     "mpc": ("ewip_bullet.mpc_cli", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),
     "study": ("ewip_bullet.study", "main", "run a grid of training runs (variants x seeds) on Ray"),
+    "stats": ("ewip_bullet.statistics", "main", "IQM and bootstrap CIs over seeds from a study's evaluations"),
 }
 
 
