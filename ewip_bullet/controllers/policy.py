@@ -1,122 +1,487 @@
 """Trained RL policies (SB3 DDPG/PPO) as controllers with the common interface.
 
-A shipped policy is a folder (``policies/<variant>/``) holding
+A shipped policy is a data-only folder (``policies/<variant>/``, format version 1):
 
-* ``model.zip`` — the Stable-Baselines3 model;
-* ``vecnormalize.pkl`` — observation normalisation statistics, when the run used them;
-* ``policy.json`` — how it was made: algorithm, env id and kwargs (control period,
-  error-history length), config, seed, env steps, episodes, wall-clock time, commit.
+* ``policy.json`` — how it was made (algorithm, env id and kwargs, control period,
+  error-history length, config, seed, env steps, episodes, wall-clock time, commit),
+  ``"actor"``: the network (layer sizes, activation, output squashing, weights file) and
+  ``"normalization"``: the observation statistics (mean, var, clip_obs, epsilon) or null;
+* ``actor.safetensors`` — the actor's weights;
+* ``policy.onnx`` — the same actor with the normalisation folded in (input: the raw
+  float32 observation ``obs``; output: the action ``action`` in [-1, 1]).
 
-:func:`load_policy` turns such a folder into a :class:`PolicyController`, which
-builds the observation the policy was trained on from the state and its own
-trajectory — the 10-state followed by ``error_history`` pairs ``(x_ref − x, z_ref − z)``
-of the last control steps, most recent first, the history filled with the current
-error at the first call after :meth:`~PolicyController.reset`, exactly as
-:class:`ewip_bullet.envs.EWIPEnv` does — and returns the deterministic action
-scaled to physical units ``(tau, f_in)``.
+:func:`load_policy` turns such a folder into a :class:`PolicyController` without
+unpickling anything: the actor is rebuilt as a ``torch.nn.Sequential`` from the metadata
+and its weights are read from the safetensors file (``backend="torch"``, the default), or
+``policy.onnx`` is run with onnxruntime (``backend="onnx"``, what a robot would run).
+
+Stable-Baselines3 files (``model.zip``, ``vecnormalize.pkl``) are pickles: loading one can
+run any code its author put in it. They are loaded only on request —
+``trust_pickle=True`` or the environment variable ``EWIP_TRUST_PICKLE=1`` — and
+``ewip train export`` converts them into the data-only format.
+
+The controller builds the observation the policy was trained on with
+:class:`ewip_bullet.task.Observation` (the 10-state, then ``error_history`` error pairs)
+and returns the deterministic action scaled to physical units ``(tau, f_in)``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..params import EWIPParams
+from ..task import STATE_DIM, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 
-__all__ = ["PolicyController", "load_policy"]
+__all__ = ["PolicyController", "load_policy", "save_policy", "build_actor", "Normalization", "ActorSpec",
+           "PickleRefusedError", "FORMAT_VERSION", "BACKENDS", "TRUST_PICKLE_ENV"]
 
+#: Version of the data-only folder layout written by :func:`save_policy`.
+FORMAT_VERSION = 1
+#: What :func:`load_policy` can run the actor with.
+BACKENDS = ("torch", "onnx")
+#: Set to ``1`` to allow unpickling (same as ``trust_pickle=True``).
+TRUST_PICKLE_ENV = "EWIP_TRUST_PICKLE"
+WEIGHTS_FILE, ONNX_FILE, META_FILE = "actor.safetensors", "policy.onnx", "policy.json"
+ACTIVATIONS = ("relu", "tanh")
+#: ``tanh``: a tanh output layer (DDPG's actor); ``clip``: the Gaussian mean clipped to [-1, 1]
+#: (PPO's deterministic action, as SB3 clips it to the action space).
+OUTPUTS = ("tanh", "clip")
+
+
+class PickleRefusedError(ValueError):
+    """Loading a pickle-based file was refused because it was not trusted."""
+
+
+def _trusted(trust_pickle: bool) -> bool:
+    return bool(trust_pickle) or os.environ.get(TRUST_PICKLE_ENV, "") == "1"
+
+
+def _refuse(path: Path) -> PickleRefusedError:
+    return PickleRefusedError(
+        f"{path}: refusing to load a pickle-based file (Stable-Baselines3 model.zip / .pkl): unpickling can run "
+        f"arbitrary code from the file. Load a data-only policy folder ({META_FILE} + {WEIGHTS_FILE}) instead, "
+        f"convert this one with 'ewip train export', or, if you trust where it came from, opt in with "
+        f"load_policy(..., trust_pickle=True) or {TRUST_PICKLE_ENV}=1.")
+
+
+# ----------------------------------------------------------------------------- the network
+
+@dataclass(frozen=True)
+class ActorSpec:
+    """The actor's architecture: ``layers`` are the sizes from the observation to the action."""
+
+    layers: tuple[int, ...]
+    activation: str
+    output: str
+
+    def __post_init__(self) -> None:
+        if len(self.layers) < 2 or not all(isinstance(n, int) and n > 0 for n in self.layers):
+            raise ValueError(f"actor layers must be >= 2 positive integers, got {self.layers!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"actor activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if self.output not in OUTPUTS:
+            raise ValueError(f"actor output must be one of {OUTPUTS}, got {self.output!r}")
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "ActorSpec":
+        if not isinstance(data, dict):
+            raise ValueError(f"'actor' must be a mapping, got {type(data).__name__}")
+        try:
+            return cls(tuple(data["layers"]), data["activation"], data["output"])
+        except KeyError as err:
+            raise ValueError(f"'actor' lacks {err}") from None
+        except TypeError as err:
+            raise ValueError(f"'actor': {err}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"layers": list(self.layers), "activation": self.activation, "output": self.output,
+                "weights": WEIGHTS_FILE}
+
+
+def build_actor(spec: ActorSpec):
+    """The actor as ``torch.nn.Sequential``: Linear, activation, …, Linear, then Tanh (``tanh``)
+    or Hardtanh(-1, 1) (``clip``). Its state-dict keys (``0.weight``, ``0.bias``, ``2.weight``…)
+    are those of ``actor.safetensors``."""
+    from torch import nn
+
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[spec.activation]
+    mods: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(spec.layers[:-1], spec.layers[1:])):
+        mods.append(nn.Linear(n_in, n_out))
+        if i < len(spec.layers) - 2:
+            mods.append(act())
+    mods.append(nn.Tanh() if spec.output == "tanh" else nn.Hardtanh(-1.0, 1.0))
+    return nn.Sequential(*mods)
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """VecNormalize's observation statistics: ``clip((obs − mean) / sqrt(var + epsilon), ±clip_obs)``."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    clip_obs: float = 10.0
+    epsilon: float = 1e-8
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        # float64 arithmetic, as VecNormalize does, then float32 as the policy receives it.
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    @classmethod
+    def from_dict(cls, data: Any, dim: int) -> "Normalization | None":
+        if data is None:
+            return None
+        if not isinstance(data, dict):
+            raise ValueError(f"'normalization' must be a mapping or null, got {type(data).__name__}")
+        try:
+            mean = np.asarray(data["obs_mean"], dtype=np.float64)
+            var = np.asarray(data["obs_var"], dtype=np.float64)
+            clip_obs, eps = float(data["clip_obs"]), float(data["epsilon"])
+        except KeyError as err:
+            raise ValueError(f"'normalization' lacks {err}") from None
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"'normalization': {err}") from None
+        if mean.shape != (dim,) or var.shape != (dim,):
+            raise ValueError(f"observation-size mismatch: 'normalization' has {mean.shape} mean and {var.shape} var, "
+                             f"the observation has {dim} values")
+        if not (np.all(np.isfinite(mean)) and np.all(var >= 0) and clip_obs > 0 and eps >= 0):
+            raise ValueError("'normalization' must hold finite means, non-negative variances, clip_obs > 0")
+        return cls(mean, var, clip_obs, eps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"obs_mean": [float(v) for v in self.mean], "obs_var": [float(v) for v in self.var],
+                "clip_obs": float(self.clip_obs), "epsilon": float(self.epsilon)}
+
+
+class Policy(Protocol):
+    """Raw float32 observations ``(n, dim)`` to actions ``(n, 2)`` in [-1, 1]."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class TorchPolicy:
+    """The data-only actor run with torch (normalisation applied in numpy first)."""
+
+    def __init__(self, net, normalization: Normalization | None) -> None:
+        self.net = net.eval()
+        self.normalization = normalization
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's ``model.predict`` on an already normalised observation (the actor is deterministic)."""
+        import torch
+
+        x = np.asarray(obs, dtype=np.float32)
+        with torch.inference_mode():
+            a = self.net(torch.from_numpy(x.reshape(-1, x.shape[-1]))).numpy()
+        return a.reshape(x.shape[:-1] + a.shape[-1:]), None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        norm = obs if self.normalization is None else self.normalization(obs)
+        return self.predict(norm)[0]
+
+
+class OnnxPolicy:
+    """``policy.onnx`` run with onnxruntime (normalisation inside the graph)."""
+
+    def __init__(self, path: Path, dim: int) -> None:
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1  # a 2-layer MLP: threads cost more than they gain
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as err:  # onnxruntime raises its own exception types
+            raise ValueError(f"{path}: not a loadable ONNX model: {err}") from None
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        if [i.name for i in inputs] != ["obs"] or [o.name for o in outputs] != ["action"]:
+            raise ValueError(f"{path}: expected one input 'obs' and one output 'action'")
+        got = inputs[0].shape[-1]
+        if got != dim:
+            raise ValueError(f"{path}: observation-size mismatch: the model observes {got} values, "
+                             f"{META_FILE} implies {dim}")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        a = self.session.run(["action"], {"obs": x.reshape(-1, x.shape[-1])})[0]
+        return a.reshape(x.shape[:-1] + a.shape[-1:])
+
+
+class SB3Policy:
+    """A trusted Stable-Baselines3 model (``trust_pickle``): ``model.predict`` after the normalisation."""
+
+    def __init__(self, model: Any, normalization: Normalization | None) -> None:
+        self.model = model
+        self.normalization = normalization
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.model.predict(obs, deterministic=deterministic)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        norm = obs if self.normalization is None else self.normalization(obs)
+        action, _ = self.model.predict(norm, deterministic=True)
+        return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+
+
+# ----------------------------------------------------------------------------- the controller
 
 class PolicyController(Controller):
-    """A trained SB3 policy behind ``reset()`` / ``act(state, t)``.
+    """A trained policy behind ``reset()`` / ``act(state, t)``.
 
     ``act`` must be called once per control step (every ``control_dt``), as
     :func:`ewip_bullet.runner.run_episode` does: each call ages the error history.
     """
 
-    def __init__(self, model: Any, meta: dict[str, Any], obs_rms: tuple[np.ndarray, np.ndarray] | None = None,
-                 clip_obs: float = 10.0, epsilon: float = 1e-8, trajectory: Trajectory = PAPER_TRAJECTORY,
-                 params: EWIPParams = EWIPParams(), name: str | None = None) -> None:
+    def __init__(self, policy: Policy, meta: dict[str, Any], normalization: Normalization | None = None,
+                 trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
+                 name: str | None = None, backend: str = "torch") -> None:
         super().__init__(trajectory=trajectory, params=params, control_dt=float(meta["control_dt"]))
-        self.model = model
+        self.policy = policy
+        self.model = policy  # SB3-style ``predict`` on normalised observations (torch / SB3 backends)
         self.meta = meta
+        self.backend = backend
         self.name = name or meta.get("variant", "policy")
         self.error_history = int(meta.get("error_history", 0))
-        self._obs_rms = obs_rms
-        self._clip_obs = float(clip_obs)
-        self._eps = float(epsilon)
-        self._hist: np.ndarray | None = None
+        self.normalization = normalization
+        self._obs = Observation(self.error_history)
+        self._fresh = True
         self._scale = np.array([params.tau_max, params.f_in_max])
 
     def reset(self) -> None:
-        self._hist = None
+        self._fresh = True
 
     def observation(self, state: np.ndarray, t: float) -> np.ndarray:
-        """The policy's observation at ``(state, t)`` (updates the error history; float32, unnormalised)."""
+        """The policy's observation at ``(state, t)`` (ages the error history; float32, unnormalised)."""
         state = np.asarray(state, dtype=float)
-        if state.shape != (10,):
-            raise ValueError(f"state must have shape (10,), got {state.shape}")
-        if self.error_history == 0:
-            return state.astype(np.float32)
-        e = np.array([float(self.trajectory.x_ref(t)) - state[0], float(self.trajectory.z_ref(t)) - state[1]])
-        if self._hist is None:
-            self._hist = np.tile(e, (self.error_history, 1))
-        else:
-            self._hist[1:] = self._hist[:-1].copy()
-            self._hist[0] = e
-        return np.concatenate([state, self._hist.ravel()]).astype(np.float32)
+        if state.shape != (STATE_DIM,):
+            raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
+        ref = np.array([float(self.trajectory.x_ref(t)), float(self.trajectory.z_ref(t))])
+        obs = self._obs.reset(state, ref) if self._fresh else self._obs.step(state, ref)
+        self._fresh = False
+        return obs.astype(np.float32)  # a copy: the builder reuses its buffer
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Apply the training run's VecNormalize statistics (identity when it had none)."""
-        if self._obs_rms is None:
-            return obs
-        mean, var = self._obs_rms
-        return np.clip((obs - mean) / np.sqrt(var + self._eps), -self._clip_obs, self._clip_obs).astype(np.float32)
+        return obs if self.normalization is None else self.normalization(obs)
 
-    def act(self, state: np.ndarray, t: float) -> tuple[float, float]:
-        obs = self.normalize(self.observation(state, t))
-        action, _ = self.model.predict(obs, deterministic=True)
-        a = np.clip(np.asarray(action, dtype=float).ravel(), -1.0, 1.0) * self._scale
+    def action(self, obs: np.ndarray) -> tuple[float, float]:
+        """``(tau, f_in)`` for a raw observation (as :meth:`observation` returns it)."""
+        a = np.clip(np.asarray(self.policy(obs), dtype=float).ravel(), -1.0, 1.0) * self._scale
         return float(a[0]), float(a[1])
 
+    def act(self, state: np.ndarray, t: float) -> tuple[float, float]:
+        return self.action(self.observation(state, t))
 
-def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY,
-                params: EWIPParams = EWIPParams()) -> PolicyController:
-    """Load a policy folder (``model.zip``, optional ``vecnormalize.pkl``, ``policy.json``) as a controller.
 
-    Args:
-        path: the folder, or its ``policy.json`` / ``model.zip``.
-        trajectory: the reference to track (the paper's, which the policies were trained on, by default).
-        params: the robot (scales the normalised action to N·m and N).
-    """
-    path = Path(path)
-    folder = path.parent if path.is_file() else path
-    meta_path = folder / "policy.json"
-    if not meta_path.exists():
-        raise FileNotFoundError(f"no policy.json in {folder}")
-    meta = json.loads(meta_path.read_text())
+# ----------------------------------------------------------------------------- loading
+
+def _read_meta(meta_path: Path) -> dict[str, Any]:
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{meta_path}: no such file (a policy folder holds {META_FILE})")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{meta_path}: not valid JSON: {err}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
     for key in ("algo", "control_dt"):
         if key not in meta:
             raise ValueError(f"{meta_path}: missing {key!r}")
+    eh = meta.get("error_history", 0)
+    if isinstance(eh, bool) or not isinstance(eh, int) or eh < 0:
+        raise ValueError(f"{meta_path}: error_history must be a non-negative integer, got {eh!r}")
+    return meta
 
-    from ..training.config import algorithm_class
 
-    model = algorithm_class(meta["algo"]).load(folder / "model.zip", device="cpu", print_system_info=False)
-    expected = 10 + 2 * int(meta.get("error_history", 0))
+def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
+                backend: str = "torch", trust_pickle: bool = False) -> PolicyController:
+    """Load a policy folder as a controller.
+
+    Args:
+        path: the folder, or a file in it (``policy.json``; ``model.zip`` / ``.pkl`` only when trusted).
+        trajectory: the reference to track (the paper's, which the policies were trained on, by default).
+        params: the robot (scales the normalised action to N·m and N).
+        backend: ``"torch"`` (``actor.safetensors``) or ``"onnx"`` (``policy.onnx`` with onnxruntime).
+        trust_pickle: allow loading a Stable-Baselines3 ``model.zip`` + ``vecnormalize.pkl`` (pickles: they
+            can run code) when the folder has no data-only actor, or when ``path`` names such a file.
+            ``EWIP_TRUST_PICKLE=1`` does the same.
+    Raises:
+        FileNotFoundError: a file the format needs is missing.
+        PickleRefusedError: only pickle-based files are there (or named) and they are not trusted.
+        ValueError: an unknown backend, a corrupt or inconsistent file (the message names it).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such policy folder or file")
+    folder = path.parent if path.is_file() else path
+    named_pickle = path.is_file() and path.suffix in (".zip", ".pkl")
+    if named_pickle or (not (folder / WEIGHTS_FILE).exists() and (folder / "model.zip").exists()):
+        if not _trusted(trust_pickle):
+            raise _refuse(path if named_pickle else folder / "model.zip")
+        if backend != "torch":
+            raise ValueError(f"{folder}: backend {backend!r} needs a data-only folder ({ONNX_FILE}); "
+                             f"convert it with 'ewip train export'")
+        return _load_sb3(folder, trajectory, params)
+
+    meta_path = folder / META_FILE
+    meta = _read_meta(meta_path)
+    if "actor" not in meta or "format_version" not in meta:
+        raise ValueError(f"{meta_path}: not a data-only policy (no 'format_version' / 'actor'); convert the folder "
+                         f"with 'ewip train export'")
+    if meta["format_version"] != FORMAT_VERSION:
+        raise ValueError(f"{meta_path}: format_version {meta['format_version']!r} is not supported "
+                         f"(this version reads {FORMAT_VERSION})")
+    dim = STATE_DIM + 2 * int(meta.get("error_history", 0))
+    try:
+        spec = ActorSpec.from_dict(meta["actor"])
+        norm = Normalization.from_dict(meta.get("normalization"), dim)
+    except ValueError as err:
+        raise ValueError(f"{meta_path}: {err}") from None
+    if spec.layers[0] != dim:
+        raise ValueError(f"{meta_path}: observation-size mismatch: the actor observes {spec.layers[0]} values, "
+                         f"error_history {meta.get('error_history', 0)} implies {dim}")
+    if spec.layers[-1] != 2:
+        raise ValueError(f"{meta_path}: the actor outputs {spec.layers[-1]} values, the robot takes 2")
+
+    if backend == "onnx":
+        onnx_path = folder / ONNX_FILE
+        if not onnx_path.is_file():
+            raise FileNotFoundError(f"{onnx_path}: no such file (backend='onnx' runs it)")
+        policy: Policy = OnnxPolicy(onnx_path, dim)
+    else:
+        policy = TorchPolicy(_load_weights(folder / WEIGHTS_FILE, spec), norm)
+    return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend)
+
+
+def _load_weights(weights_path: Path, spec: ActorSpec):
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    if not weights_path.is_file():
+        raise FileNotFoundError(f"{weights_path}: no such file (the actor's weights)")
+    try:
+        tensors = load_file(str(weights_path), device="cpu")
+    except (SafetensorError, OSError, ValueError) as err:
+        raise ValueError(f"{weights_path}: not a readable safetensors file: {err}") from None
+    net = build_actor(spec)
+    try:
+        net.load_state_dict(tensors, strict=True)
+    except RuntimeError as err:  # missing/unexpected keys or wrong shapes (e.g. another observation size)
+        raise ValueError(f"{weights_path}: does not match the actor in {META_FILE}: {err}") from None
+    return net
+
+
+def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> PolicyController:
+    """The pre-format-1 folder: SB3 ``model.zip`` (+ ``vecnormalize.pkl``). Trusted callers only."""
+    import stable_baselines3
+
+    meta = _read_meta(folder / META_FILE)
+    algo = str(meta["algo"]).upper()
+    cls = getattr(stable_baselines3, algo, None)
+    if cls is None:
+        raise ValueError(f"{folder / META_FILE}: unknown algorithm {meta['algo']!r}")
+    zip_path = folder / "model.zip"
+    if not zip_path.is_file():
+        raise FileNotFoundError(f"{zip_path}: no such file")
+    model = cls.load(zip_path, device="cpu", print_system_info=False)
+    dim = STATE_DIM + 2 * int(meta.get("error_history", 0))
     got = int(np.prod(model.observation_space.shape))
-    if got != expected:
-        raise ValueError(f"{folder}: the model observes {got} values, policy.json implies {expected}")
-    obs_rms, clip_obs, eps = None, 10.0, 1e-8
+    if got != dim:
+        raise ValueError(f"{zip_path}: observation-size mismatch: the model observes {got} values, "
+                         f"{META_FILE} implies {dim}")
+    norm = None
     vn = folder / "vecnormalize.pkl"
     if vn.exists():
         with open(vn, "rb") as f:
-            norm = pickle.load(f)
-        if getattr(norm, "norm_obs", True):
-            obs_rms = (np.asarray(norm.obs_rms.mean, dtype=np.float64), np.asarray(norm.obs_rms.var, dtype=np.float64))
-        clip_obs, eps = float(norm.clip_obs), float(norm.epsilon)
-    return PolicyController(model, meta, obs_rms, clip_obs, eps, trajectory=trajectory, params=params)
+            stats = pickle.load(f)
+        if getattr(stats, "norm_obs", True):
+            norm = Normalization(np.asarray(stats.obs_rms.mean, dtype=np.float64),
+                                 np.asarray(stats.obs_rms.var, dtype=np.float64),
+                                 float(stats.clip_obs), float(stats.epsilon))
+    return PolicyController(SB3Policy(model, norm), meta, norm, trajectory=trajectory, params=params,
+                            backend="sb3")
+
+
+# ----------------------------------------------------------------------------- saving
+
+def save_policy(dest: str | Path, spec: ActorSpec, state_dict: dict[str, Any], normalization: Normalization | None,
+                meta: dict[str, Any]) -> Path:
+    """Write the data-only folder: ``policy.json`` (``meta`` + format, actor, normalisation),
+    ``actor.safetensors`` and ``policy.onnx``; returns ``dest``."""
+    from safetensors.torch import save_file
+
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    net = build_actor(spec)
+    net.load_state_dict(state_dict, strict=True)  # checks keys and shapes before anything is written
+    tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in net.state_dict().items()}
+    save_file(tensors, str(dest / WEIGHTS_FILE), metadata={"format": "ewip-actor", "format_version": "1"})
+    (dest / ONNX_FILE).write_bytes(_onnx_model(spec, tensors, normalization).SerializeToString())
+    full = dict(meta)
+    full.update(format_version=FORMAT_VERSION, observation_dim=spec.layers[0], normalize=normalization is not None,
+                actor=spec.to_dict(), normalization=None if normalization is None else normalization.to_dict(),
+                onnx=ONNX_FILE)
+    tmp = dest / (META_FILE + ".tmp")
+    tmp.write_text(json.dumps(full, indent=2) + "\n")
+    tmp.replace(dest / META_FILE)
+    return dest
+
+
+def _onnx_model(spec: ActorSpec, tensors: dict[str, Any], normalization: Normalization | None):
+    """The actor as an ONNX graph (opset 17) with the normalisation folded in, written with
+    onnx.helper (plain Gemm/Relu/Tanh/Clip nodes: no exporter, any ONNX runtime runs it)."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    dim = spec.layers[0]
+    nodes, inits = [], []
+    x = "obs"
+    if normalization is not None:
+        # In float64 like VecNormalize, so the graph's normalised input equals the numpy one.
+        inits += [numpy_helper.from_array(normalization.mean.astype(np.float64), "obs_mean"),
+                  numpy_helper.from_array(np.sqrt(normalization.var + normalization.epsilon), "obs_std"),
+                  numpy_helper.from_array(np.array(-normalization.clip_obs), "clip_lo"),
+                  numpy_helper.from_array(np.array(normalization.clip_obs), "clip_hi")]
+        nodes += [helper.make_node("Cast", ["obs"], ["obs64"], to=TensorProto.DOUBLE),
+                  helper.make_node("Sub", ["obs64", "obs_mean"], ["centred"]),
+                  helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
+                  helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["clipped"]),
+                  helper.make_node("Cast", ["clipped"], ["obs_norm"], to=TensorProto.FLOAT)]
+        x = "obs_norm"
+    n_linear = len(spec.layers) - 1
+    for i in range(n_linear):
+        k = 2 * i  # index of the Linear in build_actor's Sequential
+        w, b = f"{k}.weight", f"{k}.bias"
+        inits += [numpy_helper.from_array(tensors[w].numpy().astype(np.float32), w),
+                  numpy_helper.from_array(tensors[b].numpy().astype(np.float32), b)]
+        nodes.append(helper.make_node("Gemm", [x, w, b], [f"linear{i}"], transB=1))
+        x = f"linear{i}"
+        if i < n_linear - 1:
+            nodes.append(helper.make_node({"relu": "Relu", "tanh": "Tanh"}[spec.activation], [x], [f"hidden{i}"]))
+            x = f"hidden{i}"
+    if spec.output == "tanh":
+        nodes.append(helper.make_node("Tanh", [x], ["action"]))
+    else:
+        inits += [numpy_helper.from_array(np.array(-1.0, np.float32), "one_lo"),
+                  numpy_helper.from_array(np.array(1.0, np.float32), "one_hi")]
+        nodes.append(helper.make_node("Clip", [x, "one_lo", "one_hi"], ["action"]))
+    graph = helper.make_graph(
+        nodes, "ewip_actor",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", dim])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", spec.layers[-1]])],
+        initializer=inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="ewip_bullet")
+    model.ir_version = 8  # readable by onnxruntime >= 1.10
+    onnx.checker.check_model(model)
+    return model
