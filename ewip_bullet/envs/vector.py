@@ -1,0 +1,338 @@
+"""The E-WIP task, N robots at once on the analytic backend: a natively vectorized Gymnasium env.
+
+``gymnasium.make_vec("EWIP-EH-v0", num_envs=N, vectorization_mode="vector_entry_point",
+backend="analytic", **kwargs)`` returns an :class:`EWIPVectorEnv`. It steps all N robots as
+numpy arrays (:class:`ewip_bullet.analytic.AnalyticSim`) and takes :class:`EWIPEnv`'s
+arguments. The observation, the reward, the fall and the start are :mod:`ewip_bullet.task`'s,
+the very code :class:`EWIPEnv` runs, so a policy sees the same task on either backend.
+
+Episode end and autoreset are those of Gymnasium's ``SyncVectorEnv`` over :class:`EWIPEnv`:
+termination by a fall, |x| out of bounds, non-finite physics or ``info["model_invalid"]`` (the
+no-slip model stopped holding: the friction it needs exceeds μ·N, or N ≤ 0); truncation when
+the reference ends; by default ``autoreset_mode=NEXT_STEP`` (the step after an episode's last
+one resets it and returns its first observation with reward 0). ``autoreset_mode="same_step"``
+resets within the same step and puts the last observation in ``info["final_obs"]`` (what SB3
+needs; :class:`ewip_bullet.training.vec_env.SB3VecEnv` uses it).
+
+``info`` holds the same keys as :class:`EWIPEnv`'s, each an array over the robots.
+
+Disturbances (``disturbances=[...]``, the config names of :mod:`ewip_bullet.envs.wrappers`)
+are their batched twins here, drawn per robot at each reset from that robot's generator:
+``reference_sampler``, ``start_states``, ``robot_randomization`` (a per-robot
+:class:`EWIPParams`), ``push`` and ``observation_noise``. Per-step noise comes from one
+generator seeded with the first robot's seed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from .. import task
+from ..params import EWIPParams
+from ..task import DEFAULT_START, STATE_DIM, Observation, Reward, StartDistribution
+from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
+from .wrappers import NOISE_STD, check_wrapper_specs
+
+__all__ = ["EWIPVectorEnv", "make_vector_env"]
+
+
+class EWIPVectorEnv(VectorEnv):
+    """N E-WIP robots on the analytic backend (see the module docstring)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        params: EWIPParams = EWIPParams(),
+        trajectory: Trajectory = PAPER_TRAJECTORY,
+        control_dt: float = 0.05,
+        physics_dt: float = 1e-3,
+        error_history: int = 0,
+        reset_noise_scale: float = 1.0,
+        start: StartDistribution = DEFAULT_START,
+        reward: str = "default",
+        max_abs_theta: float = task.FALL_ANGLE,
+        max_abs_x: float = task.MAX_ABS_X,
+        backend: str = "analytic",
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        disturbances: Sequence[dict[str, Any]] | None = None,
+        render_mode: str | None = None,
+        **reward_kwargs: Any,
+    ) -> None:
+        from ..analytic import AnalyticSim
+        from .ewip_env import EWIPEnv
+
+        if backend != "analytic":
+            raise ValueError(f"the vectorized env runs the analytic backend only, got backend={backend!r}; "
+                             "for PyBullet use vectorization_mode='sync' or 'async'")
+        if render_mode is not None:
+            raise ValueError("the vectorized analytic env does not render; use EWIPEnv (backend='pybullet')")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        try:
+            self.autoreset_mode = AutoresetMode(aliases.get(autoreset_mode, autoreset_mode))
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                             f"got {autoreset_mode!r}") from None
+        if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode {self.autoreset_mode.value!r} is not supported (next_step or same_step)")
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        # One single env checks every argument the two share, with the same messages; its spaces
+        # and action scale are this env's.
+        probe = EWIPEnv(params=params, trajectory=trajectory, control_dt=control_dt, physics_dt=physics_dt,
+                        error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
+                        reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
+                        **reward_kwargs)
+        probe.close()
+        self.num_envs = int(num_envs)
+        self.params = params
+        self.trajectory = trajectory
+        self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
+        self.error_history = probe.error_history
+        self.reset_noise_scale = probe.reset_noise_scale
+        self.start = start
+        self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x
+        self.reward_fn: Reward = probe.reward_fn
+        self.action_scale = probe.action_scale
+        self.single_observation_space = probe.observation_space
+        self.single_action_space = probe.action_space
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._scale = np.array(self.action_scale)
+
+        self._parse_disturbances(disturbances)
+        self.observation_builder = Observation(self.error_history)
+        self._noisy = Observation(self.error_history) if self._noise_std is not None else None
+        self.sim = AnalyticSim(params, num_envs=self.num_envs, physics_dt=self.physics_dt)
+
+        n = self.num_envs
+        self._rngs = [np.random.default_rng() for _ in range(n)]
+        self._step_rng = np.random.default_rng()
+        self._trajectories: list[Trajectory] = [trajectory] * n
+        self._ref = np.zeros((n, 1, 2))
+        self._ref_vel = np.zeros((n, 1, 2))
+        self._max_steps = np.ones(n, dtype=np.int64)
+        self._k = np.zeros(n, dtype=np.int64)
+        self._state = np.zeros((n, STATE_DIM))
+        self._done = np.zeros(n, dtype=bool)
+        self._push_k = np.full(n, -1, dtype=np.int64)
+        self._push_impulse = np.zeros(n)
+        self._rows = np.arange(n)
+        for i in range(n):  # the fixed reference; a reference sampler redraws it per episode
+            self._set_reference(i, trajectory)
+
+    # ------------------------------------------------------------------ setup
+    def _parse_disturbances(self, disturbances: Sequence[dict[str, Any]] | None) -> None:
+        self._family: ReferenceFamily | None = None
+        self._paper_probability = 0.0
+        self._start_override: StartDistribution | None = None
+        self._ranges: dict[str, tuple[float, float]] = {}
+        self._relative = True
+        self._push: dict[str, Any] | None = None
+        self._noise_std: np.ndarray | None = None
+        from .wrappers import ObservationNoise, RandomPush, ReferenceSampler, RobotRandomization, StartStates
+
+        # Build each single-env wrapper once on a probe: its own checks, messages and defaults.
+        from .ewip_env import EWIPEnv
+
+        for name, args in check_wrapper_specs(disturbances, "disturbances"):
+            probe = EWIPEnv(params=self.params, trajectory=self.trajectory, control_dt=self.control_dt,
+                            physics_dt=self.physics_dt, error_history=self.error_history, backend="analytic")
+            try:
+                if name == "reference_sampler":
+                    w = ReferenceSampler(probe, **args)
+                    self._family, self._paper_probability = w.family, w.paper_probability
+                elif name == "start_states":
+                    self._start_override = StartStates(probe, **args).distribution
+                elif name == "robot_randomization":
+                    w = RobotRandomization(probe, **args)
+                    self._ranges, self._relative = w.ranges, w.relative
+                elif name == "push":
+                    w = RandomPush(probe, **args)
+                    self._push = {"impulse": w.impulse, "time": w.time, "probability": w.probability}
+                elif name == "observation_noise":
+                    self._noise_std = ObservationNoise(probe, **args).std
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"disturbances ({name}): {err}") from None
+            finally:
+                probe.close()
+
+    def _set_reference(self, i: int, trajectory: Trajectory) -> None:
+        """Tabulate robot i's reference at its control instants (padded with the held end point)."""
+        steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
+        if steps + 1 > self._ref.shape[1]:
+            grow = steps + 1 - self._ref.shape[1]
+            self._ref = np.concatenate([self._ref, np.repeat(self._ref[:, -1:], grow, axis=1)], axis=1)
+            self._ref_vel = np.concatenate([self._ref_vel, np.zeros((self.num_envs, grow, 2))], axis=1)
+        ts = np.arange(self._ref.shape[1]) * self.control_dt
+        self._ref[i, :, 0] = trajectory.x_ref(ts)
+        self._ref[i, :, 1] = trajectory.z_ref(ts)
+        self._ref_vel[i] = trajectory.velocity(ts)
+        self._max_steps[i] = steps
+        self._trajectories[i] = trajectory
+
+    @property
+    def trajectories(self) -> list[Trajectory]:
+        """Each robot's current reference."""
+        return list(self._trajectories)
+
+    # ------------------------------------------------------------------ reset
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        """Draw a new episode for each robot in ``rows`` from its own generator, in EWIPEnv's order:
+        robot, reference, start, push."""
+        starts = self.sim.state()
+        dist = self._start_override or self.start.scaled(self.reset_noise_scale)
+        for i in rows:
+            rng = self._rngs[i]
+            if self._ranges:
+                nominal = self.params
+                draws = {k: (getattr(nominal, k) * rng.uniform(lo, hi) if self._relative else rng.uniform(lo, hi))
+                         for k, (lo, hi) in self._ranges.items()}
+                self.sim.set_params(i, nominal.replace(**draws))
+            if self._family is not None:
+                paper = rng.uniform() < self._paper_probability
+                self._set_reference(i, paper_trajectory(self.params) if paper else self._family.sample(rng, self.params))
+            starts[i] = dist.sample(rng, self.params)
+            if self._push is not None:
+                p = self._push
+                when = rng.uniform(*p["time"]) if p["time"] is not None else 0.5 * self._trajectories[i].duration
+                size, sign, happens = rng.uniform(*p["impulse"]), rng.choice([-1.0, 1.0]), rng.uniform() < p["probability"]
+                self._push_k[i] = math.ceil(when / self.control_dt - 1e-9) if happens else -1
+                self._push_impulse[i] = size * sign
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[rows] = True
+        self.sim.reset(starts, mask=mask)
+        state = self.sim.state()
+        self._state[mask] = state[mask]
+        self._k[mask] = 0
+        ref0 = self._ref[self._rows, 0]
+        self.observation_builder.reset(state, ref0, mask=mask)
+        if self._noisy is not None:
+            measured = state + self._noise_std * self._step_rng.standard_normal(state.shape)
+            self._noisy.reset(measured, ref0, mask=mask)
+            self._measured = measured
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
+        if options:
+            unknown = set(options) - {"state"}
+            if unknown:
+                raise ValueError(f"EWIPVectorEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+            self._step_rng = np.random.default_rng(None if seeds[0] is None else seeds[0] + 10_000_019)
+        self._reset_rows(self._rows)
+        if options and options.get("state") is not None:
+            s = np.broadcast_to(np.asarray(options["state"], dtype=float), (self.num_envs, STATE_DIM)).copy()
+            self.sim.reset(s)
+            self._state = self.sim.state()
+            self.observation_builder.reset(self._state, self._ref[self._rows, 0])
+        self._done[:] = False
+        return self._observation(), self._reset_info(self._rows)
+
+    def _observation(self) -> np.ndarray:
+        obs = self._noisy.current if self._noisy is not None else self.observation_builder.current
+        return obs.astype(np.float32)
+
+    def _reset_info(self, rows: np.ndarray) -> dict[str, Any]:
+        ref = self._ref[self._rows, 0]
+        return {"time": np.zeros(self.num_envs), "reference": ref, "tracking_error_x": ref[:, 0] - self._state[:, 0],
+                "tracking_error_z": ref[:, 1] - self._state[:, 1], "state": self._state.copy(),
+                "action_scale": np.broadcast_to(self._scale, (self.num_envs, 2)),
+                "physics_error": np.zeros(self.num_envs, dtype=bool),
+                "model_invalid": np.zeros(self.num_envs, dtype=bool)}
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"EWIPVectorEnv.step: actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("EWIPVectorEnv.step: actions must be finite (NaN or inf)")
+        a = np.clip(a, -1.0, 1.0)
+        restart = self._done.copy() if self.autoreset_mode is AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, bool)
+        if self._push is not None:
+            pushed = (self._k == self._push_k) & ~restart
+            if pushed.any():
+                self.sim.apply_impulse_to_bob(np.where(pushed, self._push_impulse, 0.0))
+        else:
+            pushed = None
+        physical = a * self._scale
+        prev = self._state
+        self.sim.step(physical[:, 0], physical[:, 1], self.n_substeps)
+        self._k += 1
+        state = self.sim.state()
+        k = np.minimum(self._k, self._max_steps)
+        ref, ref_vel = self._ref[self._rows, k], self._ref_vel[self._rows, k]
+
+        broken = ~np.isfinite(state).all(axis=1)
+        if broken.any():
+            state[broken] = prev[broken]  # keep the last finite state, as EWIPEnv keeps its last observation
+        did_fall = np.abs(state[:, 2]) > self.max_abs_theta
+        out = np.abs(state[:, 0]) > self.max_abs_x
+        invalid = np.asarray(self.sim.model_invalid, dtype=bool) & ~broken
+        reward, info = self.reward_fn(state, prev, a, ref, ref_vel, did_fall, out)
+        penalty = np.where(invalid & ~did_fall & ~out, -self.reward_fn.fall_penalty, info["reward_penalty"])
+        reward = reward - info["reward_penalty"] + penalty
+        info["reward_penalty"] = penalty
+        reward = np.where(broken, self.reward_fn.physics_error_penalty, reward)
+        terminated = did_fall | out | invalid | broken
+        truncated = ~terminated & (self._k >= self._max_steps)
+        self._state = state
+        self.observation_builder.step(state, ref)
+        if self._noisy is not None:
+            self._measured = state + self._noise_std * self._step_rng.standard_normal(state.shape)
+            self._noisy.step(self._measured, ref)
+        info.update(tracking_error_x=ref[:, 0] - state[:, 0], tracking_error_z=ref[:, 1] - state[:, 1],
+                    time=self._k * self.control_dt, reference=ref, action_physical=physical,
+                    state=state.copy(), physics_error=broken, model_invalid=invalid)
+        if self._noisy is not None:
+            info["observed_state"] = self._measured.copy()
+        if pushed is not None:
+            info["push"] = np.where(pushed, self._push_impulse, 0.0)
+        done = terminated | truncated
+
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            if restart.any():
+                rows = np.flatnonzero(restart)
+                self._reset_rows(rows)
+                reward = np.where(restart, 0.0, reward)
+                terminated, truncated = terminated & ~restart, truncated & ~restart
+                done = done & ~restart
+                fresh = self._reset_info(rows)
+                for key in ("state", "tracking_error_x", "tracking_error_z", "reference"):
+                    info[key] = np.where(restart[:, None] if info[key].ndim == 2 else restart, fresh[key], info[key])
+                info["time"] = np.where(restart, 0.0, info["time"])
+            self._done = done
+            obs = self._observation()
+        else:
+            obs = self._observation()
+            if done.any():
+                info["final_obs"] = obs.copy()
+                info["final_info"] = {"state": info["state"].copy()}
+                info["_final_obs"] = done.copy()
+                self._reset_rows(np.flatnonzero(done))
+                obs = self._observation()
+        info["action_scale"] = np.broadcast_to(self._scale, (self.num_envs, 2))
+        info = {key: np.full(self.num_envs, value) if np.ndim(value) == 0 and not isinstance(value, dict) else value
+                for key, value in info.items()}
+        return obs, reward.astype(np.float64), terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.sim.close()
+
+
+def make_vector_env(num_envs: int = 1, **kwargs: Any) -> EWIPVectorEnv:
+    """The ``vector_entry_point`` of ``EWIP-v0`` and ``EWIP-EH-v0``."""
+    kwargs.setdefault("backend", "analytic")
+    return EWIPVectorEnv(num_envs=num_envs, **kwargs)

@@ -1,0 +1,122 @@
+"""The natively vectorized analytic env: the same task as EWIPEnv, N robots at once, and SB3 on it."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import ewip_bullet  # noqa: F401  (registers the envs)
+from ewip_bullet.envs.vector import EWIPVectorEnv
+from ewip_bullet.params import EWIPParams
+
+
+def _vec(n=4, **kw):
+    return gymnasium.make_vec("EWIP-EH-v0", num_envs=n, vectorization_mode="vector_entry_point", backend="analytic",
+                              control_dt=0.05, **kw)
+
+
+def _sync(n=4, **kw):
+    return gymnasium.vector.SyncVectorEnv(
+        [lambda: gymnasium.make("EWIP-EH-v0", backend="analytic", control_dt=0.05, **kw) for _ in range(n)])
+
+
+def test_make_vec_gives_the_native_vector_env():
+    env = _vec(3)
+    assert isinstance(env, EWIPVectorEnv) and env.num_envs == 3
+    assert env.single_observation_space.shape == (22,) and env.observation_space.shape == (3, 22)
+    assert env.action_space.shape == (3, 2)
+    plain = gymnasium.make_vec("EWIP-v0", num_envs=2, vectorization_mode="vector_entry_point", backend="analytic")
+    assert plain.single_observation_space.shape == (10,)
+    with pytest.raises(ValueError, match="analytic"):
+        EWIPVectorEnv(2, backend="pybullet")
+    with pytest.raises(ValueError, match="num_envs"):
+        EWIPVectorEnv(0)
+    with pytest.raises(ValueError, match="error_history"):
+        EWIPVectorEnv(2, error_history=-1)
+
+
+def test_matches_sync_vector_env_of_single_envs_through_falls_and_autoresets():
+    """Row by row, the batched env is Gymnasium's SyncVectorEnv over the single env (next-step autoreset)."""
+    vec, sync = _vec(4), _sync(4)
+    o1, _ = vec.reset(seed=7)
+    o2, _ = sync.reset(seed=7)
+    np.testing.assert_allclose(o1, o2, atol=1e-6)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(150):  # random actions: robots fall and restart
+        a = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
+        r1 = vec.step(a)
+        r2 = sync.step(a)
+        np.testing.assert_allclose(r1[0], r2[0], atol=1e-5)
+        np.testing.assert_allclose(r1[1], r2[1], atol=1e-6)
+        np.testing.assert_array_equal(r1[2], r2[2])
+        np.testing.assert_array_equal(r1[3], r2[3])
+        ends += int(np.sum(r1[2] | r1[3]))
+    assert ends >= 4
+
+
+def test_info_keys_are_the_single_envs():
+    vec = _vec(2)
+    single = gymnasium.make("EWIP-EH-v0", backend="analytic", control_dt=0.05)
+    _, vinfo = vec.reset(seed=0)
+    _, sinfo = single.reset(seed=0)
+    assert set(sinfo) <= set(vinfo)
+    _, _, _, _, vinfo = vec.step(np.zeros((2, 2), np.float32))
+    _, _, _, _, sinfo = single.step(np.zeros(2, np.float32))
+    assert set(sinfo) <= set(vinfo)
+    for key in sinfo:
+        assert len(vinfo[key]) == 2, key
+        np.testing.assert_allclose(np.asarray(vinfo[key][0], dtype=float), np.asarray(sinfo[key], dtype=float),
+                                   atol=1e-9, err_msg=key)
+
+
+def test_same_step_autoreset_keeps_the_last_observation():
+    vec = EWIPVectorEnv(2, control_dt=0.05, error_history=6, autoreset_mode="same_step")
+    vec.reset(seed=0)
+    for _ in range(60):
+        obs, r, term, trunc, info = vec.step(np.array([[0.6, 0.0], [0.0, 0.0]], np.float32))  # robot 0 falls
+        if term[0]:
+            break
+    assert term[0] and info["_final_obs"][0] and not info["_final_obs"][1]
+    np.testing.assert_allclose(info["final_obs"][0][:10], info["final_info"]["state"][0], atol=1e-6)
+    assert abs(info["final_obs"][0][7]) > 0.5  # it was falling fast
+    assert abs(obs[0][2]) <= 0.02 and abs(obs[0][7]) <= 0.05  # already the next episode's start
+
+
+def test_model_invalid_ends_the_episode():
+    slippery = EWIPParams().replace(ground_friction=0.05)
+    vec = _vec(2, params=slippery)
+    vec.reset(seed=0)
+    _, r, term, _, info = vec.step(np.array([[1.0, 0.0], [0.0, 0.0]], np.float32))
+    assert info["model_invalid"][0] and term[0] and not info["model_invalid"][1]
+    assert r[0] < -40  # the fall penalty
+
+
+def test_batched_disturbances():
+    vec = _vec(4, disturbances=[{"reference_sampler": {}}, {"push": {"impulse": [0.03, 0.03], "time": [0.2, 0.2]}},
+                                {"observation_noise": {}}])
+    obs, info = vec.reset(seed=3)
+    assert len({t.times for t in vec.unwrapped.trajectories}) == 4
+    pushes = []
+    for _ in range(10):
+        obs, _, _, _, info = vec.step(np.zeros((4, 2), np.float32))
+        pushes.append(info["push"])
+    assert np.all(np.sum(np.abs(pushes) > 0, axis=0) == 1)
+    assert not np.allclose(info["observed_state"], info["state"])
+    np.testing.assert_allclose(obs[:, :10], info["observed_state"], atol=1e-5)
+    with pytest.raises(ValueError, match="disturbances"):
+        _vec(2, disturbances=[{"push": {"impulse": [0.04, 0.01]}}])
+
+
+def test_sb3_trains_on_it_with_vecnormalize():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from ewip_bullet.training.vec_env import SB3VecEnv
+
+    venv = VecNormalize(VecMonitor(SB3VecEnv(EWIPVectorEnv(8, control_dt=0.05, error_history=6,
+                                                           autoreset_mode="same_step"))))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(512)
+    assert any(not np.allclose(a.numpy(), b.detach().numpy()) for a, b in zip(before, model.policy.parameters()))
+    assert venv.obs_rms.count > 500
