@@ -1,0 +1,285 @@
+"""A batched analytic E-WIP simulator: N robots at once as numpy arrays.
+
+:class:`AnalyticSim` mirrors :class:`~ewip_bullet.sim.EWIPSim`'s API for a batch,
+but integrates the analytic Lagrangian model of :mod:`ewip_bullet.model` instead of
+PyBullet. Assumptions and units, once:
+
+* SI units throughout; the state of each robot is the package's 10-state
+  ``(x, z, θ, φ, l, ẋ, ż, θ̇, φ̇, l̇)``, the action ``(tau [N·m], f_in [N])``, clipped
+  to ``params.tau_max`` / ``params.f_in_max`` like EWIPSim.
+* The wheel rolls without slip on flat ground: z = R_w, ż = 0, φ̇ = ẋ / R_w, so the
+  dynamics live in q = (x, θ, l). :meth:`AnalyticSim.reset` imposes this (it keeps
+  the given x, θ, φ, l, ẋ, θ̇, l̇ and overwrites z, ż, φ̇).
+* Where rolling needs more friction than the ground has (|F_x| > μ N) or the
+  ground would have to pull (N ≤ 0), the model no longer describes the robot: the
+  robot's flag ``model_invalid`` is set and stays set until that robot is reset. The
+  integration carries on regardless.
+* Integration: semi-implicit (symplectic) Euler at ``physics_dt``, PyBullet's own
+  scheme (velocities first, then positions with the new velocities).
+* Joint limits (θ within ±π/2, l within [link_length_min, link_length_max]) are
+  inelastic stops resolved at the velocity level like Bullet's joint-limit
+  constraint: when a step would carry the joint past its limit, a joint-space
+  impulse (acting on all of q through M⁻¹) sets the joint's rate so that it lands
+  exactly on the limit.
+
+The accelerations are sympy's LU solution of M(q) q̈ = f(q, q̇, u) with the
+parameters substituted, compiled by ``lambdify`` with common-subexpression
+elimination, so a physics step is a few dozen numpy operations on (N,) arrays.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+import sympy as sp
+
+from . import model
+from .params import EWIPParams
+
+__all__ = ["AnalyticSim"]
+
+STATE_DIM = 10
+_THETA_LIMIT = np.pi / 2
+
+
+@lru_cache(maxsize=8)
+def _compiled(params: EWIPParams) -> dict[str, Callable]:
+    """Numpy functions of q̈ for ``params`` (cached: parameters are substituted at generation).
+
+    ``accel(θ, l, θ̇, l̇, τ, F_in)`` and ``accel_push(…, Fx, Fz)`` (an external force
+    [N] on the bob centre, world frame) return ``[ẍ, θ̈, l̈, sin θ, cos θ]``; ``minv_theta(θ, l)`` and
+    ``minv_l(θ, l)`` return the columns M(q)⁻¹ e_θ and M(q)⁻¹ e_l.
+    """
+    eq = model.lagrangian_equations()
+    s = eq["symbols"]
+    names = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")
+    values = dict(zip((s[n] for n in names), model._param_values(params)))
+    mass = eq["mass_matrix"].subs(values)
+    forcing = eq["forcing"].subs(values)
+    th, l = s["theta"], s["l"]
+    fx, fz = sp.symbols("F_x F_z", real=True)
+    # Generalised force of a world-frame force on the bob: Jᵀ F, J = ∂(x + l sinθ, R + l cosθ)/∂q.
+    jac = sp.Matrix([[1, l * sp.cos(th), sp.sin(th)], [0, -l * sp.sin(th), sp.cos(th)]])
+    forcing_push = forcing + jac.T * sp.Matrix([fx, fz])
+    args = (th, l, s["theta_dot"], s["l_dot"], s["tau"], s["f_in"])
+
+    def solve(rhs: sp.Matrix) -> list:
+        # LU without simplify (simplify takes minutes); cse then shares the pivots'
+        # subexpressions. Pivoting on θ first gives the shortest code (60 operations, not 72).
+        order = [1, 0, 2]
+        sol = mass.extract(order, order).LUsolve(rhs.extract(order, [0]))
+        return [sol[order.index(i)] for i in range(3)]
+
+    trig = [sp.sin(th), sp.cos(th)]  # returned too: the step reuses them
+    return {
+        "accel": sp.lambdify(args, solve(forcing) + trig, "numpy", cse=True),
+        "accel_push": sp.lambdify((*args, fx, fz), solve(forcing_push) + trig, "numpy", cse=True),
+        # Columns of M⁻¹: a joint stop's impulse on θ or l moves all of q̇ along them.
+        "minv_theta": sp.lambdify((th, l), solve(sp.Matrix([0, 1, 0])), "numpy", cse=True),
+        "minv_l": sp.lambdify((th, l), solve(sp.Matrix([0, 0, 1])), "numpy", cse=True),
+    }
+
+
+class AnalyticSim:
+    """N E-WIPs rolling without slip, integrated from the analytic model.
+
+    Args:
+        params: the robot (the same for the whole batch).
+        num_envs: number of robots N (≥ 1).
+        physics_dt: the physics step [s], as EWIPSim's (1 kHz by default).
+
+    Per-robot arrays, shape (N,): ``time`` [s] since each robot's reset and
+    ``model_invalid`` (see the module docstring). All robots start at the upright
+    rest (:func:`ewip_bullet.task.rest_state`).
+    """
+
+    def __init__(self, params: EWIPParams = EWIPParams(), num_envs: int = 1, physics_dt: float = 1e-3) -> None:
+        if not isinstance(params, EWIPParams):
+            raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer ≥ 1, got {num_envs!r}")
+        if not (np.isfinite(physics_dt) and 0 < physics_dt <= 0.05):
+            raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
+        self.params = params
+        self.num_envs = int(num_envs)
+        self.physics_dt = float(physics_dt)
+        fns = _compiled(params)
+        self._accel, self._accel_push = fns["accel"], fns["accel_push"]
+        self._minv_theta, self._minv_l = fns["minv_theta"], fns["minv_l"]
+        n = self.num_envs
+        # One contiguous (N,) array per coordinate: the step works on these in place.
+        self._x, self._th, self._l = (np.zeros(n) for _ in range(3))
+        self._phi_offset = np.zeros(n)  # φ − x / R_w, constant while rolling
+        self._xd, self._thd, self._ld = (np.zeros(n) for _ in range(3))
+        self._push = np.zeros((2, n))  # pending bob impulse (x, z) [N·s], applied over the next physics step
+        self._pushed = False
+        self.time = np.zeros(n)
+        self.model_invalid = np.zeros(n, dtype=bool)
+        self.reset(self.rest_state())
+
+    # ------------------------------------------------------------------ state
+    def rest_state(self, l: float | None = None) -> np.ndarray:
+        """:func:`ewip_bullet.task.rest_state` of this robot, a (10,) state."""
+        from .task import rest_state
+
+        return rest_state(self.params, l)
+
+    def reset(self, states: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        """Set robots' states, clear their ``model_invalid`` and clock; returns :meth:`state`.
+
+        ``states``: a (10,) state for every selected robot, or one row per robot, (N, 10);
+        with ``mask`` (N,) bool only the robots where it is True are reset, and
+        ``states`` may also hold just their rows, (mask.sum(), 10). The rolling
+        constraint is imposed: z = R_w, ż = 0, φ̇ = ẋ / R_w.
+        """
+        n, p = self.num_envs, self.params
+        if mask is None:
+            idx = np.arange(n)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != bool:
+                raise ValueError(f"mask must be a bool array of shape ({n},), got {mask.dtype} {mask.shape}")
+            idx = np.flatnonzero(mask)
+        s = np.asarray(states, dtype=float)
+        if s.shape == (STATE_DIM,):
+            s = np.broadcast_to(s, (len(idx), STATE_DIM))
+        elif s.shape == (n, STATE_DIM):
+            s = s[idx]
+        elif s.shape != (len(idx), STATE_DIM):
+            raise ValueError(
+                f"states must have shape (10,), ({n}, 10) or (number of masked robots = {len(idx)}, 10), got {s.shape}"
+            )
+        if not np.all(np.isfinite(s)):
+            raise ValueError("states must be finite")
+        th, l = s[:, 2], s[:, 4]
+        if np.any(np.abs(th) > _THETA_LIMIT):
+            raise ValueError(f"theta must lie in [-pi/2, pi/2], got {th[np.abs(th) > _THETA_LIMIT][0]!r}")
+        bad_l = (l < p.link_length_min) | (l > p.link_length_max)
+        if np.any(bad_l):
+            raise ValueError(
+                f"l must lie in [{p.link_length_min}, {p.link_length_max}] m, got {l[bad_l][0]!r}"
+            )
+        self._x[idx], self._th[idx], self._l[idx] = s[:, 0], th, l
+        self._phi_offset[idx] = s[:, 3] - s[:, 0] / p.wheel_radius
+        self._xd[idx], self._thd[idx], self._ld[idx] = s[:, 5], s[:, 7], s[:, 9]
+        self._push[:, idx] = 0.0
+        self.time[idx] = 0.0
+        self.model_invalid[idx] = False
+        return self.state()
+
+    def state(self) -> np.ndarray:
+        """The (N, 10) states ``(x, z, θ, φ, l, ẋ, ż, θ̇, φ̇, l̇)``, a fresh float64 array."""
+        out = np.empty((self.num_envs, STATE_DIM))
+        r = self.params.wheel_radius
+        out[:, 0], out[:, 1], out[:, 2], out[:, 4] = self._x, r, self._th, self._l
+        out[:, 3] = self._x / r + self._phi_offset
+        out[:, 5], out[:, 6], out[:, 7], out[:, 8], out[:, 9] = self._xd, 0.0, self._thd, self._xd / r, self._ld
+        return out
+
+    # --------------------------------------------------------------- dynamics
+    def _batch(self, value, name: str) -> np.ndarray:
+        a = np.asarray(value, dtype=float)
+        if a.ndim == 0:
+            a = np.full(self.num_envs, float(a))
+        elif a.shape != (self.num_envs,):
+            raise ValueError(f"{name} must be a scalar or have shape ({self.num_envs},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be finite, got non-finite values at robots {np.flatnonzero(~np.isfinite(a))[:5]}")
+        return a
+
+    def clip_action(self, tau, f_in) -> tuple[np.ndarray, np.ndarray]:
+        """Check commands ((N,) arrays or scalars for all) are finite; clip them to the actuator limits."""
+        tau, f_in = self._batch(tau, "tau"), self._batch(f_in, "f_in")
+        t_max, f_max = self.params.tau_max, self.params.f_in_max
+        return np.clip(tau, -t_max, t_max), np.clip(f_in, -f_max, f_max)
+
+    def step(self, tau, f_in, n_substeps: int = 1) -> None:
+        """Hold ``(tau, f_in)`` (clipped, (N,) each) for ``n_substeps`` physics steps."""
+        if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
+            raise ValueError(f"n_substeps must be an integer ≥ 1, got {n_substeps!r}")
+        tau, f_in = self.clip_action(tau, f_in)
+        p, dt = self.params, self.physics_dt
+        x, th, l, xd, thd, ld = self._x, self._th, self._l, self._xd, self._thd, self._ld
+        l_lo, l_hi = p.link_length_min, p.link_length_max
+        mu, g_total = p.ground_friction, p.total_mass * p.gravity
+        m_p, c_r = p.bob_mass, 0.5 * p.rod_mass * p.rod_length
+        # Friction from the wheel's spin equation, I_w φ̈ = τ − R_w F_x (exact in the model, pushes included).
+        friction_tau, friction_acc = tau / p.wheel_radius, p.wheel_inertia / p.wheel_radius**2
+        invalid = self.model_invalid
+        for k in range(int(n_substeps)):
+            if self._pushed and k == 0:
+                fx, fz = self._push / dt  # the impulse as a force over this one step, like EWIPSim
+                xdd, thdd, ldd, sin, cos = self._accel_push(th, l, thd, ld, tau, f_in, fx, fz)
+                self._push[:] = 0.0
+                self._pushed = False
+            else:
+                fz = 0.0
+                xdd, thdd, ldd, sin, cos = self._accel(th, l, thd, ld, tau, f_in)
+            # Normal force (the vertical momentum rate plus weight), velocity terms at this state.
+            lever = c_r + m_p * l
+            normal = g_total - fz - thd * (lever * thd * cos + (2.0 * m_p) * ld * sin)
+            # Semi-implicit Euler: velocities first ...
+            xd += dt * xdd
+            thd += dt * thdd
+            ld += dt * ldd
+            # ... then the joint stops, where the new rate would carry l or θ past its limit ...
+            acc = (xdd, thdd, ldd)
+            nxt = l + dt * ld
+            gap = np.clip(nxt, l_lo, l_hi) - nxt
+            if gap.any():
+                self._stop(gap, self._minv_l, 2, acc)
+            nxt = th + dt * thd
+            gap = np.clip(nxt, -_THETA_LIMIT, _THETA_LIMIT) - nxt
+            if gap.any():
+                self._stop(gap, self._minv_theta, 1, acc)
+            # ... check the contact forces the accelerations actually taken need ...
+            normal += m_p * ldd * cos - lever * thdd * sin
+            friction = friction_tau - friction_acc * xdd
+            invalid |= (np.abs(friction) > mu * normal) | (normal <= 0.0)
+            # ... and positions with the new velocities.
+            x += dt * xd
+            th += dt * thd
+            l += dt * ld
+        # A stop lands on the limit up to rounding: keep the state exactly inside.
+        np.clip(l, p.link_length_min, p.link_length_max, out=l)
+        np.clip(th, -_THETA_LIMIT, _THETA_LIMIT, out=th)
+        self.time += n_substeps * dt
+
+    def _stop(self, gap: np.ndarray, column: Callable, j: int, acc: tuple[np.ndarray, ...]) -> None:
+        """Inelastic stop of joint j (1: θ, 2: l) where its next position would miss the limit by ``gap``.
+
+        Works on the already updated velocities, as Bullet's joint-limit constraint: the
+        impulse λ eⱼ changes q̇ by M⁻¹ eⱼ λ, with λ such that the joint lands exactly on
+        the limit at the end of this step (λ = 0 where ``gap`` is 0). The accelerations
+        ``acc`` get the impulse's share (Δq̇ / dt) in place, for the contact-force check.
+        """
+        dt = self.physics_dt
+        col = column(self._th, self._l)  # M⁻¹ eⱼ
+        lam = gap / (dt * col[j])
+        for v, a, c in zip((self._xd, self._thd, self._ld), acc, col):
+            dv = c * lam
+            v += dv
+            a += dv / dt
+
+    def apply_impulse_to_bob(self, impulse_x, impulse_z=0.0) -> None:
+        """Apply an external impulse [N·s] ((N,) or a scalar for all) to each bob over the next physics step.
+
+        Like EWIPSim's push: a force impulse/physics_dt on the bob centre during the
+        next physics step, which changes q̇ by M(q)⁻¹ Jᵀ p (J the bob's position Jacobian).
+        """
+        px, pz = self._batch(impulse_x, "impulse_x"), self._batch(impulse_z, "impulse_z")
+        self._push[0] += px
+        self._push[1] += pz
+        self._pushed = True
+
+    # -------------------------------------------------------------- lifecycle
+    def close(self) -> None:
+        """Nothing to release (kept for EWIPSim's API)."""
+
+    def __enter__(self) -> "AnalyticSim":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
