@@ -20,17 +20,25 @@ PyBullet. Assumptions and units, once:
   inelastic stops resolved at the velocity level like Bullet's joint-limit
   constraint: when a step would carry the joint past its limit, a joint-space
   impulse (acting on all of q through M⁻¹) sets the joint's rate so that it lands
-  exactly on the limit.
+  exactly on the limit. l's stop is resolved before θ's (a robot on both at once is
+  rare: its θ impulse may leave l a rounding-size step past the limit, clipped).
+  The stops' impulses count in the contact-force check: a fast stop can lift the
+  wheel (N ≤ 0), as it does in PyBullet.
+* :meth:`AnalyticSim.apply_impulse_to_bob` acts as EWIPSim's: a force impulse /
+  physics_dt on the bob over the next physics step, so Δq̇ = M⁻¹ Jᵀ p and the
+  contact check sees the push.
 
 The accelerations are sympy's LU solution of M(q) q̈ = f(q, q̇, u) with the
 parameters substituted, compiled by ``lambdify`` with common-subexpression
-elimination, so a physics step is a few dozen numpy operations on (N,) arrays.
+elimination (pivoting on θ first: the shortest code), so a physics step is about a
+hundred elementwise numpy operations on (N,) arrays, and costs little more at
+N = 1024 than at N = 1 (see ``benchmarks/bench_analytic.py``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Callable
 
 import numpy as np
 import sympy as sp
@@ -186,7 +194,8 @@ class AnalyticSim:
         elif a.shape != (self.num_envs,):
             raise ValueError(f"{name} must be a scalar or have shape ({self.num_envs},), got {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name} must be finite, got non-finite values at robots {np.flatnonzero(~np.isfinite(a))[:5]}")
+            bad = np.flatnonzero(~np.isfinite(a))[:5]
+            raise ValueError(f"{name} must be finite, got non-finite values at robots {bad.tolist()}")
         return a
 
     def clip_action(self, tau, f_in) -> tuple[np.ndarray, np.ndarray]:
@@ -278,7 +287,7 @@ class AnalyticSim:
     def close(self) -> None:
         """Nothing to release (kept for EWIPSim's API)."""
 
-    def __enter__(self) -> "AnalyticSim":
+    def __enter__(self) -> AnalyticSim:
         return self
 
     def __exit__(self, *exc) -> None:
