@@ -1,6 +1,6 @@
 """``ewip train``: train an RL agent from a YAML config, or export a run's model.
 
-    ewip train CONFIG --seed 0 --out runs/NAME [--n-envs N] [--total-timesteps N] [--resume]
+    ewip train CONFIG --seed 0 --out runs/NAME [--n-envs N] [--total-timesteps N] [--resume] [--init-from DIR]
                [--max-minutes M] [--[no-]stop-on-success] [--progress-bar | --no-progress-bar]
     ewip train export RUN_DIR policies/VARIANT [--which best_success|first_success|best_model|final_model]
 """
@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (overrides the config)")
     p.add_argument("--total-timesteps", type=int, default=None, help="env steps (overrides n_timesteps)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    p.add_argument("--init-from", default=None, metavar="RUN_OR_POLICY",
+                   help="start the actor (and observation statistics) from a policy folder or a run folder, "
+                        "e.g. to fine-tune in PyBullet a policy trained on the analytic backend")
     p.add_argument("--max-minutes", type=float, default=None, help="stop after this much total wall-clock time")
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--stop-on-success", dest="stop_on_success", action="store_true", default=None,
@@ -39,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     bar.add_argument("--progress-bar", dest="progress_bar", action="store_true", default=None)
     bar.add_argument("--no-progress-bar", dest="progress_bar", action="store_false")
     args = p.parse_args(argv)
+    if args.resume and args.init_from:
+        p.error("--init-from starts a new run; it cannot be combined with --resume")
 
     from .training.config import ConfigError
     from .training.trainer import train
@@ -46,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         train(args.config, seed=args.seed, out=args.out, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
               resume=args.resume, progress_bar=args.progress_bar, max_minutes=args.max_minutes,
-              stop_on_success=args.stop_on_success)
+              stop_on_success=args.stop_on_success, init_from=args.init_from)
     except (ConfigError, FileExistsError) as e:
         print(f"ewip train: {e}", file=sys.stderr)
         return 2

@@ -33,7 +33,7 @@ import yaml
 from .callbacks import (Checkpointer, EpisodeLogger, PaperEval, RunState, WallClockLimit, truncate_csv,
                         write_json_atomic)
 from .checkpoint import latest_checkpoint, load_replay_buffer
-from .config import TrainConfig, algorithm_class, build_policy_kwargs, load_config
+from .config import ConfigError, TrainConfig, algorithm_class, build_policy_kwargs, load_config
 
 #: Episodes averaged for the "mean max reward" column (MATLAB RL Toolbox's default
 #: ScoreAveragingWindowLength, which the paper's Simulink training most likely used).
@@ -55,6 +55,32 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, wrappers: li
     return apply_wrappers(gym.make(env_id, **kwargs), wrappers)
 
 
+def make_train_vec_env(cfg: TrainConfig, seed: int):
+    """The training envs as an SB3 ``VecEnv``: ``n_envs`` PyBullet envs (in-process or in
+    subprocesses), or one batched analytic env of ``n_envs`` robots (``backend: analytic``)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if cfg.backend == "analytic":
+        from ..envs import ENV_IDS
+        from ..envs.vector import EWIPVectorEnv
+        from .vec_env import SB3VecEnv
+
+        if cfg.env_id not in ENV_IDS:
+            raise ConfigError(f"backend: analytic runs the E-WIP envs {sorted(ENV_IDS)}, not {cfg.env_id!r}")
+        kwargs = {**ENV_IDS[cfg.env_id], **cfg.env_kwargs}
+        if isinstance(kwargs.get("trajectory"), (list, tuple)):
+            from ..trajectory import Trajectory
+
+            kwargs["trajectory"] = Trajectory.from_waypoints(kwargs["trajectory"], name="config")
+        venv = SB3VecEnv(EWIPVectorEnv(cfg.n_envs, autoreset_mode="same_step", disturbances=cfg.wrappers, **kwargs))
+        venv.seed(seed)
+        return VecMonitor(venv)
+    vec_cls = SubprocVecEnv if (cfg.n_envs > 1 and cfg.vec_env == "subproc") else DummyVecEnv
+    return make_vec_env(functools.partial(make_env, cfg.env_id), n_envs=cfg.n_envs, seed=seed,
+                        env_kwargs={"env_kwargs": cfg.env_kwargs, "wrappers": cfg.wrappers}, vec_env_cls=vec_cls)
+
+
 def make_eval_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
     """The evaluation env: the paper trajectory from rest, no disturbance wrappers
     (:class:`~ewip_bullet.training.callbacks.PaperEval` adds start noise for its later episodes)."""
@@ -65,6 +91,69 @@ def make_eval_env(env_id: str, env_kwargs: dict[str, Any] | None = None):
         kwargs["trajectory"] = PAPER_TRAJECTORY
         kwargs["reset_noise_scale"] = 0.0
     return make_env(env_id, kwargs)
+
+
+def _live_actor_linears(model) -> list:
+    """The live ``nn.Linear`` layers of an SB3 model's deterministic actor (the layout of
+    :func:`~ewip_bullet.training.export.sb3_actor`); DDPG's target actor too."""
+    from torch import nn
+
+    policy = model.policy
+    if hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
+        groups = [list(policy.actor.mu), list(policy.actor_target.mu)]
+    else:
+        groups = [list(policy.mlp_extractor.policy_net) + [policy.action_net]]
+    return [[m for m in g if isinstance(m, nn.Linear)] for g in groups]
+
+
+def init_from_policy(model, venv, source: str | Path) -> dict[str, Any]:
+    """Start ``model`` from a trained actor: a data-only policy folder, or a run folder (exported
+    first: the project's own run, so its SB3 files are trusted). The actor's weights are copied
+    (the critic starts fresh) and, with ``VecNormalize``, its observation statistics. Returns the
+    source's metadata. The architectures must match."""
+    import tempfile
+
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ..controllers.policy import load_policy
+    from .export import export_policy, sb3_actor
+
+    source = Path(source)
+    tmp = None
+    if (source / "run.json").exists():
+        tmp = tempfile.TemporaryDirectory(prefix="ewip_init_")
+        choice = next((w for w in ("best_success", "final_model", "best_model") if (source / w).exists()), None)
+        if choice is None:
+            raise ConfigError(f"--init-from {source}: the run has no best_success, final_model or best_model")
+        export_policy(source, Path(tmp.name) / "policy", which=choice)
+        source = Path(tmp.name) / "policy"
+    try:
+        try:
+            ctrl = load_policy(source)
+        except (OSError, ValueError) as err:
+            raise ConfigError(f"--init-from {source}: {err}") from None
+        want, _ = sb3_actor(model)
+        got = ctrl.policy.net
+        src_spec = tuple(m.out_features for m in got if isinstance(m, torch.nn.Linear))
+        if tuple(want.layers[1:]) != src_spec or want.layers[0] != got[0].in_features:
+            raise ConfigError(f"--init-from {source}: actor layers {[got[0].in_features, *src_spec]} do not match "
+                              f"the config's {list(want.layers)}")
+        src_linears = [m for m in got if isinstance(m, torch.nn.Linear)]
+        with torch.no_grad():
+            for group in _live_actor_linears(model):
+                for dst, src in zip(group, src_linears):
+                    dst.weight.copy_(src.weight)
+                    dst.bias.copy_(src.bias)
+        norm = ctrl.normalization
+        if isinstance(venv, VecNormalize) and venv.norm_obs and norm is not None:
+            venv.obs_rms.mean = np.array(norm.mean, dtype=np.float64)
+            venv.obs_rms.var = np.array(norm.var, dtype=np.float64)
+            venv.obs_rms.count = 1e6  # the source's statistics, not washed out by the first batches
+        return dict(ctrl.meta)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
 
 
 def git_commit() -> str:
@@ -193,13 +282,12 @@ def _load_json(path: Path) -> dict[str, Any]:
 def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
           total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
           max_minutes: float | None = None, verbose: int = 1,
-          stop_on_success: bool | None = None) -> dict[str, Any]:
+          stop_on_success: bool | None = None, init_from: str | Path | None = None) -> dict[str, Any]:
     """Train one variant; returns the run summary. See the module docstring for the outputs."""
     import torch
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
 
     cfg = load_config(config_path)
     if n_envs is not None:
@@ -252,10 +340,7 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     # the first segment's episodes; the model (torch, numpy, action noise) gets ``seed``.
     env_seed = int(seed) + 1000 * (segment - 1)
     set_random_seed(env_seed)
-    vec_cls = SubprocVecEnv if (cfg.n_envs > 1 and cfg.vec_env == "subproc") else DummyVecEnv
-    venv = make_vec_env(functools.partial(make_env, cfg.env_id), n_envs=cfg.n_envs, seed=env_seed,
-                        env_kwargs={"env_kwargs": cfg.env_kwargs, "wrappers": cfg.wrappers},
-                        vec_env_cls=vec_cls)
+    venv = make_train_vec_env(cfg, env_seed)
     if cfg.normalize is not None:
         if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
@@ -276,6 +361,11 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
             hp["policy_kwargs"] = build_policy_kwargs(hp["policy_kwargs"])
         extra = {"action_noise": _action_noise(cfg, venv.action_space.shape[0])} if cfg.algo == "ddpg" else {}
         model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
+        if init_from is not None:
+            source = init_from_policy(model, venv, init_from)
+            meta["init_from"] = {"path": str(init_from), "variant": source.get("variant"),
+                                 "git_commit": source.get("git_commit")}
+            print(f"[train] actor initialised from {init_from}", flush=True)
     model.set_logger(configure(str(out / "logs" / f"segment_{segment}"), ["csv", "tensorboard"]))
 
     episode_logger = EpisodeLogger(out / "episodes.csv", state)
