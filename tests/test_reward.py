@@ -1,0 +1,44 @@
+"""The two readings of the paper's reward (eq. 30-32), computed by the one Reward class the env uses."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import ewip_bullet  # noqa: F401
+from ewip_bullet.task import Reward
+
+
+def test_paper_reward_is_eq31_as_printed():
+    env = gymnasium.make("EWIP-v0", reward="paper", control_dt=0.01)
+    obs, info = env.reset(seed=0)
+    prev = info["state"]
+    a = np.array([0.3, -0.2], np.float32)
+    obs, r, term, trunc, info = env.step(a)
+    s, (x_ref, z_ref) = info["state"], info["reference"]
+    cost = (0.2 * s[2] ** 2 + 0.25 * s[7] ** 2 + 0.02 * (0.3 + -0.2) + 0.75 * (x_ref - s[0])
+            + 0.05 * (z_ref - s[1]) + 0.5 * (prev[5] + prev[6]))
+    assert r == pytest.approx(0.3 - cost, abs=1e-7)
+    assert info["cost_total"] == pytest.approx(cost, abs=1e-7) and info["cost_saturated"] == info["cost_total"]
+    assert r == pytest.approx(info["reward_alive"] - info["cost_saturated"] + info["reward_penalty"])
+
+
+def test_the_readings_differ_where_the_paper_is_signed():
+    state, prev = np.zeros(10), np.zeros(10)
+    prev[5] = state[5] = 0.5  # moving forward at the reference speed, ahead of the reference
+    state[0] = 0.2
+    ref, vel = np.array([0.1, 0.0]), np.array([0.5, 0.0])
+    default, _ = Reward(saturate_cost=False)(state, prev, np.array([-1.0, 0.0]), ref, vel, False, False)
+    paper, _ = Reward(kind="paper")(state, prev, np.array([-1.0, 0.0]), ref, vel, False, False)
+    # default: |a|, |e_x|, no velocity error; paper: a signed (pays for -1), e_x signed (pays for being ahead),
+    # and the raw previous velocity penalised
+    assert default == pytest.approx(0.3 - 0.02 - 0.75 * 0.1)
+    assert paper == pytest.approx(0.3 + 0.02 + 0.75 * 0.1 - 0.5 * 0.5)
+
+
+def test_bad_reward_arguments():
+    with pytest.raises(ValueError, match="reward must be one of"):
+        gymnasium.make("EWIP-v0", reward="literal")
+    with pytest.raises(ValueError, match="theta_weight"):
+        gymnasium.make("EWIP-v0", theta_weight=-1.0)
+    with pytest.raises(ValueError, match="saturate_cost"):
+        Reward(saturate_cost="yes")
