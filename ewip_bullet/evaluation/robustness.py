@@ -1,6 +1,7 @@
 """Robustness: each controller under disturbances, over seeds, with the wrappers training uses.
 
-A scenario is a list of wrappers of :mod:`ewip_bullet.envs.wrappers` (a push, sensor noise, a
+``nominal`` (no disturbance) over seeds is the statistic of a controller from the env's own
+start noise. A scenario is a list of wrappers of :mod:`ewip_bullet.envs.wrappers` (a push, sensor noise, a
 changed robot). A seed fixes the start (drawn from :data:`ewip_bullet.task.DEFAULT_START`) and
 every wrapper's draws. Success is :func:`ewip_bullet.task.is_success`.
 """
@@ -88,6 +89,8 @@ def robustness(controllers: Sequence[Any], spec: RobustnessSpec, trajectory: Tra
             rows.append({
                 "scenario": sc.name, "controller": c.name, "seeds": spec.seeds,
                 "success_rate": float(np.mean([log.success for log in logs])),
+                "rms_x_error_median": float(np.median([log.rms_x_error for log in logs])),
+                "final_x_error_median": float(np.median([log.final_x_error for log in logs])),
                 "rms_x_error_mean": float(np.mean(rms)) if rms else math.nan,
                 "rms_x_error_max": float(np.max(rms)) if rms else math.nan,
                 "falls": int(sum(log.fell for log in logs)),
@@ -97,16 +100,19 @@ def robustness(controllers: Sequence[Any], spec: RobustnessSpec, trajectory: Tra
 
 def write_robustness(rows: Sequence[dict[str, Any]], out: Path) -> str:
     """Write ``robustness.csv`` / ``robustness.md``; returns the Markdown table."""
-    keys = ["scenario", "controller", "seeds", "success_rate", "rms_x_error_mean", "rms_x_error_max", "falls"]
+    keys = ["scenario", "controller", "seeds", "success_rate", "rms_x_error_median", "final_x_error_median",
+            "rms_x_error_mean", "rms_x_error_max", "falls"]
     with open(out / "robustness.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
         writer.writerows(rows)
-    lines = ["| scenario | controller | seeds | success | RMS x error mean [m] | RMS x error max [m] | falls |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| scenario | controller | seeds | success | median RMS x error [m] | median final error [m] | "
+             "RMS x error mean [m] (no fall) | RMS x error max [m] (no fall) | falls |",
+             "|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v: "—" if isinstance(v, float) and math.isnan(v) else f"{v:.4f}"  # noqa: E731
     for r in rows:
         lines.append(f"| {r['scenario']} | {r['controller']} | {r['seeds']} | {r['success_rate']:.0%} | "
+                     f"{fmt(r['rms_x_error_median'])} | {fmt(r['final_x_error_median'])} | "
                      f"{fmt(r['rms_x_error_mean'])} | {fmt(r['rms_x_error_max'])} | {r['falls']} |")
     table = "\n".join(lines)
     (out / "robustness.md").write_text(table + "\n")
