@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_analytic.py [--steps 200]
+    python benchmarks/bench_analytic.py [--steps 200] [--sizes 256 ...]
 
 One control step is ``step(tau, f_in, n_substeps=10)`` (1 ms physics, 0.01 s control)
 plus one ``state()``; a rate counts robot-steps, N / (median step time). Two inputs:
@@ -12,6 +12,10 @@ plus one ``state()``; a rate counts robot-steps, N / (median step time). Two inp
 - ``at stops``: the same with f_in = ±f_max, so every link sits on a joint stop
   (the slower path of the step).
 
+Each for all robots sharing the nominal EWIPParams (the constant-folded code) and, marked
+``per-robot params``, for every robot its own (bob mass ×U(0.8, 1.2), friction ×U(0.7, 1.3)
+through ``set_params``: the code with the parameters as (N,) arrays).
+
 Variants are interleaved step by step so load from other processes falls on all alike.
 Single-threaded: set OMP_NUM_THREADS=1 etc. if numpy's BLAS would spread (it does not
 here: the step uses only elementwise operations).
@@ -20,6 +24,7 @@ here: the step uses only elementwise operations).
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 
 import numpy as np
@@ -37,6 +42,7 @@ SUBSTEPS = 10
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=200, help="timed control steps per variant")
+    parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES), help="batch sizes N")
     args = parser.parse_args(argv)
     p = EWIPParams()
     ctrl = LQRController(params=p)
@@ -59,24 +65,27 @@ def main(argv: list[str] | None = None) -> None:
 
     ctrl_rest = AnalyticSim(p).rest_state()
     variants = {}  # name -> (step function, robots per step)
-    for at_stops in (False, True):
-        for n in SIZES:
-            sim = AnalyticSim(p, num_envs=n)
-            sim.reset(start(n))
+    for at_stops, per_robot, n in itertools.product((False, True), (False, True), args.sizes):
+        sim = AnalyticSim(p, num_envs=n)
+        if per_robot:
+            draws = rng.uniform([0.8, 0.7], [1.2, 1.3], (n, 2)) * [p.bob_mass, p.ground_friction]
+            sim.set_params(range(n), [p.replace(bob_mass=m, ground_friction=mu) for m, mu in draws])
+        sim.reset(start(n))
 
-            def run(sim=sim, n=n, at_stops=at_stops) -> float:
+        def run(sim=sim, n=n, at_stops=at_stops) -> float:
+            s = sim.state()
+            fallen = np.abs(s[:, 2]) > np.pi / 4
+            if fallen.any():
+                sim.reset(start(int(fallen.sum())), mask=fallen)
                 s = sim.state()
-                fallen = np.abs(s[:, 2]) > np.pi / 4
-                if fallen.any():
-                    sim.reset(start(int(fallen.sum())), mask=fallen)
-                    s = sim.state()
-                u = actions(s, at_stops)
-                t0 = time.perf_counter()
-                sim.step(u[:, 0], u[:, 1], n_substeps=SUBSTEPS)
-                sim.state()
-                return time.perf_counter() - t0
+            u = actions(s, at_stops)
+            t0 = time.perf_counter()
+            sim.step(u[:, 0], u[:, 1], n_substeps=SUBSTEPS)
+            sim.state()
+            return time.perf_counter() - t0
 
-            variants[(f"AnalyticSim N={n}", "at stops" if at_stops else "balancing")] = (run, n)
+        name = f"AnalyticSim N={n}" + (", per-robot params" if per_robot else "")
+        variants[(name, "at stops" if at_stops else "balancing")] = (run, n)
 
     bullet = EWIPSim(p)
     bullet.reset(start(1)[0])

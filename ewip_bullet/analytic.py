@@ -28,6 +28,13 @@ PyBullet. Assumptions and units, once:
   physics_dt on the bob over the next physics step, so Δq̇ = M⁻¹ Jᵀ p and the
   contact check sees the push.
 
+Robots may differ (domain randomization): :meth:`AnalyticSim.set_params` gives robot i
+its own :class:`EWIPParams`, any field, wheel radius and limits included. While all
+robots share one EWIPParams the step runs code with those values constant-folded in;
+once they differ it switches to code taking the nine model parameters as (N,) arrays
+(and friction, actuator and link limits become (N,) arrays too), about 1.2× slower at
+N = 256 (0.68 against 0.58 ms for 10 physics steps).
+
 The accelerations are sympy's LU solution of M(q) q̈ = f(q, q̇, u) with the
 parameters substituted, compiled by ``lambdify`` with common-subexpression
 elimination (pivoting on θ first: the shortest code), so a physics step is about a
@@ -37,7 +44,7 @@ N = 1024 than at N = 1 (see ``benchmarks/bench_analytic.py``).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -52,20 +59,28 @@ STATE_DIM = 10
 _THETA_LIMIT = np.pi / 2
 
 
-@lru_cache(maxsize=8)
-def _compiled(params: EWIPParams) -> dict[str, Callable]:
-    """Numpy functions of q̈ for ``params`` (cached: parameters are substituted at generation).
+_PARAM_NAMES = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")  # model._param_values' order
 
-    ``accel(θ, l, θ̇, l̇, τ, F_in)`` and ``accel_push(…, Fx, Fz)`` (an external force
-    [N] on the bob centre, world frame) return ``[ẍ, θ̈, l̈, sin θ, cos θ]``; ``minv_theta(θ, l)`` and
-    ``minv_l(θ, l)`` return the columns M(q)⁻¹ e_θ and M(q)⁻¹ e_l.
+
+@lru_cache(maxsize=8)
+def _compiled(params: EWIPParams | None) -> dict[str, Callable]:
+    """Numpy functions of q̈, for ``params`` or, with ``None``, for per-robot parameters (cached).
+
+    With ``params`` the values are substituted before code generation (constant-folded: the
+    fast path). ``accel(θ, l, θ̇, l̇, τ, F_in)`` and ``accel_push(…, Fx, Fz)`` (an external
+    force [N] on the bob centre, world frame) return ``[ẍ, θ̈, l̈, sin θ, cos θ]``;
+    ``minv_theta(θ, l)`` and ``minv_l(θ, l)`` return the columns M(q)⁻¹ e_θ and M(q)⁻¹ e_l.
+    With ``None`` every function takes the nine model parameters (``model._param_values``'
+    order) as extra trailing arguments, scalars or (N,) arrays.
     """
     eq = model.lagrangian_equations()
     s = eq["symbols"]
-    names = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")
-    values = dict(zip((s[n] for n in names), model._param_values(params)))
-    mass = eq["mass_matrix"].subs(values)
-    forcing = eq["forcing"].subs(values)
+    syms = tuple(s[n] for n in _PARAM_NAMES)
+    mass, forcing = eq["mass_matrix"], eq["forcing"]
+    if params is not None:
+        values = dict(zip(syms, model._param_values(params)))
+        mass, forcing = mass.subs(values), forcing.subs(values)
+        syms = ()
     th, l = s["theta"], s["l"]
     fx, fz = sp.symbols("F_x F_z", real=True)
     # Generalised force of a world-frame force on the bob: Jᵀ F, J = ∂(x + l sinθ, R + l cosθ)/∂q.
@@ -80,21 +95,30 @@ def _compiled(params: EWIPParams) -> dict[str, Callable]:
         sol = mass.extract(order, order).LUsolve(rhs.extract(order, [0]))
         return [sol[order.index(i)] for i in range(3)]
 
+    def fn(fargs: tuple, exprs: list) -> Callable:
+        return sp.lambdify((*fargs, *syms), exprs, "numpy", cse=True)
+
     trig = [sp.sin(th), sp.cos(th)]  # returned too: the step reuses them
     return {
-        "accel": sp.lambdify(args, solve(forcing) + trig, "numpy", cse=True),
-        "accel_push": sp.lambdify((*args, fx, fz), solve(forcing_push) + trig, "numpy", cse=True),
+        "accel": fn(args, solve(forcing) + trig),
+        "accel_push": fn((*args, fx, fz), solve(forcing_push) + trig),
         # Columns of M⁻¹: a joint stop's impulse on θ or l moves all of q̇ along them.
-        "minv_theta": sp.lambdify((th, l), solve(sp.Matrix([0, 1, 0])), "numpy", cse=True),
-        "minv_l": sp.lambdify((th, l), solve(sp.Matrix([0, 0, 1])), "numpy", cse=True),
+        "minv_theta": fn((th, l), solve(sp.Matrix([0, 1, 0]))),
+        "minv_l": fn((th, l), solve(sp.Matrix([0, 0, 1]))),
     }
+
+
+def _rows(value: float | np.ndarray, idx: np.ndarray) -> float | np.ndarray:
+    """Rows ``idx`` of a per-robot constant (a float while all robots share it)."""
+    return value[idx] if isinstance(value, np.ndarray) else value
 
 
 class AnalyticSim:
     """N E-WIPs rolling without slip, integrated from the analytic model.
 
     Args:
-        params: the robot (the same for the whole batch).
+        params: the nominal robot, every robot's until :meth:`set_params` gives one its own
+            (``self.params`` stays this one; :attr:`robot_params` / :meth:`params_of` give each robot's).
         num_envs: number of robots N (≥ 1).
         physics_dt: the physics step [s], as EWIPSim's (1 kHz by default).
 
@@ -113,10 +137,9 @@ class AnalyticSim:
         self.params = params
         self.num_envs = int(num_envs)
         self.physics_dt = float(physics_dt)
-        fns = _compiled(params)
-        self._accel, self._accel_push = fns["accel"], fns["accel_push"]
-        self._minv_theta, self._minv_l = fns["minv_theta"], fns["minv_l"]
         n = self.num_envs
+        self._robot_params: list[EWIPParams] = [params] * n
+        self._use_params()
         # One contiguous (N,) array per coordinate: the step works on these in place.
         self._x, self._th, self._l = (np.zeros(n) for _ in range(3))
         self._phi_offset = np.zeros(n)  # φ − x / R_w, constant while rolling
@@ -127,9 +150,92 @@ class AnalyticSim:
         self.model_invalid = np.zeros(n, dtype=bool)
         self.reset(self.rest_state())
 
+    # ------------------------------------------------------------- parameters
+    @property
+    def robot_params(self) -> list[EWIPParams]:
+        """Each robot's parameters, a fresh list of N :class:`EWIPParams`."""
+        return list(self._robot_params)
+
+    def params_of(self, i: int) -> EWIPParams:
+        """Robot i's parameters."""
+        return self._robot_params[self._index(i)]
+
+    def set_params(self, i: int | Sequence[int], params: EWIPParams | Sequence[EWIPParams]) -> None:
+        """Give robot ``i`` (or each of the robots ``i``) its own parameters, effective immediately.
+
+        ``set_params(i, p)`` for one robot; ``set_params(indices, [p, ...])`` for several (or
+        one ``p`` for all of them). Any field may differ from the nominal ``self.params``.
+        The robot's state is kept (x, θ, l and the rates, and φ), with z = R_w and
+        φ̇ = ẋ / R_w of the new wheel and l clipped into the new link range; it is meant to
+        be followed by a reset of that robot. ``model_invalid`` and the clock are kept.
+        Raises TypeError / ValueError (and changes nothing) on a bad index or non-EWIPParams.
+        """
+        if isinstance(i, (int, np.integer)) and not isinstance(i, bool):
+            indices, new = [self._index(i)], [params]
+        else:
+            if isinstance(i, (str, bytes)) or not isinstance(i, (Sequence, np.ndarray)):
+                raise TypeError(f"robot index must be an int or a sequence of ints, got {type(i).__name__}")
+            indices = [self._index(j) for j in i]
+            if isinstance(params, EWIPParams):
+                new = [params] * len(indices)
+            elif isinstance(params, Sequence) and len(params) == len(indices):
+                new = list(params)
+            else:
+                raise ValueError(f"params must be one EWIPParams or a sequence of {len(indices)} (one per index)")
+        for p in new:
+            if not isinstance(p, EWIPParams):
+                raise TypeError(f"params must be an EWIPParams, got {type(p).__name__}")
+        idx = np.array(indices, dtype=int)
+        x = self._x[idx]
+        phi = x / _rows(self._radius, idx) + self._phi_offset[idx]  # φ is kept across a wheel-radius change
+        for j, p in zip(indices, new):
+            self._robot_params[j] = p
+        self._use_params()
+        self._phi_offset[idx] = phi - x / _rows(self._radius, idx)
+        self._l[idx] = np.clip(self._l[idx], _rows(self._l_lo, idx), _rows(self._l_hi, idx))
+
+    def _index(self, i) -> int:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"robot index must be an int, got {type(i).__name__}")
+        if not 0 <= i < self.num_envs:
+            raise ValueError(f"robot index {i} out of range for {self.num_envs} robots (0 ≤ i < {self.num_envs})")
+        return int(i)
+
+    def _use_params(self) -> None:
+        """Pick the step's code and constants for ``self._robot_params``.
+
+        All robots alike: the constant-folded code and Python floats (the fast path).
+        Otherwise: the code with the parameters as arguments, passed as (N,) arrays in
+        ``self._pv``, and (N,) arrays for the constants the step and the stops use.
+        """
+        ps = self._robot_params
+        shared = all(p == ps[0] for p in ps)
+        fns = _compiled(ps[0] if shared else None)
+        self._accel, self._accel_push = fns["accel"], fns["accel_push"]
+        self._minv_theta, self._minv_l = fns["minv_theta"], fns["minv_l"]
+        if shared:
+            self._pv: tuple[np.ndarray, ...] = ()
+
+            def per_robot(f: Callable[[EWIPParams], float]):
+                return float(f(ps[0]))
+        else:
+            self._pv = tuple(np.array(v) for v in zip(*(model._param_values(p) for p in ps)))
+
+            def per_robot(f: Callable[[EWIPParams], float]):
+                return np.array([f(p) for p in ps])
+
+        self._radius = per_robot(lambda p: p.wheel_radius)
+        self._mu = per_robot(lambda p: p.ground_friction)
+        self._tau_max, self._f_in_max = per_robot(lambda p: p.tau_max), per_robot(lambda p: p.f_in_max)
+        self._l_lo, self._l_hi = per_robot(lambda p: p.link_length_min), per_robot(lambda p: p.link_length_max)
+        self._g_total = per_robot(lambda p: p.total_mass * p.gravity)
+        self._m_p = per_robot(lambda p: p.bob_mass)
+        self._c_r = per_robot(lambda p: 0.5 * p.rod_mass * p.rod_length)
+        self._friction_acc = per_robot(lambda p: p.wheel_inertia / p.wheel_radius**2)
+
     # ------------------------------------------------------------------ state
     def rest_state(self, l: float | None = None) -> np.ndarray:
-        """:func:`ewip_bullet.task.rest_state` of this robot, a (10,) state."""
+        """:func:`ewip_bullet.task.rest_state` of the nominal robot ``self.params``, a (10,) state."""
         from .task import rest_state
 
         return rest_state(self.params, l)
@@ -140,9 +246,9 @@ class AnalyticSim:
         ``states``: a (10,) state for every selected robot, or one row per robot, (N, 10);
         with ``mask`` (N,) bool only the robots where it is True are reset, and
         ``states`` may also hold just their rows, (mask.sum(), 10). The rolling
-        constraint is imposed: z = R_w, ż = 0, φ̇ = ẋ / R_w.
+        constraint is imposed: z = R_w, ż = 0, φ̇ = ẋ / R_w, each robot with its own R_w.
         """
-        n, p = self.num_envs, self.params
+        n = self.num_envs
         if mask is None:
             idx = np.arange(n)
         else:
@@ -164,13 +270,16 @@ class AnalyticSim:
         th, l = s[:, 2], s[:, 4]
         if np.any(np.abs(th) > _THETA_LIMIT):
             raise ValueError(f"theta must lie in [-pi/2, pi/2], got {th[np.abs(th) > _THETA_LIMIT][0]!r}")
-        bad_l = (l < p.link_length_min) | (l > p.link_length_max)
+        lo, hi = _rows(self._l_lo, idx), _rows(self._l_hi, idx)
+        bad_l = (l < lo) | (l > hi)
         if np.any(bad_l):
+            k = np.flatnonzero(bad_l)[0]
             raise ValueError(
-                f"l must lie in [{p.link_length_min}, {p.link_length_max}] m, got {l[bad_l][0]!r}"
+                f"l must lie in [{np.broadcast_to(lo, l.shape)[k]}, {np.broadcast_to(hi, l.shape)[k]}] m "
+                f"(robot {idx[k]}), got {l[k]!r}"
             )
         self._x[idx], self._th[idx], self._l[idx] = s[:, 0], th, l
-        self._phi_offset[idx] = s[:, 3] - s[:, 0] / p.wheel_radius
+        self._phi_offset[idx] = s[:, 3] - s[:, 0] / _rows(self._radius, idx)
         self._xd[idx], self._thd[idx], self._ld[idx] = s[:, 5], s[:, 7], s[:, 9]
         self._push[:, idx] = 0.0
         self.time[idx] = 0.0
@@ -180,7 +289,7 @@ class AnalyticSim:
     def state(self) -> np.ndarray:
         """The (N, 10) states ``(x, z, θ, φ, l, ẋ, ż, θ̇, φ̇, l̇)``, a fresh float64 array."""
         out = np.empty((self.num_envs, STATE_DIM))
-        r = self.params.wheel_radius
+        r = self._radius
         out[:, 0], out[:, 1], out[:, 2], out[:, 4] = self._x, r, self._th, self._l
         out[:, 3] = self._x / r + self._phi_offset
         out[:, 5], out[:, 6], out[:, 7], out[:, 8], out[:, 9] = self._xd, 0.0, self._thd, self._xd / r, self._ld
@@ -199,9 +308,9 @@ class AnalyticSim:
         return a
 
     def clip_action(self, tau, f_in) -> tuple[np.ndarray, np.ndarray]:
-        """Check commands ((N,) arrays or scalars for all) are finite; clip them to the actuator limits."""
+        """Check commands ((N,) arrays or scalars for all) are finite; clip them to each robot's actuator limits."""
         tau, f_in = self._batch(tau, "tau"), self._batch(f_in, "f_in")
-        t_max, f_max = self.params.tau_max, self.params.f_in_max
+        t_max, f_max = self._tau_max, self._f_in_max
         return np.clip(tau, -t_max, t_max), np.clip(f_in, -f_max, f_max)
 
     def step(self, tau, f_in, n_substeps: int = 1) -> None:
@@ -209,23 +318,22 @@ class AnalyticSim:
         if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
             raise ValueError(f"n_substeps must be an integer ≥ 1, got {n_substeps!r}")
         tau, f_in = self.clip_action(tau, f_in)
-        p, dt = self.params, self.physics_dt
+        dt, pv = self.physics_dt, self._pv  # pv: () or the per-robot parameter arrays
         x, th, l, xd, thd, ld = self._x, self._th, self._l, self._xd, self._thd, self._ld
-        l_lo, l_hi = p.link_length_min, p.link_length_max
-        mu, g_total = p.ground_friction, p.total_mass * p.gravity
-        m_p, c_r = p.bob_mass, 0.5 * p.rod_mass * p.rod_length
+        # Floats while all robots share their parameters, (N,) arrays once they differ.
+        l_lo, l_hi, mu, g_total, m_p, c_r = self._l_lo, self._l_hi, self._mu, self._g_total, self._m_p, self._c_r
         # Friction from the wheel's spin equation, I_w φ̈ = τ − R_w F_x (exact in the model, pushes included).
-        friction_tau, friction_acc = tau / p.wheel_radius, p.wheel_inertia / p.wheel_radius**2
+        friction_tau, friction_acc = tau / self._radius, self._friction_acc
         invalid = self.model_invalid
         for k in range(int(n_substeps)):
             if self._pushed and k == 0:
                 fx, fz = self._push / dt  # the impulse as a force over this one step, like EWIPSim
-                xdd, thdd, ldd, sin, cos = self._accel_push(th, l, thd, ld, tau, f_in, fx, fz)
+                xdd, thdd, ldd, sin, cos = self._accel_push(th, l, thd, ld, tau, f_in, fx, fz, *pv)
                 self._push[:] = 0.0
                 self._pushed = False
             else:
                 fz = 0.0
-                xdd, thdd, ldd, sin, cos = self._accel(th, l, thd, ld, tau, f_in)
+                xdd, thdd, ldd, sin, cos = self._accel(th, l, thd, ld, tau, f_in, *pv)
             # Normal force (the vertical momentum rate plus weight), velocity terms at this state.
             lever = c_r + m_p * l
             normal = g_total - fz - thd * (lever * thd * cos + (2.0 * m_p) * ld * sin)
@@ -252,7 +360,7 @@ class AnalyticSim:
             th += dt * thd
             l += dt * ld
         # A stop lands on the limit up to rounding: keep the state exactly inside.
-        np.clip(l, p.link_length_min, p.link_length_max, out=l)
+        np.clip(l, l_lo, l_hi, out=l)
         np.clip(th, -_THETA_LIMIT, _THETA_LIMIT, out=th)
         self.time += n_substeps * dt
 
@@ -265,7 +373,7 @@ class AnalyticSim:
         ``acc`` get the impulse's share (Δq̇ / dt) in place, for the contact-force check.
         """
         dt = self.physics_dt
-        col = column(self._th, self._l)  # M⁻¹ eⱼ
+        col = column(self._th, self._l, *self._pv)  # M⁻¹ eⱼ
         lam = gap / (dt * col[j])
         for v, a, c in zip((self._xd, self._thd, self._ld), acc, col):
             dv = c * lam

@@ -22,10 +22,10 @@ def rolling(x_dot=0.0, theta=0.0, l=P.link_length_nominal, theta_dot=0.0, l_dot=
     return s
 
 
-def lqr_inputs(s0: np.ndarray, n: int = 50, f_in: float | None = None) -> np.ndarray:
-    """A balancing sequence: the LQR closed loop on EWIPSim, recorded per 10 ms control step."""
+def lqr_inputs(s0: np.ndarray, n: int = 50, f_in: float | None = None, params: EWIPParams = P) -> np.ndarray:
+    """A balancing sequence: the (nominal) LQR closed loop on EWIPSim(params), recorded per 10 ms control step."""
     ctrl, out = LQRController(params=P), []
-    with EWIPSim(P) as sim:
+    with EWIPSim(params) as sim:
         sim.reset(s0)
         for k in range(n):
             u = ctrl.act(sim.state(), k * 0.01)
@@ -35,9 +35,9 @@ def lqr_inputs(s0: np.ndarray, n: int = 50, f_in: float | None = None) -> np.nda
     return np.array(out)
 
 
-def bullet_run(s0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+def bullet_run(s0: np.ndarray, inputs: np.ndarray, params: EWIPParams = P) -> np.ndarray:
     """EWIPSim's states at every physics step of the control-rate input sequence."""
-    with EWIPSim(P) as sim:
+    with EWIPSim(params) as sim:
         sim.reset(s0)
         rows = [sim.state()]
         for u in inputs:
@@ -47,9 +47,13 @@ def bullet_run(s0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def analytic_run(starts: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """AnalyticSim for a batch (starts (N, 10), inputs (N, steps, 2)): states (steps*10+1, N, 10), flags."""
+def analytic_run(starts: np.ndarray, inputs: np.ndarray,
+                 params: list[EWIPParams] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """AnalyticSim for a batch (starts (N, 10), inputs (N, steps, 2), optionally each robot's params):
+    states (steps*10+1, N, 10), flags."""
     sim = AnalyticSim(P, num_envs=len(starts))
+    if params is not None:
+        sim.set_params(list(range(len(starts))), params)
     rows = [sim.reset(starts)]
     for k in range(inputs.shape[1]):
         for _ in range(PHYS_PER_CONTROL):
@@ -279,3 +283,109 @@ def test_bad_inputs_raise_value_error():
         AnalyticSim(P, physics_dt=0.0)
     # A failed call leaves the robots untouched.
     np.testing.assert_array_equal(sim.state(), np.tile(sim.rest_state(), (2, 1)))
+
+
+# --------------------------------------------------------------- per-robot parameters
+HEAVY_SLIPPERY = P.replace(bob_mass=1.2 * P.bob_mass, ground_friction=0.7 * P.ground_friction)
+
+
+@pytest.mark.parametrize("s0", [rolling(theta=0.1, theta_dot=-0.2),
+                                rolling(x_dot=0.2, theta=-0.15, l=0.30, l_dot=0.1)])
+def test_per_robot_params_rows_match_single_sims_and_pybullet(s0):
+    robots = [P, HEAVY_SLIPPERY]
+    starts = np.array([s0, s0])
+    inputs = np.array([lqr_inputs(s0, params=p) for p in robots])
+    batch, batch_invalid = analytic_run(starts, inputs, robots)
+    assert not batch_invalid.any()
+    for i, p in enumerate(robots):
+        single, _ = analytic_run(starts[i:i + 1], inputs[i:i + 1], [p])
+        alone = AnalyticSim(p)  # the constant-folded path of a robot built with p
+        alone.reset(s0)
+        for u in inputs[i]:
+            alone.step(*u, n_substeps=PHYS_PER_CONTROL)
+        np.testing.assert_allclose(batch[:, i], single[:, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch[-1, i], alone.state()[0], rtol=0, atol=1e-12)
+        err = np.abs(batch[:, i] - bullet_run(s0, inputs[i], p)).max(axis=0)
+        for k, tol in TOL.items():
+            assert err[k] <= tol, f"robot {i}: max |Δ{['x', 'z', 'θ', 'φ', 'l'][k]}| = {err[k]:.2e} > {tol}"
+    # The robots really differ: the heavier bob needs other inputs and moves otherwise.
+    assert np.abs(batch[:, 0] - batch[:, 1]).max() > 1e-3
+
+
+def test_model_invalid_respects_per_robot_friction():
+    s, u = rolling(), (0.35, MG)
+    friction, normal = model.contact_forces(s, u, P)
+    ratio = abs(friction) / normal  # needs 0.83 μ: rolls at μ, slips at 0.7 μ
+    assert 0.7 * P.ground_friction < ratio < P.ground_friction
+    sim = AnalyticSim(P, num_envs=3, physics_dt=1e-7)
+    sim.set_params(1, P.replace(ground_friction=0.7 * P.ground_friction))
+    sim.reset(s)
+    sim.step(*u)
+    assert sim.model_invalid.tolist() == [False, True, False]
+    # Back to one shared robot: the constant-folded path again, same flags after a reset.
+    sim.set_params(1, P)
+    assert sim.robot_params == [P] * 3 and sim._pv == ()
+    sim.reset(s)
+    sim.step(*u)
+    assert not sim.model_invalid.any()
+
+
+def test_per_robot_limits_and_wheel_radius():
+    other = P.replace(tau_max=0.2, f_in_max=2.0, link_length_max=0.45, wheel_radius=0.12)
+    sim = AnalyticSim(P, num_envs=2)
+    sim.set_params([1], [other])
+    assert sim.params == P and sim.params_of(0) == P and sim.params_of(1) == other
+    tau, f_in = sim.clip_action(1.0, -10.0)
+    np.testing.assert_array_equal(tau, [P.tau_max, 0.2])
+    np.testing.assert_array_equal(f_in, [-P.f_in_max, -2.0])
+    with pytest.raises(ValueError, match=r"l must lie in \[0.25, 0.45\] m \(robot 1\)"):
+        sim.reset(rolling(l=0.48))
+    s0 = rolling(x_dot=0.1, theta=0.05, l=0.44, l_dot=0.05)
+    out = sim.reset(s0)
+    assert out[:, 1].tolist() == [P.wheel_radius, 0.12]
+    np.testing.assert_allclose(out[:, 8], [0.1 / P.wheel_radius, 0.1 / 0.12])
+    single = AnalyticSim(other)
+    single.reset(s0)
+    for _ in range(30):
+        sim.step(0.0, P.f_in_max, n_substeps=10)  # both push the bob out: robot 1 onto its own upper stop
+        single.step(0.0, P.f_in_max, n_substeps=10)
+    np.testing.assert_allclose(sim.state()[1], single.state()[0], rtol=0, atol=1e-12)
+    assert sim.state()[1, 4] == 0.45 and sim.state()[0, 4] > 0.45
+
+
+def test_set_params_keeps_the_state_and_several_at_once():
+    sim = AnalyticSim(P, num_envs=3)
+    sim.reset(rolling(x_dot=0.1, theta=0.1, l=0.48))
+    sim.step(0.0, MG, n_substeps=20)
+    before = sim.state()
+    small = P.replace(wheel_radius=0.08, link_length_max=0.45, rod_length=0.45)
+    sim.set_params([0, 2], small)
+    after = sim.state()
+    # x, θ, φ and the rates stay; z and φ̇ follow the new wheel, l goes into the new range.
+    np.testing.assert_allclose(after[:, [0, 2, 3, 5, 7, 9]], before[:, [0, 2, 3, 5, 7, 9]], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(after[1], before[1])
+    assert after[:, 1].tolist() == [0.08, P.wheel_radius, 0.08] and after[[0, 2], 4].tolist() == [0.45, 0.45]
+    sim.set_params(np.array([1, 0]), [small, P])
+    assert sim.robot_params == [P, small, small]
+
+
+def test_set_params_bad_inputs():
+    sim = AnalyticSim(P, num_envs=2)
+    with pytest.raises(ValueError, match=r"robot index 2 out of range for 2 robots"):
+        sim.set_params(2, P)
+    with pytest.raises(ValueError, match=r"robot index -1 out of range"):
+        sim.set_params(-1, P)
+    with pytest.raises(ValueError, match=r"robot index 5 out of range"):
+        sim.params_of(5)
+    with pytest.raises(TypeError, match="robot index must be an int"):
+        sim.set_params(1.0, P)
+    with pytest.raises(TypeError, match="robot index must be an int"):
+        sim.set_params("1", P)
+    with pytest.raises(TypeError, match="params must be an EWIPParams, got dict"):
+        sim.set_params(0, {"bob_mass": 0.1})
+    with pytest.raises(TypeError, match="params must be an EWIPParams, got NoneType"):
+        sim.set_params([0, 1], [P, None])
+    with pytest.raises(ValueError, match="one per index"):
+        sim.set_params([0, 1], [P])
+    # A failed call changes nothing.
+    assert sim.robot_params == [P, P]

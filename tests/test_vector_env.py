@@ -120,3 +120,20 @@ def test_sb3_trains_on_it_with_vecnormalize():
     model.learn(512)
     assert any(not np.allclose(a.numpy(), b.detach().numpy()) for a, b in zip(before, model.policy.parameters()))
     assert venv.obs_rms.count > 500
+
+
+def test_robot_randomization_draws_per_robot_params_at_reset():
+    env = EWIPVectorEnv(4, control_dt=0.05, error_history=6,
+                        disturbances=[{"robot_randomization": {"bob_mass": [0.8, 1.2], "ground_friction": [0.7, 1.3]}}])
+    env.reset(seed=3)
+    nominal = env.params
+    robots = env.sim.robot_params
+    masses = np.array([p.bob_mass for p in robots])
+    friction = np.array([p.ground_friction for p in robots])
+    assert len(set(masses.tolist())) == 4 and env.sim.params == nominal
+    assert np.all((masses >= 0.8 * nominal.bob_mass) & (masses <= 1.2 * nominal.bob_mass))
+    assert np.all((friction >= 0.7 * nominal.ground_friction) & (friction <= 1.3 * nominal.ground_friction))
+    for _ in range(5):
+        obs, reward, *_ = env.step(np.zeros((4, 2), dtype=np.float32))
+        assert obs.shape == (4, 22) and np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
+    env.close()
