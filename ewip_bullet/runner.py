@@ -39,7 +39,8 @@ class EpisodeLog:
         compute_time: (N,) wall time of each ``act`` call [s].
         controller_name: the controller's ``name``.
         fell: whether |θ| exceeded :data:`FALL_ANGLE` (the episode then stopped at that row), or the
-            simulation state stopped being finite (``info["physics_error"]``; the episode stopped before it).
+            simulation state stopped being finite (``info["physics_error"]``; the episode stopped before it), or
+            the analytic backend's no-slip model stopped holding (``info["model_invalid"]``, likewise).
         control_dt, physics_dt: the periods used [s].
         goal: x_ref at the planned end of the run [m] (:func:`ewip_bullet.task.goal`).
         info: per-step extras, each a length-N list or array (``solver_status`` when the controller has
@@ -220,7 +221,7 @@ def run_episode(
     ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
     has_status = hasattr(controller, "last_status")
     has_noise = False
-    fell = physics_error = False
+    fell = physics_error = model_invalid = False
     try:
         obs, info = env.reset(seed=seed, options={"state": start})
         controller.reset()
@@ -255,11 +256,17 @@ def run_episode(
                     # The physics blew up: end the episode as a fall instead of blaming the controller.
                     physics_error = fell = True
                     break
+                if info["model_invalid"]:
+                    # The analytic backend's no-slip model stopped holding: what follows is not physics.
+                    model_invalid = fell = True
+                    break
     finally:
         env.close()
     info_out: dict[str, Any] = {}
     if physics_error:
         info_out["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
+    if model_invalid:
+        info_out["model_invalid"] = [False] * (len(ts) - 1) + [True]  # the step after the last row slipped
     if has_status:
         info_out["solver_status"] = statuses
     if has_noise:
