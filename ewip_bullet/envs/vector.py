@@ -30,14 +30,13 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .. import task
 from ..params import EWIPParams
 from ..task import DEFAULT_START, STATE_DIM, Observation, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
-from .wrappers import NOISE_STD, check_wrapper_specs
+from .wrappers import check_wrapper_specs
 
 __all__ = ["EWIPVectorEnv", "make_vector_env"]
 
