@@ -157,7 +157,8 @@ def write_urdf(path: str | Path, params: EWIPParams = EWIPParams()) -> Path:
 
 
 #: The committed URDF generated from the default parameters.
-DEFAULT_URDF_PATH = Path(__file__).resolve().parent.parent / "urdf" / "ewip.urdf"
+#: Where the repository keeps the generated file, relative to its root (the generator's default --out).
+DEFAULT_URDF_PATH = Path("urdf") / "ewip.urdf"
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -92,7 +92,7 @@ def test_policy_completes_the_paper_trajectory(variant):
         log = run_episode(ctrl, PAPER_TRAJECTORY, initial_state=start.sample(np.random.default_rng(seed), ctrl.params))
         err = final_x_error(log.state[-1, 0], PAPER_TRAJECTORY)
         whole = log.t[-1] == pytest.approx(PAPER_TRAJECTORY.duration)
-        completed += bool(whole and not log.fell and err < ARRIVE_TOLERANCE)
+        completed += bool(whole) and is_success(log.fell, err, tolerance=ARRIVE_TOLERANCE)
         success += is_success(log.fell, err)
         errors.append(err)
     print(f"{variant}: completed {completed}/{N_STARTS}, 10 cm success {success}/{N_STARTS}, "

@@ -169,11 +169,11 @@ def test_exported_policy_builds_the_env_observation(tmp_path):
     env = gym.make("EWIP-EH-v0", control_dt=0.05, reset_noise_scale=0.0)
     obs, info = env.reset(seed=0)
     ctrl.reset()
-    for k in range(6):
+    for k in range(15):  # more steps than the 6-step history: the oldest entries drop out
         mine = ctrl.observation(info["state"], k * ctrl.control_dt)
         np.testing.assert_allclose(mine, obs, atol=1e-6)
         a, _ = ctrl.model.predict(ctrl.normalize(obs), deterministic=True)
-        obs, _, term, _, info = env.step(a * np.array([0.2, 0.2]))
+        obs, _, term, _, info = env.step(a * np.array([0.05, 0.05]))
         assert not term
     meta = json.loads((tmp_path / "ddpg_eh" / "policy.json").read_text())
     for key in ("config", "seed", "steps", "episodes", "wall_clock_s", "commit"):

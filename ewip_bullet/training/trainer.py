@@ -156,13 +156,15 @@ def init_from_policy(model, venv, source: str | Path) -> dict[str, Any]:
             tmp.cleanup()
 
 
-def git_commit() -> str:
-    """HEAD of the repository this package lives in (``+dirty`` when tracked files changed)."""
-    root = Path(__file__).resolve().parents[2]
+def git_commit(where: str | Path = ".") -> str:
+    """HEAD of the git checkout holding ``where`` (the config file; ``+dirty`` when tracked files
+    changed), or ``"unknown"`` outside one."""
+    folder = Path(where).resolve()
+    folder = folder if folder.is_dir() else folder.parent
     try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True,
                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=folder,
                                capture_output=True, text=True).stdout.strip()
         return sha + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
@@ -328,10 +330,10 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         "variant": meta.get("variant", variant), "algo": cfg.algo, "config_path": str(config_path),
         "config": cfg.to_dict(), "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs, "env": env_info,
         "seed": int(seed), "n_envs": cfg.n_envs, "n_timesteps": cfg.n_timesteps,
-        "git_commit": meta.get("git_commit", git_commit()), "python": sys.version.split()[0],
+        "git_commit": meta.get("git_commit", git_commit(config_path)), "python": sys.version.split()[0],
         "started": meta.get("started", _now()), "status": "running",
     })
-    meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps, "git_commit": git_commit()})
+    meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps, "git_commit": git_commit(config_path)})
     meta.update({"num_timesteps": done_steps, "episodes": state.episodes, "wall_s": state.wall_s})
     write_json_atomic(out / "run.json", meta)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
