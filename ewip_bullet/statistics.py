@@ -32,7 +32,7 @@ __all__ = ["METRICS", "HIGHER_IS_BETTER", "score_matrix", "interval_estimate", "
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
 HIGHER_IS_BETTER = {"success_rate"}
 EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "reference", "rms_x_error", "final_x_error",
-                  "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold")
+                  "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold", "max_x_dot", "settle_time")
 STAT_FIELDS = ("protocol", "config", "variant", "metric", "n_seeds", "n_episodes", "iqm", "ci_low", "ci_high")
 
 
@@ -180,7 +180,8 @@ def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int)
                          "episode": len(rows), "reference": ref_name, "rms_x_error": m["rms_x_error"],
                          "final_x_error": m["final_x_error"], "success": int(m["success"]), "fell": int(m["fell"]),
                          "energy": m["wheel_energy"], "smoothness": m["smoothness"],
-                         "max_abs_theta_final_hold": float(np.max(np.abs(log.state[hold, 2]))) if hold.any() else math.nan})
+                         "max_abs_theta_final_hold": float(np.max(np.abs(log.state[hold, 2]))) if hold.any() else math.nan,
+                         "max_x_dot": m["max_x_dot"], "settle_time": m["settle_time"]})
     return rows
 
 
@@ -206,6 +207,21 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
     return rows
 
 
+def evaluate_controllers(config_path: str | Path, plan: EvalPlan, policy_root: str | Path | None = None
+                         ) -> list[dict[str, Any]]:
+    """Episode rows of every controller of an evaluation config (e.g. the shipped policies, the MPC and
+    the LQR of ``eval/paper.yaml``), each as one "seed" evaluated from ``plan.n_starts`` starts."""
+    from .evaluation.config import build_controllers, load_eval_config
+
+    config = load_eval_config(config_path, policy_root=policy_root)
+    rows = []
+    for spec in config.controllers:
+        one = type(config)(controllers=(spec,), trajectory=config.trajectory, physics_dt=config.physics_dt,
+                           policy_root=config.policy_root)
+        rows += evaluate_policy(lambda traj, c=one: build_controllers(c, traj)[0], plan, spec.name, 0)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ewip stats", description=(
         "Statistics over seeds (IQM, 95 % stratified bootstrap CI) from episode tables; with --evaluate, "
@@ -213,8 +229,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("episodes", nargs="+", help="episode CSV tables (docs/data/*_episodes.csv)")
     p.add_argument("--evaluate", metavar="STUDY_DIR", default=None,
                    help="evaluate this study's runs first and write the (single) episode table given")
-    p.add_argument("--protocol", choices=("paper", "tracking"), default="paper")
-    p.add_argument("--config", choices=("tuned", "paper"), default="tuned")
+    p.add_argument("--evaluate-config", metavar="EVAL_YAML", default=None,
+                   help="evaluate every controller of an eval config (one seed each) into the episode table given")
+    p.add_argument("--protocol", choices=("paper", "tracking", "shipped"), default="paper")
+    p.add_argument("--config", choices=("tuned", "paper", "shipped"), default="tuned")
     p.add_argument("--starts", type=int, default=8, help="evaluation starts per reference")
     p.add_argument("--held-out", type=int, default=0, help="held-out references (tracking protocol)")
     p.add_argument("--out", default="docs/data/rl_statistics.csv")
@@ -228,6 +246,13 @@ def main(argv: list[str] | None = None) -> int:
             if len(args.episodes) != 1:
                 p.error("--evaluate writes one episode table: give exactly one path")
             rows = evaluate_study(args.evaluate, EvalPlan(args.protocol, args.config, args.starts, args.held_out))
+            write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
+            print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
+        if args.evaluate_config is not None:
+            if len(args.episodes) != 1 or args.evaluate is not None:
+                p.error("--evaluate-config writes one episode table: give exactly one path (and no --evaluate)")
+            rows = evaluate_controllers(args.evaluate_config, EvalPlan(args.protocol, args.config, args.starts,
+                                                                       args.held_out))
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
         stats = statistics_table(read_episodes(args.episodes), reps=args.reps)

@@ -12,7 +12,8 @@ def _rows(variant, rms, seeds=5, episodes=4, success=1):
     rng = np.random.default_rng(hash(variant) % 2**32)
     return [{"protocol": "paper", "config": "tuned", "variant": variant, "seed": s, "episode": e, "reference": "paper",
              "rms_x_error": rms + 0.01 * rng.standard_normal(), "final_x_error": 0.01, "success": success, "fell": 0,
-             "energy": 1.0, "smoothness": 0.01, "max_abs_theta_final_hold": 0.01}
+             "energy": 1.0, "smoothness": 0.01, "max_abs_theta_final_hold": 0.01, "max_x_dot": 0.5,
+             "settle_time": 7.0}
             for s in range(seeds) for e in range(episodes)]
 
 
@@ -59,3 +60,12 @@ def test_bad_inputs_are_clear_errors(tmp_path, capsys):
     assert "missing column" in capsys.readouterr().err
     with pytest.raises(ValueError, match="finite"):
         st.interval_estimate(np.array([[np.nan, 1.0]]))
+
+
+def test_evaluate_controllers_of_an_eval_config(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("trajectory: {hold: 0.2, move: 0.5, distance: 0.2}\ncontrollers:\n  - {name: LQR, kind: lqr}\n")
+    rows = st.evaluate_controllers(cfg, st.EvalPlan("shipped", "shipped", n_starts=3))
+    assert [r["variant"] for r in rows] == ["LQR"] * 3 and {r["seed"] for r in rows} == {0}
+    assert all(r["success"] == 1 and r["rms_x_error"] < 0.05 for r in rows)
+    assert len({r["rms_x_error"] for r in rows}) == 3  # three different starts
