@@ -158,14 +158,15 @@ class EvalPlan:
     seed_base: int = 10_000    # a seed that training never used
 
 
-def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int) -> list[dict[str, Any]]:
-    """Episode rows of one trained policy: ``controller_factory(trajectory)`` gives its controller."""
+def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int, trajectory=None) -> list[dict[str, Any]]:
+    """Episode rows of one trained policy: ``controller_factory(trajectory)`` gives its controller. The
+    references: ``plan.held_out`` drawn ones, else ``trajectory`` (default: the paper's)."""
     from .evaluation.metrics import metrics
     from .runner import run_episode
     from .task import DEFAULT_START
     from .trajectory import PAPER_TRAJECTORY, ReferenceFamily
 
-    refs = [("paper", PAPER_TRAJECTORY)]
+    refs = [(getattr(trajectory, "name", "paper"), trajectory or PAPER_TRAJECTORY)]
     if plan.held_out:
         rng = np.random.default_rng(plan.seed_base)
         refs = [(f"held_out_{k}", ReferenceFamily().sample(rng, name=f"held_out_{k}")) for k in range(plan.held_out)]
@@ -218,7 +219,8 @@ def evaluate_controllers(config_path: str | Path, plan: EvalPlan, policy_root: s
     for spec in config.controllers:
         one = type(config)(controllers=(spec,), trajectory=config.trajectory, physics_dt=config.physics_dt,
                            policy_root=config.policy_root)
-        rows += evaluate_policy(lambda traj, c=one: build_controllers(c, traj)[0], plan, spec.name, 0)
+        rows += evaluate_policy(lambda traj, c=one: build_controllers(c, traj)[0], plan, spec.name, 0,
+                                trajectory=config.trajectory)
     return rows
 
 
