@@ -16,6 +16,7 @@ COMMANDS = {
     "train": ("ewip_bullet.train_cli", "main", "train an RL agent from a YAML config"),
     "study": ("ewip_bullet.study", "main", "run a grid of training runs (variants x seeds) on Ray"),
     "stats": ("ewip_bullet.statistics", "main", "IQM and bootstrap CIs over seeds from a study's evaluations"),
+    "claims": ("ewip_bullet.evaluation.claims", "main", "the paper's claims table from the committed results"),
 }
 
 

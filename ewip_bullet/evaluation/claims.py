@@ -1,0 +1,248 @@
+"""The paper's claims, one by one, each with the numbers that decide it and a verdict.
+
+Inputs, all small committed files (so the table regenerates without re-running anything):
+
+- an episode table of ``ewip stats --evaluate-config eval/paper.yaml`` (every controller from
+  the env's start distribution: the RL figures as statistics, never one rollout);
+- ``torque_map_similarity.csv`` of ``ewip eval`` (Figs. 10–11 against the MPC as the paper ran it);
+- ``first_success.csv``: the training cost of each shipped variant (``docs/training.md``).
+
+RL numbers are IQMs with 95 % stratified bootstrap CIs over seeds × starts, and
+probabilities of improvement (rliable). Where each variant has only one trained seed, a claim
+about the algorithm cannot be settled: such rows say so, and their verdict describes the
+shipped policies only.
+
+Verdicts: **reproduced**, **refuted**, **partly**, **inconclusive**.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..statistics import interval_estimate, probability_of_improvement, read_episodes, score_matrix
+
+__all__ = ["claims_table", "write_claims", "main"]
+
+RL = ("DDPG", "DDPG-EH", "PPO", "PPO-EH")
+MPC_PAPER, MPC_PREVIEW, LQR = "MPC (paper)", "MPC (preview)", "LQR"
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        raise FileNotFoundError(f"not found: {path}")
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+class Evidence:
+    """The inputs, with helpers that format a statistic for the table."""
+
+    def __init__(self, episodes: Sequence[dict[str, str]], similarity: Sequence[dict[str, str]],
+                 first_success: Sequence[dict[str, str]], reps: int = 2000):
+        self.reps = reps
+        self.by_variant: dict[str, list[dict[str, str]]] = {}
+        for r in episodes:
+            self.by_variant.setdefault(r["variant"], []).append(r)
+        self.similarity = list(similarity)
+        self.first = {r["variant"]: r for r in first_success}
+        self.n_seeds = {v: len({r["seed"] for r in rows}) for v, rows in self.by_variant.items()}
+        self.n_starts = {v: len(rows) // max(self.n_seeds[v], 1) for v, rows in self.by_variant.items()}
+        self._cache: dict[tuple, tuple[float, float, float]] = {}  # each bootstrap once: they cost ~0.1 s
+
+    def m(self, variant: str, metric: str) -> np.ndarray:
+        if variant not in self.by_variant:
+            raise ValueError(f"no episodes of {variant!r} (have {sorted(self.by_variant)})")
+        return score_matrix(self.by_variant[variant], metric)
+
+    def iqm(self, variant: str, metric: str) -> tuple[float, float, float]:
+        key = ("iqm", variant, metric)
+        if key not in self._cache:
+            self._cache[key] = interval_estimate(self.m(variant, metric), self.reps)
+        return self._cache[key]
+
+    def _poi(self, better: str, worse: str, metric: str) -> tuple[float, float, float]:
+        key = ("poi", better, worse, metric)
+        if key not in self._cache:
+            self._cache[key] = probability_of_improvement(self.m(better, metric), self.m(worse, metric),
+                                                          higher_is_better=metric == "success_rate", reps=self.reps)
+        return self._cache[key]
+
+    def fmt(self, variant: str, metric: str, unit: str = "", scale: float = 1.0, digits: int = 3) -> str:
+        v, lo, hi = self.iqm(variant, metric)
+        f = f"{{:.{digits}g}}"
+        return f"{variant} {f.format(v * scale)}{unit} [{f.format(lo * scale)}, {f.format(hi * scale)}]"
+
+    def poi(self, better: str, worse: str, metric: str) -> float:
+        return self._poi(better, worse, metric)[0]
+
+    def fmt_poi(self, better: str, worse: str, metric: str) -> str:
+        p, lo, hi = self._poi(better, worse, metric)
+        return f"P({better} better than {worse} on {metric}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+    def one_seed(self, variants: Sequence[str]) -> bool:
+        return any(self.n_seeds.get(v, 0) < 2 for v in variants)
+
+
+def _basis(ev: Evidence, variants: Sequence[str]) -> str:
+    return ", ".join(f"{v}: {ev.n_seeds.get(v, 0)} seed × {ev.n_starts.get(v, 0)} starts" for v in variants)
+
+
+def _rl_verdict(ev: Evidence, holds: bool, partly: bool, variants: Sequence[str]) -> str:
+    verdict = "reproduced" if holds else ("partly" if partly else "refuted")
+    if ev.one_seed(variants):
+        return f"{verdict} for the shipped policies; inconclusive for the algorithms (one seed each)"
+    return verdict
+
+
+def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str]]]]:
+    def eh_helps(e: Evidence):
+        pd, pp = e.poi("DDPG-EH", "DDPG", "rms_x_error"), e.poi("PPO-EH", "PPO", "rms_x_error")
+        nums = "; ".join([e.fmt("DDPG-EH", "rms_x_error", " m"), e.fmt("DDPG", "rms_x_error", " m"),
+                          e.fmt("PPO-EH", "rms_x_error", " m"), e.fmt("PPO", "rms_x_error", " m"),
+                          e.fmt_poi("DDPG-EH", "DDPG", "rms_x_error"), e.fmt_poi("PPO-EH", "PPO", "rms_x_error")])
+        return nums, _rl_verdict(e, pd > 0.75 and pp > 0.75, pd > 0.75 or pp > 0.75, RL)
+
+    def eh_faster(e: Evidence):
+        rows = [e.first[v] for v in RL if v in e.first]
+        nums = "; ".join(f"{r['variant']}: first success at {int(float(r['env_steps'])):,} steps "
+                         f"({r['reward']})" for r in rows)
+        same = len({r["reward"] for r in rows}) == 1
+        faster = all(float(e.first[a]["env_steps"]) < float(e.first[b]["env_steps"])
+                     for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO")))
+        if not same:
+            return nums + " — the variants without EH trained on other rewards", "inconclusive (confounded, one seed)"
+        return nums, _rl_verdict(e, faster, False, RL)
+
+    def ddpg_follows_best(e: Evidence):
+        best = min(RL, key=lambda v: e.iqm(v, "rms_x_error")[0])
+        nums = "; ".join(e.fmt(v, "rms_x_error", " m") for v in RL) + f"; lowest: {best}"
+        return nums, _rl_verdict(e, best.startswith("DDPG"), False, RL)
+
+    def ddpg_eh_best(e: Evidence):
+        others = [v for v in RL if v != "DDPG-EH"]
+        pois = [e.poi("DDPG-EH", v, "rms_x_error") for v in others]
+        nums = "; ".join(e.fmt_poi("DDPG-EH", v, "rms_x_error") for v in others) + "; " + "; ".join(
+            e.fmt(v, "success_rate") for v in RL)
+        return nums, _rl_verdict(e, min(pois) > 0.75, max(pois) > 0.75, RL)
+
+    def ddpg_stops_worse(e: Evidence):
+        p = e.poi("DDPG-EH", "DDPG", "final_x_error")
+        nums = "; ".join([e.fmt("DDPG", "final_x_error", " m"), e.fmt("DDPG-EH", "final_x_error", " m"),
+                          e.fmt_poi("DDPG-EH", "DDPG", "final_x_error")])
+        return nums, _rl_verdict(e, p > 0.75, p > 0.6, ("DDPG", "DDPG-EH"))
+
+    def ppo_struggles_to_stop(e: Evidence):
+        ppo = [e.iqm(v, "final_x_error")[0] for v in ("PPO", "PPO-EH")]
+        ddpg = [e.iqm(v, "final_x_error")[0] for v in ("DDPG", "DDPG-EH")]
+        mpc = e.iqm(MPC_PAPER, "final_x_error")[0]
+        nums = "; ".join([e.fmt(v, "final_x_error", " m") for v in RL] + [f"MPC (paper) {mpc:.2g} m"])
+        return nums, _rl_verdict(e, min(ppo) > max(ddpg), max(ppo) > min(ddpg), RL)
+
+    def ppo_noisy(e: Evidence):
+        nums = "; ".join(e.fmt(v, "smoothness", " N·m", digits=2) for v in (*RL, MPC_PAPER, LQR)) + \
+            " (mean |Δτ| per control step)"
+        ppo = min(e.iqm(v, "smoothness")[0] for v in ("PPO", "PPO-EH"))
+        ddpg = max(e.iqm(v, "smoothness")[0] for v in ("DDPG", "DDPG-EH"))
+        mpc = e.iqm(MPC_PAPER, "smoothness")[0]
+        return nums, _rl_verdict(e, ppo > ddpg and ppo > mpc, ppo > mpc, RL)
+
+    def ppo_most_energy(e: Evidence):
+        energy = {v: e.iqm(v, "energy")[0] for v in (*RL, MPC_PAPER)}
+        top = max(energy, key=energy.get)
+        nums = "; ".join(e.fmt(v, "energy", " J") for v in (*RL, MPC_PAPER)) + f"; most: {top}"
+        return nums, _rl_verdict(e, top.startswith("PPO"), False, RL)
+
+    def mpc_falls_behind(e: Evidence):
+        nums = "; ".join([e.fmt(MPC_PAPER, "rms_x_error", " m"), e.fmt(MPC_PREVIEW, "rms_x_error", " m")] +
+                         [e.fmt(v, "rms_x_error", " m") for v in RL])
+        behind = e.iqm(MPC_PAPER, "rms_x_error")[0]
+        ahead = [v for v in RL if e.iqm(v, "rms_x_error")[0] < behind]
+        nums += f"; RL variants tracking better than the MPC without preview: {', '.join(ahead) or 'none'}"
+        holds = behind > 3 * e.iqm(MPC_PREVIEW, "rms_x_error")[0]
+        return nums, ("reproduced: the MPC without preview lags" if holds else "refuted") + (
+            "; but no RL variant follows better" if not ahead else "")
+
+    def ddpg_less_power(e: Evidence):
+        mpc = e.iqm(MPC_PAPER, "energy")[0]
+        less = [v for v in ("DDPG", "DDPG-EH") if e.iqm(v, "energy")[0] < mpc]
+        nums = "; ".join(e.fmt(v, "energy", " J") for v in ("DDPG", "DDPG-EH", MPC_PAPER, MPC_PREVIEW)) + \
+            " (∫|τ φ̇| dt)"
+        return nums, _rl_verdict(e, len(less) == 2, len(less) == 1, ("DDPG", "DDPG-EH"))
+
+    def peak_half(e: Evidence):
+        names = (MPC_PAPER, MPC_PREVIEW, LQR, *RL)
+        peaks = {v: e.iqm(v, "max_x_dot")[0] for v in names}
+        nums = "; ".join(f"{v} {p:.2f} m/s" for v, p in peaks.items()) + " (IQM of max |ẋ|)"
+        near = [v for v, p in peaks.items() if abs(p - 0.5) <= 0.1]
+        return nums, "reproduced" if len(near) == len(names) else ("partly" if near else "refuted")
+
+    def torque_map(e: Evidence):
+        rows = [r for r in e.similarity if r["controller"] == "DDPG-EH"]
+        if not rows:
+            return "no DDPG-EH torque map in the similarity table", "inconclusive"
+        nums = "; ".join(f"Fig. {r['figure']}: correlation {float(r['correlation']):.2f}, RMS difference "
+                         f"{float(r['rms_difference']):.3f} N·m against {r['reference']}" for r in rows)
+        corr = min(float(r["correlation"]) for r in rows)
+        return nums, "reproduced" if corr > 0.9 else ("partly" if corr > 0.5 else "refuted")
+
+    return [
+        ("EH helps both algorithms (lower tracking error)", eh_helps),
+        ("EH variants learn faster", eh_faster),
+        ("DDPG follows the trajectory best (among the RL controllers)", ddpg_follows_best),
+        ("DDPG-EH is the best RL controller", ddpg_eh_best),
+        ("DDPG without EH stops worse", ddpg_stops_worse),
+        ("PPO struggles to stop", ppo_struggles_to_stop),
+        ("PPO's control is noisy", ppo_noisy),
+        ("PPO pumps the most energy into the wheel", ppo_most_energy),
+        ("The MPC falls behind (RL follows the waypoints)", mpc_falls_behind),
+        ("DDPG uses less wheel power than the MPC", ddpg_less_power),
+        ("Every controller peaks at 0.5 m/s", peak_half),
+        ("DDPG-EH's torque map has closely converged to the MPC's", torque_map),
+    ]
+
+
+def claims_table(ev: Evidence) -> list[dict[str, str]]:
+    """One row per claim: ``claim``, ``numbers``, ``verdict``."""
+    rows = []
+    for claim, decide in _claims(ev):
+        numbers, verdict = decide(ev)
+        rows.append({"claim": claim, "numbers": numbers, "verdict": verdict})
+    return rows
+
+
+def write_claims(rows: Sequence[dict[str, str]], out: Path, basis: str) -> str:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["claim", "numbers", "verdict"])
+        w.writeheader()
+        w.writerows(rows)
+    lines = [f"Basis: {basis}. RL numbers: IQM [95 % CI].", "", "| claim | numbers | verdict |", "|---|---|---|"]
+    lines += [f"| {r['claim']} | {r['numbers']} | {r['verdict']} |" for r in rows]
+    text = "\n".join(lines) + "\n"
+    out.with_suffix(".md").write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ewip claims", description="The paper's claims table from committed results.")
+    p.add_argument("--episodes", default="docs/data/shipped_episodes.csv")
+    p.add_argument("--similarity", default="docs/data/torque_map_similarity.csv")
+    p.add_argument("--first-success", default="docs/data/first_success.csv")
+    p.add_argument("--out", default="docs/data/claims.md")
+    p.add_argument("--reps", type=int, default=2000)
+    args = p.parse_args(argv)
+    try:
+        ev = Evidence(read_episodes([args.episodes]), _read_csv(Path(args.similarity)),
+                      _read_csv(Path(args.first_success)), reps=args.reps)
+        rows = claims_table(ev)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        print(f"ewip claims: {err}", file=sys.stderr)
+        return 2
+    print(write_claims(rows, Path(args.out), _basis(ev, (*RL, MPC_PAPER))))
+    return 0

@@ -1,0 +1,68 @@
+"""The claims table: every claim gets numbers and a verdict, and verdicts follow the numbers."""
+
+import numpy as np
+import pytest
+
+from ewip_bullet.evaluation import claims as cl
+
+
+def _episodes(values: dict, seeds=1, starts=6):
+    rng = np.random.default_rng(0)
+    rows = []
+    for variant, v in values.items():
+        for s in range(seeds):
+            for e in range(starts):
+                jitter = 1 + 0.02 * rng.standard_normal()
+                rows.append({"protocol": "shipped", "config": "shipped", "variant": variant, "seed": str(s),
+                             "episode": str(e), "reference": "paper", "rms_x_error": str(v["rms"] * jitter),
+                             "final_x_error": str(v["final"] * jitter), "success": str(int(v["final"] < 0.1)),
+                             "fell": "0", "energy": str(v["energy"] * jitter), "smoothness": str(v["smooth"] * jitter),
+                             "max_abs_theta_final_hold": "0.01", "max_x_dot": str(v["peak"]), "settle_time": "8"})
+    return rows
+
+
+VALUES = {
+    "MPC (paper)": dict(rms=0.18, final=0.0001, energy=0.23, smooth=0.0007, peak=0.72),
+    "MPC (preview)": dict(rms=0.008, final=0.0001, energy=0.19, smooth=0.0004, peak=0.60),
+    "LQR": dict(rms=0.068, final=0.0001, energy=0.51, smooth=0.002, peak=0.89),
+    "DDPG": dict(rms=1.1, final=0.22, energy=12.0, smooth=0.37, peak=1.8),
+    "DDPG-EH": dict(rms=0.30, final=0.14, energy=17.0, smooth=0.29, peak=1.65),
+    "PPO": dict(rms=0.42, final=0.25, energy=7.0, smooth=0.49, peak=0.43),
+    "PPO-EH": dict(rms=0.73, final=2.4, energy=11.0, smooth=0.56, peak=3.7),
+}
+SIMILARITY = [{"figure": "10", "controller": "DDPG-EH", "reference": "MPC (paper)", "correlation": "0.70",
+               "rms_difference": "0.46"}]
+FIRST = [{"variant": "DDPG-EH", "config": "a", "reward": "default", "env_steps": "30000", "episodes": "1", "minutes": "1"},
+         {"variant": "DDPG", "config": "b", "reward": "shaped", "env_steps": "70000", "episodes": "1", "minutes": "1"},
+         {"variant": "PPO-EH", "config": "c", "reward": "default", "env_steps": "120000", "episodes": "1", "minutes": "1"},
+         {"variant": "PPO", "config": "d", "reward": "goal", "env_steps": "580000", "episodes": "1", "minutes": "1"}]
+
+
+def _verdicts(episodes):
+    rows = cl.claims_table(cl.Evidence(episodes, SIMILARITY, FIRST, reps=100))
+    assert len(rows) == 12 and all(r["numbers"] and r["verdict"] for r in rows)
+    return {r["claim"]: r["verdict"] for r in rows}
+
+
+def test_every_claim_is_decided_and_one_seed_is_flagged():
+    v = _verdicts(_episodes(VALUES))
+    assert v["DDPG uses less wheel power than the MPC"].startswith("refuted")
+    assert v["Every controller peaks at 0.5 m/s"] == "partly"  # only PPO (0.43 m/s) within 0.1 m/s of it
+    assert v["DDPG-EH's torque map has closely converged to the MPC's"] == "partly"
+    assert v["EH variants learn faster"].startswith("inconclusive")  # other rewards
+    assert "one seed" in v["EH helps both algorithms (lower tracking error)"]
+    assert v["The MPC falls behind (RL follows the waypoints)"].startswith("reproduced")
+
+
+def test_verdicts_follow_the_numbers():
+    better = {**VALUES, "DDPG": dict(VALUES["DDPG"], energy=0.1), "DDPG-EH": dict(VALUES["DDPG-EH"], energy=0.1)}
+    v = _verdicts(_episodes(better, seeds=3))
+    assert v["DDPG uses less wheel power than the MPC"] == "reproduced"
+    assert v["DDPG-EH is the best RL controller"] == "reproduced"  # lowest RMS of the four, three seeds
+
+
+def test_missing_inputs_are_clear_errors(tmp_path, capsys):
+    assert cl.main(["--episodes", str(tmp_path / "none.csv")]) == 2
+    assert "none.csv" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="no episodes of 'PPO"):
+        cl.claims_table(cl.Evidence(_episodes({k: VALUES[k] for k in ("DDPG", "DDPG-EH")}), SIMILARITY, FIRST, 100))
