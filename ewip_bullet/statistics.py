@@ -9,8 +9,9 @@ Two steps, so that the numbers can be regenerated from small committed files:
    the interquartile mean over seeds × evaluation episodes, its 95 % stratified bootstrap CI,
    and :func:`probability_of_improvement` between variants. ``ewip stats`` does both.
 
-Scores are a (runs × episodes) matrix per variant (rliable's runs × tasks). ``success_rate`` is
-per run (runs × 1). Lower is better for every metric except ``success_rate``.
+Scores are rliable's (runs × tasks) matrix per variant (:func:`score_matrix`). The table's ``iqm``
+column is the interquartile mean, except for ``success_rate``, whose aggregate is the mean (the
+rate itself). Lower is better for every metric except ``success_rate``.
 """
 
 from __future__ import annotations
@@ -31,22 +32,29 @@ __all__ = ["METRICS", "HIGHER_IS_BETTER", "score_matrix", "interval_estimate", "
 #: Metrics aggregated, with the episode-table column each comes from.
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
 HIGHER_IS_BETTER = {"success_rate"}
+#: A rate is aggregated as a mean (the IQM of 0/1 outcomes is 0 or 1); everything else as the IQM.
+AGGREGATE = {"success_rate": "mean"}
 EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "reference", "rms_x_error", "final_x_error",
                   "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold", "max_x_dot", "settle_time")
 STAT_FIELDS = ("protocol", "config", "variant", "metric", "n_seeds", "n_episodes", "iqm", "ci_low", "ci_high")
 
 
 def score_matrix(rows: Sequence[dict[str, Any]], metric: str) -> np.ndarray:
-    """The (seeds × episodes) scores of one variant's episode rows (seeds × 1 for ``success_rate``)."""
+    """The scores of one variant's episode rows as rliable's (runs × tasks) matrix.
+
+    With several seeds the runs are the seeds and the tasks the evaluation episodes (the same
+    starts for every seed), so the stratified bootstrap resamples seeds; with one seed the
+    episodes themselves are the runs of a single task (``n × 1``). ``success_rate`` uses each
+    episode's 0/1 success."""
+    key = "success" if metric == "success_rate" else metric
     seeds = sorted({int(r["seed"]) for r in rows})
-    by_seed = {s: [r for r in rows if int(r["seed"]) == s] for s in seeds}
-    if metric == "success_rate":
-        return np.array([[np.mean([float(r["success"]) for r in by_seed[s]])] for s in seeds])
-    n = min(len(v) for v in by_seed.values())
-    if n != max(len(v) for v in by_seed.values()):
-        raise ValueError(f"{metric}: every seed needs the same number of evaluation episodes")
-    key = "energy" if metric == "energy" else metric
-    return np.array([[float(r[key]) for r in sorted(by_seed[s], key=lambda r: int(r["episode"]))] for s in seeds])
+    by_seed = {s: sorted((r for r in rows if int(r["seed"]) == s), key=lambda r: int(r["episode"])) for s in seeds}
+    if len(seeds) == 1:
+        return np.array([[float(r[key])] for r in by_seed[seeds[0]]])
+    n = {len(v) for v in by_seed.values()}
+    if len(n) != 1:
+        raise ValueError(f"{metric}: every seed needs the same number of evaluation episodes, got {sorted(n)}")
+    return np.array([[float(r[key]) for r in by_seed[s]] for s in seeds])
 
 
 def _iqm(scores: np.ndarray) -> np.ndarray:
@@ -55,15 +63,23 @@ def _iqm(scores: np.ndarray) -> np.ndarray:
     return np.array([metrics.aggregate_iqm(scores)])
 
 
-def interval_estimate(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
-    """IQM and its 95 % stratified bootstrap CI (rliable) of a (runs × tasks) matrix."""
+def _mean(scores: np.ndarray) -> np.ndarray:
+    return np.array([float(np.mean(scores))])
+
+
+def interval_estimate(scores: np.ndarray, reps: int = 2000, seed: int = 0, aggregate: str = "iqm"
+                      ) -> tuple[float, float, float]:
+    """IQM (or the mean: ``aggregate="mean"``, for rates) and its 95 % stratified bootstrap CI (rliable)
+    of a (runs × tasks) matrix."""
     from rliable import library as rly
 
     scores = np.asarray(scores, dtype=float)
     if scores.ndim != 2 or scores.size == 0 or not np.all(np.isfinite(scores)):
         raise ValueError(f"interval_estimate: need a finite (runs × tasks) matrix, got shape {scores.shape}")
+    if aggregate not in ("iqm", "mean"):
+        raise ValueError(f"aggregate must be 'iqm' or 'mean', got {aggregate!r}")
     np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
-    point, interval = rly.get_interval_estimates({"x": scores}, _iqm, reps=reps)
+    point, interval = rly.get_interval_estimates({"x": scores}, _iqm if aggregate == "iqm" else _mean, reps=reps)
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
@@ -110,9 +126,10 @@ def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[d
     for (protocol, config, variant), group in sorted(groups.items()):
         for metric in METRICS:
             m = score_matrix(group, metric)
-            iqm, lo, hi = interval_estimate(m, reps)
+            iqm, lo, hi = interval_estimate(m, reps, aggregate=AGGREGATE.get(metric, "iqm"))
             out.append({"protocol": protocol, "config": config, "variant": variant, "metric": metric,
-                        "n_seeds": m.shape[0], "n_episodes": int(len(group)), "iqm": iqm, "ci_low": lo, "ci_high": hi})
+                        "n_seeds": len({r["seed"] for r in group}), "n_episodes": int(len(group)), "iqm": iqm,
+                        "ci_low": lo, "ci_high": hi})
     return out
 
 

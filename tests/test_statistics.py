@@ -47,6 +47,7 @@ def test_statistics_table_and_cli(tmp_path, capsys):
     assert float(a["rms_x_error"]["iqm"]) < float(b["rms_x_error"]["iqm"])
     assert float(a["success_rate"]["iqm"]) == 1.0 and float(b["success_rate"]["iqm"]) == 0.0
     assert a["rms_x_error"]["n_seeds"] == "5" and a["rms_x_error"]["n_episodes"] == "20"
+    assert float(a["rms_x_error"]["ci_low"]) < float(a["rms_x_error"]["ci_high"])  # a real interval
     assert float(a["rms_x_error"]["ci_low"]) <= float(a["rms_x_error"]["iqm"]) <= float(a["rms_x_error"]["ci_high"])
     assert fig.stat().st_size > 5_000
 
@@ -69,3 +70,13 @@ def test_evaluate_controllers_of_an_eval_config(tmp_path):
     assert [r["variant"] for r in rows] == ["LQR"] * 3 and {r["seed"] for r in rows} == {0}
     assert all(r["success"] == 1 and 0.05 < r["rms_x_error"] < 0.2 for r in rows)  # the config's short, fast move
     assert len({r["rms_x_error"] for r in rows}) == 3  # three different starts
+
+
+def test_one_seed_bootstraps_over_its_episodes():
+    rows = _rows("A", 0.1, seeds=1, episodes=12)
+    m = st.score_matrix(rows, "rms_x_error")
+    assert m.shape == (12, 1)
+    iqm, lo, hi = st.interval_estimate(m, reps=200)
+    assert lo < iqm < hi
+    rate = st.score_matrix([dict(r, success=int(i < 3)) for i, r in enumerate(rows)], "success_rate")
+    assert st.interval_estimate(rate, reps=200, aggregate="mean")[0] == pytest.approx(0.25)

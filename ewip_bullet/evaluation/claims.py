@@ -63,7 +63,8 @@ class Evidence:
     def iqm(self, variant: str, metric: str) -> tuple[float, float, float]:
         key = ("iqm", variant, metric)
         if key not in self._cache:
-            self._cache[key] = interval_estimate(self.m(variant, metric), self.reps)
+            self._cache[key] = interval_estimate(self.m(variant, metric), self.reps,
+                                                 aggregate="mean" if metric == "success_rate" else "iqm")
         return self._cache[key]
 
     def _poi(self, better: str, worse: str, metric: str) -> tuple[float, float, float]:
