@@ -122,8 +122,12 @@ def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str
 
     def ddpg_follows_best(e: Evidence):
         best = min(RL, key=lambda v: e.iqm(v, "rms_x_error")[0])
-        nums = "; ".join(e.fmt(v, "rms_x_error", " m") for v in RL) + f"; lowest: {best}"
-        return nums, _rl_verdict(e, best.startswith("DDPG"), False, RL)
+        nums = "; ".join(e.fmt(v, "rms_x_error", " m") for v in RL) + f"; lowest IQM: {best}"
+        if not best.startswith("DDPG"):
+            return nums, _rl_verdict(e, False, False, RL)
+        pois = [e.poi(best, v, "rms_x_error") for v in ("PPO", "PPO-EH")]
+        nums += "; " + "; ".join(e.fmt_poi(best, v, "rms_x_error") for v in ("PPO", "PPO-EH"))
+        return nums, _rl_verdict(e, min(pois) > 0.75, True, RL)
 
     def ddpg_eh_best(e: Evidence):
         others = [v for v in RL if v != "DDPG-EH"]
