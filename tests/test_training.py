@@ -306,3 +306,34 @@ def test_resume_restores_the_trained_weights_and_replay_buffer(tmp_path):
     final = DDPG.load(out / "final_model" / "model.zip", device="cpu").policy.state_dict()
     for key, value in trained.items():
         assert torch.equal(value, final[key]), key
+
+
+def test_init_from_a_policy_copies_the_actor_and_its_statistics(tmp_path):
+    """--init-from: a new run starts from a shipped actor (the fine-tuning path from the analytic backend)."""
+    import torch
+
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.training.trainer import train
+
+    shipped = Path(__file__).resolve().parent.parent / "policies" / "ppo_eh"
+    cfg = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, eval_freq=10_000, checkpoint_freq=10_000,
+                 policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}}, learning_rate=0.0)
+    cfg["ppo"]["env_kwargs"] = {"control_dt": 0.01}
+    cfg["ppo"]["env_id"] = "EWIP-EH-v0"
+    out = tmp_path / "run"
+    train(_write(tmp_path, cfg), seed=0, out=out, progress_bar=False, verbose=0, init_from=shipped)
+    assert json.loads((out / "run.json").read_text())["init_from"]["path"] == str(shipped)
+    # learning_rate 0: the final model is still the shipped actor (and its observation statistics)
+    src = load_policy(shipped)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "final_model" / "model.zip", device="cpu")
+    obs = np.random.default_rng(0).normal(size=(5, 22)).astype(np.float32)
+    with torch.no_grad():
+        mine = model.policy.get_distribution(torch.as_tensor(src.normalize(obs))).distribution.mean.numpy()
+    np.testing.assert_allclose(np.clip(mine, -1, 1), src.policy(obs), atol=1e-5)
+    wrong = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, policy_kwargs={"net_arch": [16]})
+    wrong["ppo"]["env_id"] = "EWIP-EH-v0"
+    with pytest.raises(ConfigError, match="do not match"):
+        train(_write(tmp_path, wrong, "wrong.yaml"), seed=0, out=tmp_path / "run2", progress_bar=False, verbose=0,
+              init_from=shipped)

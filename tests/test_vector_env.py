@@ -137,3 +137,22 @@ def test_robot_randomization_draws_per_robot_params_at_reset():
         obs, reward, *_ = env.step(np.zeros((4, 2), dtype=np.float32))
         assert obs.shape == (4, 22) and np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
     env.close()
+
+
+def test_analytic_env_agrees_with_the_pybullet_env():
+    """The same start and the same 0.5 s of inputs (an LQR's, then held): the two backends' envs agree."""
+    from ewip_bullet.controllers import LQRController
+
+    lqr = LQRController()
+    envs = {b: gymnasium.make("EWIP-EH-v0", backend=b, control_dt=0.01) for b in ("analytic", "pybullet")}
+    start = np.array([0.0, 0.1, 0.08, 0.0, 0.32, 0.05, 0.0, -0.1, 0.5, 0.02])
+    states = {b: [e.reset(seed=0, options={"state": start})[1]["state"]] for b, e in envs.items()}
+    lqr.reset()
+    for k in range(50):
+        tau, f_in = lqr.act(states["pybullet"][-1], k * 0.01)
+        a = np.clip([tau / 0.5, f_in / 5.0], -1, 1).astype(np.float32)
+        for b, e in envs.items():
+            states[b].append(e.step(a)[4]["state"])
+    d = np.abs(np.array(states["analytic"]) - np.array(states["pybullet"])).max(axis=0)
+    assert d[2] <= 5e-3 and d[0] <= 2e-3 and d[4] <= 2e-3, d
+    assert abs(np.array(states["pybullet"])[:, 2]).max() > 0.05  # it did move
