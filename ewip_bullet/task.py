@@ -164,22 +164,82 @@ def is_success(did_fall: bool, final_error: float, tolerance: float = SUCCESS_TO
 
 class Observation:
     """The observation a policy sees: the 10-state, then ``error_history`` pairs
-    ``(x_ref − x, z_ref − z)``, most recent first (the paper's eq. 28 for 6 pairs).
+    ``(x_ref − x, z_ref − z)``, most recent first (the paper's eq. 28 for 6 pairs), then (an
+    option, empty by default) ``len(preview)`` preview errors ``x_ref(t + p·control_dt) − x``.
 
     ``reset`` fills the whole history with the current error; each ``step`` ages it by one
     control step. Works on one robot (``state`` of shape ``(10,)``, ``reference`` ``(2,)``)
     or a batch (``(N, 10)``, ``(N, 2)``; ``reset(..., mask)`` resets only the masked rows).
     The returned array is the builder's own float64 buffer: copy or cast it before keeping it.
+
+    Options (departures from the paper's eq. 28, off by default; the defaults give exactly the
+    observation above):
+
+    - ``relative=True``: entry 0 is ``x − x_ref`` instead of ``x`` and entry 3 (``φ``) is 0: the
+      dynamics depend on neither absolute x nor φ, so a policy cannot memorise one trajectory by them.
+    - ``preview=(p1, p2, …)``: positive control-step offsets; ``ahead`` (``(…, len(preview))``,
+      the reference x at ``t + p_i·control_dt``, held after the trajectory's end) must then be given
+      to ``reset`` and ``step``, and ``x_ref(t + p_i·dt) − x`` is appended (a preview of the
+      reference, as the MPC has). :meth:`ahead_from_trajectory` and :meth:`ahead_from_table` build it.
     """
 
-    def __init__(self, error_history: int = 0) -> None:
+    def __init__(self, error_history: int = 0, relative: bool = False, preview: Any = ()) -> None:
         if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
             raise ValueError(f"error_history must be a non-negative integer, got {error_history!r}")
+        if not isinstance(relative, (bool, np.bool_)):
+            raise ValueError(f"relative_observation must be true or false, got {relative!r}")
+        try:
+            preview = tuple(preview)
+        except TypeError:
+            raise ValueError(f"reference_preview must be a list of positive integers, got {preview!r}") from None
+        if not all(isinstance(p, (int, np.integer)) and not isinstance(p, bool) and p >= 1 for p in preview):
+            raise ValueError(f"reference_preview must be a list of positive integers (control steps), got {preview!r}")
         self.error_history = int(error_history)
-        self.dim = STATE_DIM + 2 * self.error_history
+        self.relative = bool(relative)
+        self.preview = tuple(int(p) for p in preview)
+        self._preview_arr = np.array(self.preview, dtype=np.int64)
+        self._eh_end = STATE_DIM + 2 * self.error_history
+        self.dim = self._eh_end + len(self.preview)
         self._buf: np.ndarray | None = None
 
-    def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    @classmethod
+    def from_options(cls, error_history: int = 0, options: dict[str, Any] | None = None) -> "Observation":
+        """The builder of an env's keyword arguments (``relative_observation``, ``reference_preview``;
+        absent keys take the defaults), as a policy's ``env_kwargs`` holds them."""
+        options = options or {}
+        return cls(error_history, relative=options.get("relative_observation", False),
+                   preview=options.get("reference_preview", ()) or ())
+
+    def ahead_from_trajectory(self, trajectory: Trajectory, t: float, control_dt: float) -> np.ndarray | None:
+        """``ahead`` for one robot at time ``t`` (``None`` without a preview)."""
+        if not self.preview:
+            return None
+        return np.asarray(trajectory.x_ref(float(t) + control_dt * self._preview_arr), dtype=float)
+
+    def ahead_from_table(self, ref_x: np.ndarray, k, last) -> np.ndarray | None:
+        """``ahead`` from a tabulated reference x ``ref_x`` (``(steps + 1,)`` or ``(N, steps + 1)``) at
+        control step(s) ``k``, clamped at ``last`` (the held end point's index); ``None`` without a preview."""
+        if not self.preview:
+            return None
+        idx = np.minimum(np.asarray(k)[..., None] + self._preview_arr, np.asarray(last)[..., None])
+        if np.ndim(ref_x) == 1:
+            return ref_x[idx]
+        return np.take_along_axis(ref_x, idx, axis=-1)
+
+    def _fill_front(self, out: np.ndarray, state: np.ndarray, reference: np.ndarray) -> None:
+        out[..., :STATE_DIM] = state
+        if self.relative:
+            out[..., 0] = state[..., 0] - reference[..., 0]
+            out[..., 3] = 0.0
+
+    def _fill_preview(self, out: np.ndarray, state: np.ndarray, ahead) -> None:
+        if self.preview:
+            if ahead is None:
+                raise ValueError("Observation: this observation has a reference preview; pass ahead=")
+            out[..., self._eh_end:] = np.asarray(ahead, dtype=float) - state[..., :1]
+
+    def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
+              ahead: np.ndarray | None = None) -> np.ndarray:
         state = np.asarray(state, dtype=float)
         reference = np.asarray(reference, dtype=float)
         if state.shape[-1] != STATE_DIM or reference.shape[-1] != 2 or state.shape[:-1] != reference.shape[:-1]:
@@ -189,10 +249,11 @@ class Observation:
         if self._buf is None or self._buf.shape != shape:
             self._buf, mask = np.zeros(shape), None
         fresh = np.empty(shape)
-        fresh[..., :STATE_DIM] = state
+        self._fill_front(fresh, state, reference)
         e = reference - state[..., :2]
-        fresh[..., STATE_DIM::2] = e[..., :1]
-        fresh[..., STATE_DIM + 1::2] = e[..., 1:2]
+        fresh[..., STATE_DIM:self._eh_end:2] = e[..., :1]
+        fresh[..., STATE_DIM + 1:self._eh_end:2] = e[..., 1:2]
+        self._fill_preview(fresh, state, ahead)
         if mask is None:
             self._buf[...] = fresh
         else:
@@ -206,15 +267,17 @@ class Observation:
             raise RuntimeError("Observation.current before reset")
         return self._buf
 
-    def step(self, state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    def step(self, state: np.ndarray, reference: np.ndarray, ahead: np.ndarray | None = None) -> np.ndarray:
         if self._buf is None:
             raise RuntimeError("Observation.step before reset")
         buf = self._buf
-        buf[..., :STATE_DIM] = state
+        self._fill_front(buf, state, reference)
         if self.error_history:
-            buf[..., STATE_DIM + 2:] = buf[..., STATE_DIM:-2]  # age by one step (numpy handles the overlap)
+            end = self._eh_end
+            buf[..., STATE_DIM + 2:end] = buf[..., STATE_DIM:end - 2]  # age by one step (numpy handles the overlap)
             buf[..., STATE_DIM] = reference[..., 0] - state[..., 0]
             buf[..., STATE_DIM + 1] = reference[..., 1] - state[..., 1]
+        self._fill_preview(buf, state, ahead)
         return buf
 
 

@@ -252,7 +252,7 @@ class PolicyController(Controller):
         self.name = name or meta.get("variant", "policy")
         self.error_history = int(meta.get("error_history", 0))
         self.normalization = normalization
-        self._obs = Observation(self.error_history)
+        self._obs = _observation_builder(meta)
         self._fresh = True
         self._scale = np.array([params.tau_max, params.f_in_max])
 
@@ -265,7 +265,8 @@ class PolicyController(Controller):
         if state.shape != (STATE_DIM,):
             raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
         ref = np.array([float(self.trajectory.x_ref(t)), float(self.trajectory.z_ref(t))])
-        obs = self._obs.reset(state, ref) if self._fresh else self._obs.step(state, ref)
+        ahead = self._obs.ahead_from_trajectory(self.trajectory, t, self.control_dt)
+        obs = self._obs.reset(state, ref, ahead=ahead) if self._fresh else self._obs.step(state, ref, ahead=ahead)
         self._fresh = False
         return obs.astype(np.float32)  # a copy: the builder reuses its buffer
 
@@ -283,6 +284,13 @@ class PolicyController(Controller):
 
 
 # ----------------------------------------------------------------------------- loading
+
+def _observation_builder(meta: dict[str, Any]) -> Observation:
+    """The training env's observation, rebuilt from ``policy.json``: ``error_history`` and the
+    observation options of its ``env_kwargs`` (``relative_observation``, ``reference_preview``)."""
+    env_kwargs = meta.get("env_kwargs") or {}
+    return Observation.from_options(int(meta.get("error_history", 0)), env_kwargs if isinstance(env_kwargs, dict) else {})
+
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:
     if not meta_path.is_file():
@@ -342,7 +350,7 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     if meta["format_version"] != FORMAT_VERSION:
         raise ValueError(f"{meta_path}: format_version {meta['format_version']!r} is not supported "
                          f"(this version reads {FORMAT_VERSION})")
-    dim = STATE_DIM + 2 * int(meta.get("error_history", 0))
+    dim = _observation_builder(meta).dim
     try:
         spec = ActorSpec.from_dict(meta["actor"])
         norm = Normalization.from_dict(meta.get("normalization"), dim)
@@ -395,7 +403,7 @@ def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> Polic
     if not zip_path.is_file():
         raise FileNotFoundError(f"{zip_path}: no such file")
     model = cls.load(zip_path, device="cpu", print_system_info=False)
-    dim = STATE_DIM + 2 * int(meta.get("error_history", 0))
+    dim = _observation_builder(meta).dim
     got = int(np.prod(model.observation_space.shape))
     if got != dim:
         raise ValueError(f"{zip_path}: observation-size mismatch: the model observes {got} values, "

@@ -148,7 +148,20 @@ argument                   default                        meaning
 ``saturate_cost``          True                           tanh-saturate the cost (see Rewards)
 ``backend``                ``"pybullet"``                 ``"pybullet"`` or ``"analytic"`` (the
                                                           no-slip model, :mod:`ewip_bullet.analytic`)
+``relative_observation``   False                          observe ``x − x_ref`` in place of ``x``
+                                                          and 0 in place of ``φ`` (not in the paper:
+                                                          the dynamics depend on neither)
+``reference_preview``      ``()``                         control-step offsets ``p``: append
+                                                          ``x_ref(t + p·control_dt) − x`` for each
+                                                          (a preview, as the MPC has; not in the
+                                                          paper's eq. 28)
 =========================  =============================  ======================================
+
+With the two observation options (see :class:`ewip_bullet.task.Observation`) the observation has
+``10 + 2·error_history + len(reference_preview)`` entries; :func:`ewip_bullet.controllers.load_policy`
+rebuilds it from the ``env_kwargs`` an exported ``policy.json`` holds. The ``observation_noise``
+wrapper rebuilds only the default observation; with these options, add sensor noise through the
+batched env's ``disturbances`` or the runner (a controller sees the measured state).
 
 ``render_mode="rgb_array"`` returns 640×480 uint8 frames from PyBullet's TinyRenderer
 (:class:`ewip_bullet.render.Renderer`, imported only when a frame is asked for);
@@ -158,7 +171,7 @@ argument                   default                        meaning
 
 - v0: first version (PyBullet physics; the paper's eq. 28–32 as read in ``docs/paper-notes.md``).
   Later additions keep its default behaviour: ``reward="paper"``, ``start``,
-  ``backend="analytic"``, ``info["model_invalid"]``.
+  ``backend="analytic"``, ``info["model_invalid"]``, ``relative_observation``, ``reference_preview``.
 """
 
 from __future__ import annotations
@@ -210,6 +223,8 @@ class EWIPEnv(gym.Env):
         max_abs_x: float = task.MAX_ABS_X,
         saturate_cost: bool = True,
         backend: str = "pybullet",
+        relative_observation: bool = False,
+        reference_preview: tuple = (),
     ) -> None:
         # --- validate everything before a physics client is opened ----------
         if not isinstance(params, EWIPParams):
@@ -239,7 +254,8 @@ class EWIPEnv(gym.Env):
                     or not value > 0:
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         # Observation and Reward check their own arguments (error_history, weights, reward kind).
-        self.observation_builder = Observation(error_history)
+        self.observation_builder = Observation(error_history, relative=relative_observation,
+                                               preview=reference_preview or ())
         self.reward_fn = Reward(
             theta_weight=theta_weight, theta_dot_weight=theta_dot_weight, action_weight=action_weight,
             x_error_weight=x_error_weight, z_error_weight=z_error_weight,
@@ -253,6 +269,8 @@ class EWIPEnv(gym.Env):
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(n_substeps)
         self.error_history = self.observation_builder.error_history
+        self.relative_observation = self.observation_builder.relative
+        self.reference_preview = self.observation_builder.preview
         self.render_mode = render_mode
         self.reset_noise_scale = float(reset_noise_scale)
         self.start = start
@@ -318,6 +336,12 @@ class EWIPEnv(gym.Env):
             raise RuntimeError("this EWIPEnv is closed")
         return self._sim
 
+    def _ahead(self, k: int):
+        """The reference preview's x values at control step ``k`` (None without a preview)."""
+        if not self.reference_preview:
+            return None
+        return self.observation_builder.ahead_from_table(self._ref[:, 0], k, self.max_steps)
+
     def _ref_index(self) -> int:
         k = self._k
         return k if k <= self.max_steps else self.max_steps
@@ -347,7 +371,7 @@ class EWIPEnv(gym.Env):
         self._state = state
         self._k = 0
         ref = self._ref[0]
-        obs = self.observation_builder.reset(state, ref)
+        obs = self.observation_builder.reset(state, ref, ahead=self._ahead(0))
         info = {
             "time": 0.0, "reference": (float(ref[0]), float(ref[1])), "tracking_error_x": float(ref[0] - state[0]),
             "tracking_error_z": float(ref[1] - state[1]), "state": state, "action_scale": self.action_scale,
@@ -424,7 +448,7 @@ class EWIPEnv(gym.Env):
             info["reward_penalty"] = -self.reward_fn.fall_penalty
             reward = reward - self.reward_fn.fall_penalty
         truncated = (not terminated) and self._k >= self.max_steps
-        obs = self.observation_builder.step(state, ref)
+        obs = self.observation_builder.step(state, ref, ahead=self._ahead(self._k))
         info.update(
             tracking_error_x=float(ref[0] - state[0]), tracking_error_z=float(ref[1] - state[1]), time=t,
             reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,

@@ -63,6 +63,8 @@ class EWIPVectorEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         disturbances: Sequence[dict[str, Any]] | None = None,
         render_mode: str | None = None,
+        relative_observation: bool = False,
+        reference_preview: Sequence[int] = (),
         **reward_kwargs: Any,
     ) -> None:
         from ..analytic import AnalyticSim
@@ -89,6 +91,7 @@ class EWIPVectorEnv(VectorEnv):
         probe = EWIPEnv(params=params, trajectory=trajectory, control_dt=control_dt, physics_dt=physics_dt,
                         error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
                         reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
+                        relative_observation=relative_observation, reference_preview=reference_preview,
                         **reward_kwargs)
         probe.close()
         self.num_envs = int(num_envs)
@@ -96,6 +99,7 @@ class EWIPVectorEnv(VectorEnv):
         self.trajectory = trajectory
         self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
         self.error_history = probe.error_history
+        self.relative_observation, self.reference_preview = probe.relative_observation, probe.reference_preview
         self.reset_noise_scale = probe.reset_noise_scale
         self.start = start
         self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x
@@ -108,8 +112,9 @@ class EWIPVectorEnv(VectorEnv):
         self._scale = np.array(self.action_scale)
 
         self._parse_disturbances(disturbances)
-        self.observation_builder = Observation(self.error_history)
-        self._noisy = Observation(self.error_history) if self._noise_std is not None else None
+        obs_options = {"relative": self.relative_observation, "preview": self.reference_preview}
+        self.observation_builder = Observation(self.error_history, **obs_options)
+        self._noisy = Observation(self.error_history, **obs_options) if self._noise_std is not None else None
         self.sim = AnalyticSim(params, num_envs=self.num_envs, physics_dt=self.physics_dt)
 
         n = self.num_envs
@@ -178,6 +183,12 @@ class EWIPVectorEnv(VectorEnv):
         self._max_steps[i] = steps
         self._trajectories[i] = trajectory
 
+    def _ahead(self):
+        """Each robot's reference-preview x values at its current step (None without a preview)."""
+        if not self.reference_preview:
+            return None
+        return self.observation_builder.ahead_from_table(self._ref[:, :, 0], self._k, self._max_steps)
+
     @property
     def trajectories(self) -> list[Trajectory]:
         """Each robot's current reference."""
@@ -213,10 +224,11 @@ class EWIPVectorEnv(VectorEnv):
         self._state[mask] = state[mask]
         self._k[mask] = 0
         ref0 = self._ref[self._rows, 0]
-        self.observation_builder.reset(state, ref0, mask=mask)
+        ahead0 = self._ahead()
+        self.observation_builder.reset(state, ref0, mask=mask, ahead=ahead0)
         if self._noisy is not None:
             measured = state + self._noise_std * self._step_rng.standard_normal(state.shape)
-            self._noisy.reset(measured, ref0, mask=mask)
+            self._noisy.reset(measured, ref0, mask=mask, ahead=ahead0)
             self._measured = measured
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -235,7 +247,7 @@ class EWIPVectorEnv(VectorEnv):
             s = np.broadcast_to(np.asarray(options["state"], dtype=float), (self.num_envs, STATE_DIM)).copy()
             self.sim.reset(s)
             self._state = self.sim.state()
-            self.observation_builder.reset(self._state, self._ref[self._rows, 0])
+            self.observation_builder.reset(self._state, self._ref[self._rows, 0], ahead=self._ahead())
         self._done[:] = False
         return self._observation(), self._reset_info(self._rows)
 
@@ -288,10 +300,11 @@ class EWIPVectorEnv(VectorEnv):
         terminated = did_fall | out | invalid | broken
         truncated = ~terminated & (self._k >= self._max_steps)
         self._state = state
-        self.observation_builder.step(state, ref)
+        ahead = self._ahead()
+        self.observation_builder.step(state, ref, ahead=ahead)
         if self._noisy is not None:
             self._measured = state + self._noise_std * self._step_rng.standard_normal(state.shape)
-            self._noisy.step(self._measured, ref)
+            self._noisy.step(self._measured, ref, ahead=ahead)
         info.update(tracking_error_x=ref[:, 0] - state[:, 0], tracking_error_z=ref[:, 1] - state[:, 1],
                     time=self._k * self.control_dt, reference=ref, action_physical=physical,
                     state=state.copy(), physics_error=broken, model_invalid=invalid)
