@@ -68,7 +68,7 @@ def test_torque_maps_pair_the_policy_with_the_mpc(results):
 def test_videos_decode_to_the_expected_frames(results):
     import cv2
     duration = 0.3 + 0.8 + 0.3
-    for name in ("MPC.mp4", "MPC (paper).mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):
+    for name in ("MPC.mp4", "MPC_paper.mp4", "LQR.mp4", "PPO-EH.mp4", "side_by_side.mp4"):  # names made file-safe
         cap = cv2.VideoCapture(str(results / "videos" / name))
         assert cap.isOpened(), name
         frames, shape = 0, None

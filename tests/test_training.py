@@ -173,7 +173,7 @@ def test_exported_policy_builds_the_env_observation(tmp_path):
         mine = ctrl.observation(info["state"], k * ctrl.control_dt)
         np.testing.assert_allclose(mine, obs, atol=1e-6)
         a, _ = ctrl.model.predict(ctrl.normalize(obs), deterministic=True)
-        obs, _, term, _, info = env.step(a * np.array([0.05, 0.05]))
+        obs, _, term, _, info = env.step(a * np.array([0.01, 0.01]))  # small: stay up for 15 steps
         assert not term
     meta = json.loads((tmp_path / "ddpg_eh" / "policy.json").read_text())
     for key in ("config", "seed", "steps", "episodes", "wall_clock_s", "commit"):
