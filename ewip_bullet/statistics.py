@@ -173,6 +173,7 @@ class EvalPlan:
     n_starts: int = 8
     held_out: int = 0          # tracking protocol: references drawn from ReferenceFamily with seed_base
     seed_base: int = 10_000    # a seed that training never used
+    backend: str = "pybullet"  # "analytic" too, to compare a policy across the two (sim-to-sim)
 
 
 def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int, trajectory=None) -> list[dict[str, Any]]:
@@ -191,7 +192,8 @@ def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int,
     for ref_name, traj in refs:
         controller = controller_factory(traj)
         for k in range(plan.n_starts):
-            log = run_episode(controller, traj, initial_state=DEFAULT_START, seed=plan.seed_base + k)
+            log = run_episode(controller, traj, initial_state=DEFAULT_START, seed=plan.seed_base + k,
+                              backend=plan.backend)
             m = metrics(log)
             hold = log.t >= (traj.times[-2] if len(traj.times) > 2 else 0.0)
             rows.append({"protocol": plan.protocol, "config": plan.config, "variant": variant, "seed": seed,
