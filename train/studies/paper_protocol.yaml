@@ -1,6 +1,8 @@
-# The paper protocol (issue 11): the four variants, each with the tuned config that trained
-# the shipped policy (train/README.md's table) x 10 seeds, and with the paper's own
-# hyperparameters (train/configs/{ddpg,ddpg_eh,ppo,ppo_eh}.yaml) x 3 seeds. 52 runs.
+# The paper protocol: the four variants under ONE common reward (the env's default), each with
+# its tuned hyperparameters x 10 seeds, and with the paper's own hyperparameters
+# (train/configs/{ddpg,ddpg_eh,ppo,ppo_eh}.yaml) x 3 seeds. 52 runs. The no-EH tuned configs are
+# ddpg_tuned / ppo_tuned (default reward), not the shaped-reward configs that trained the shipped
+# ddpg / ppo: comparing variants trained on different rewards confounds "does EH help".
 # Variant names: <variant> = tuned, <variant>_paper = the paper's settings.
 #   ewip study train/studies/paper_protocol.yaml --out runs/paper_protocol [--address auto]
 name: paper_protocol
@@ -8,11 +10,11 @@ description: ddpg, ddpg_eh, ppo, ppo_eh; tuned configs x 10 seeds, paper configs
 seeds: 10
 variants:
   ddpg:
-    config: ../configs/ddpg_tuned_shaped.yaml
+    config: ../configs/ddpg_tuned.yaml
   ddpg_eh:
     config: ../configs/ddpg_eh_tuned.yaml
   ppo:
-    config: ../configs/ppo_tuned_goal.yaml
+    config: ../configs/ppo_tuned.yaml
   ppo_eh:
     config: ../configs/ppo_eh_tuned.yaml
   ddpg_paper:
