@@ -26,7 +26,7 @@ Example::
     env = gymnasium.make("EWIP-EH-v0", control_dt=0.01)
     env = apply_wrappers(env, [{"reference_sampler": {"distance": [0.3, 3.0]}},
                                {"robot_randomization": {"bob_mass": [0.8, 1.2]}},
-                               {"observation_noise": {}}, {"push": {"impulse": [0.02, 0.04]}}])
+                               {"push": {"impulse": [0.02, 0.04]}}, {"observation_noise": {}}])
 
 Order matters only in that :class:`ObservationNoise` should come last of those that change
 what is observed; :func:`apply_wrappers` applies them in the order given.
