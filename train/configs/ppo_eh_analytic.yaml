@@ -4,14 +4,15 @@ ppo:
   env_id: EWIP-EH-v0
   env_kwargs:
     control_dt: 0.01
-  backend: analytic               # changed: the no-slip model, 32 robots stepped as arrays (model_invalid
-  n_envs: 32                      # ends an episode where PyBullet's wheel would slip); evaluation stays in PyBullet
+  backend: analytic               # changed: the no-slip model, 128 robots stepped as arrays (model_invalid
+  n_envs: 128                     # ends an episode where PyBullet's wheel would slip); evaluation stays in PyBullet
   n_timesteps: 20000000
   normalize: {norm_obs: true, norm_reward: true}
   learning_rate: 3.0e-4
   gamma: 0.99
-  n_steps: 128                    # x 32 robots = 4096 steps per rollout (was 2048)
-  batch_size: 512                 # changed from 256: as many optimizer steps per rollout as before
+  n_steps: 32                     # x 128 robots = 4096 steps per rollout (was 2048)
+  batch_size: 2048                # changed from 256: the learner is ~60 % of the time here; 20 larger
+                                  # optimizer steps per rollout instead of 80 (benchmarks/RESULTS.md)
   n_epochs: 10
   gae_lambda: 0.95
   clip_range: 0.2
