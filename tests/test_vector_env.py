@@ -156,3 +156,34 @@ def test_analytic_env_agrees_with_the_pybullet_env():
     d = np.abs(np.array(states["analytic"]) - np.array(states["pybullet"])).max(axis=0)
     assert d[2] <= 5e-3 and d[0] <= 2e-3 and d[4] <= 2e-3, d
     assert abs(np.array(states["pybullet"])[:, 2]).max() > 0.05  # it did move
+
+
+def test_reset_with_a_state_goes_through_the_noise_and_checks_its_shape():
+    vec = _vec(2, disturbances=[{"observation_noise": {"scale": 0.0}}])
+    start = np.array([1.0, 0.1, 0.0, 10.0, 0.375, 0.0, 0.0, 0.0, 0.0, 0.0])
+    obs, info = vec.reset(seed=0, options={"state": start})
+    assert np.allclose(obs[:, 0], 1.0) and np.allclose(info["state"][:, 0], 1.0)
+    with pytest.raises(ValueError, match="options\\['state'\\]"):
+        vec.reset(options={"state": np.zeros(9)})
+
+
+def test_a_restarting_row_reports_its_reset_not_the_discarded_step():
+    vec = _vec(2)
+    vec.reset(seed=0)
+    for _ in range(80):
+        _, _, term, trunc, _ = vec.step(np.array([[0.6, 0.0], [0.0, 0.0]], np.float32))
+        if term[0]:
+            break
+    assert term[0]
+    _, r, term, trunc, info = vec.step(np.zeros((2, 2), np.float32))  # robot 0 restarts here
+    assert r[0] == 0 and not term[0] and info["time"][0] == 0
+    assert info["cost_total"][0] == 0 and info["reward_penalty"][0] == 0 and not info["model_invalid"][0]
+    assert info["cost_total"][1] > 0  # robot 1 stepped as usual
+
+
+def test_randomized_robots_start_within_their_own_link_range():
+    vec = _vec(8, disturbances=[{"robot_randomization": {"link_length_min": [1.2, 1.3]}},
+                                {"start_states": {"l": 0.12}}])
+    _, info = vec.reset(seed=0)
+    mins = [p.link_length_min for p in vec.sim.robot_params]
+    assert all(m <= s[4] for m, s in zip(mins, info["state"]))

@@ -12,7 +12,9 @@ no-slip model stopped holding: the friction it needs exceeds μ·N, or N ≤ 0);
 the reference ends; by default ``autoreset_mode=NEXT_STEP`` (the step after an episode's last
 one resets it and returns its first observation with reward 0). ``autoreset_mode="same_step"``
 resets within the same step and puts the last observation in ``info["final_obs"]`` (what SB3
-needs; :class:`ewip_bullet.training.vec_env.SB3VecEnv` uses it).
+needs; :class:`ewip_bullet.training.vec_env.SB3VecEnv` uses it). Unlike Gymnasium's
+``SyncVectorEnv`` there, the top-level ``info`` stays that of the step that ended (its reward
+terms are what training logs) and ``info["final_info"]`` holds only the final ``state``.
 
 ``info`` holds the same keys as :class:`EWIPEnv`'s, each an array over the robots.
 
@@ -195,28 +197,34 @@ class EWIPVectorEnv(VectorEnv):
         return list(self._trajectories)
 
     # ------------------------------------------------------------------ reset
-    def _reset_rows(self, rows: np.ndarray) -> None:
-        """Draw a new episode for each robot in ``rows`` from its own generator, in EWIPEnv's order:
-        robot, reference, start, push."""
-        starts = self.sim.state()
-        dist = self._start_override or self.start.scaled(self.reset_noise_scale)
+    def _reset_rows(self, rows: np.ndarray, starts: np.ndarray | None = None) -> None:
+        """Draw a new episode for each robot in ``rows`` from its own generator, in a fixed order: robot,
+        reference, start, push (a wrapped single env draws in its wrapping order, so the same seed gives
+        other episodes there). ``starts`` ((N, 10)) replaces the start draw (``options["state"]``)."""
+        fixed = starts
+        starts = self.sim.state() if fixed is None else fixed
+        dist = (self._start_override or self.start).scaled(self.reset_noise_scale)
+        drawn: dict[int, EWIPParams] = {}
         for i in rows:
             rng = self._rngs[i]
+            robot = self.params
             if self._ranges:
-                nominal = self.params
-                draws = {k: (getattr(nominal, k) * rng.uniform(lo, hi) if self._relative else rng.uniform(lo, hi))
+                draws = {k: (getattr(self.params, k) * rng.uniform(lo, hi) if self._relative else rng.uniform(lo, hi))
                          for k, (lo, hi) in self._ranges.items()}
-                self.sim.set_params(i, nominal.replace(**draws))
+                robot = drawn[i] = self.params.replace(**draws)
             if self._family is not None:
                 paper = rng.uniform() < self._paper_probability
-                self._set_reference(i, paper_trajectory(self.params) if paper else self._family.sample(rng, self.params))
-            starts[i] = dist.sample(rng, self.params)
+                self._set_reference(i, paper_trajectory(robot) if paper else self._family.sample(rng, robot))
+            if fixed is None:
+                starts[i] = dist.sample(rng, robot)  # the robot's own wheel radius and link range
             if self._push is not None:
                 p = self._push
                 when = rng.uniform(*p["time"]) if p["time"] is not None else 0.5 * self._trajectories[i].duration
                 size, sign, happens = rng.uniform(*p["impulse"]), rng.choice([-1.0, 1.0]), rng.uniform() < p["probability"]
                 self._push_k[i] = math.ceil(when / self.control_dt - 1e-9) if happens else -1
                 self._push_impulse[i] = size * sign
+        if drawn:  # one call: each set_params re-derives the batch's parameter arrays
+            self.sim.set_params(list(drawn), list(drawn.values()))
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
         self.sim.reset(starts, mask=mask)
@@ -242,12 +250,14 @@ class EWIPVectorEnv(VectorEnv):
                 raise ValueError(f"reset: {len(seeds)} seeds for {self.num_envs} envs")
             self._rngs = [np.random.default_rng(s) for s in seeds]
             self._step_rng = np.random.default_rng(None if seeds[0] is None else seeds[0] + 10_000_019)
-        self._reset_rows(self._rows)
+        starts = None
         if options and options.get("state") is not None:
-            s = np.broadcast_to(np.asarray(options["state"], dtype=float), (self.num_envs, STATE_DIM)).copy()
-            self.sim.reset(s)
-            self._state = self.sim.state()
-            self.observation_builder.reset(self._state, self._ref[self._rows, 0], ahead=self._ahead())
+            try:
+                starts = np.broadcast_to(np.asarray(options["state"], dtype=float), (self.num_envs, STATE_DIM)).copy()
+            except ValueError:
+                raise ValueError(f"options['state'] must be a (10,) state or one per robot, ({self.num_envs}, 10); "
+                                 f"got shape {np.shape(options['state'])}") from None
+        self._reset_rows(self._rows, starts)
         self._done[:] = False
         return self._observation(), self._reset_info(self._rows)
 
@@ -255,7 +265,7 @@ class EWIPVectorEnv(VectorEnv):
         obs = self._noisy.current if self._noisy is not None else self.observation_builder.current
         return obs.astype(np.float32)
 
-    def _reset_info(self, rows: np.ndarray) -> dict[str, Any]:
+    def _reset_info(self, rows: np.ndarray | None = None) -> dict[str, Any]:
         ref = self._ref[self._rows, 0]
         return {"time": np.zeros(self.num_envs), "reference": ref, "tracking_error_x": ref[:, 0] - self._state[:, 0],
                 "tracking_error_z": ref[:, 1] - self._state[:, 1], "state": self._state.copy(),
@@ -312,6 +322,15 @@ class EWIPVectorEnv(VectorEnv):
             info["observed_state"] = self._measured.copy()
         if pushed is not None:
             info["push"] = np.where(pushed, self._push_impulse, 0.0)
+        info = {key: np.full(self.num_envs, value) if np.ndim(value) == 0 else np.asarray(value)
+                for key, value in info.items()}
+        terms = [k for k in info if k.startswith("cost_") or k == "reward_alive"]
+        if broken.any():  # as EWIPEnv._physics_error: no cost terms, the penalty, NaN errors
+            for key in terms:
+                info[key] = np.where(broken, 0.0, info[key])
+            info["reward_penalty"] = np.where(broken, self.reward_fn.physics_error_penalty, info["reward_penalty"])
+            for key in ("tracking_error_x", "tracking_error_z"):
+                info[key] = np.where(broken, np.nan, info[key])
         done = terminated | truncated
 
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
@@ -321,10 +340,17 @@ class EWIPVectorEnv(VectorEnv):
                 reward = np.where(restart, 0.0, reward)
                 terminated, truncated = terminated & ~restart, truncated & ~restart
                 done = done & ~restart
+                # A restarting row reports its reset, as SyncVectorEnv does: the reset's info, no reward terms.
                 fresh = self._reset_info(rows)
                 for key in ("state", "tracking_error_x", "tracking_error_z", "reference"):
                     info[key] = np.where(restart[:, None] if info[key].ndim == 2 else restart, fresh[key], info[key])
                 info["time"] = np.where(restart, 0.0, info["time"])
+                for key in (*terms, "reward_penalty", "push"):
+                    if key in info:
+                        info[key] = np.where(restart, 0.0, info[key])
+                for key in ("physics_error", "model_invalid"):
+                    info[key] = info[key] & ~restart
+                info["action_physical"] = np.where(restart[:, None], 0.0, info["action_physical"])
             self._done = done
             obs = self._observation()
         else:
@@ -336,8 +362,6 @@ class EWIPVectorEnv(VectorEnv):
                 self._reset_rows(np.flatnonzero(done))
                 obs = self._observation()
         info["action_scale"] = np.broadcast_to(self._scale, (self.num_envs, 2))
-        info = {key: np.full(self.num_envs, value) if np.ndim(value) == 0 and not isinstance(value, dict) else value
-                for key, value in info.items()}
         return obs, reward.astype(np.float64), terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -82,23 +82,29 @@ class ObservationNoise(gym.Wrapper):
         if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
             raise ValueError(f"ObservationNoise: scale must be a non-negative number, got {scale!r}")
         self.std = std * float(scale)
-        self._obs = Observation(env.unwrapped.error_history)
+        u = env.unwrapped
+        b = u.observation_builder  # the env's own definition, options (relative, preview) included
+        self._obs = Observation(b.error_history, relative=b.relative, preview=b.preview)
 
     def _measure(self, info: dict[str, Any]) -> np.ndarray:
         measured = info["state"] + self.std * self.env.unwrapped.np_random.standard_normal(STATE_DIM)
         info["observed_state"] = measured
         return measured
 
+    def _ahead(self):
+        u = self.env.unwrapped
+        return u._ahead(u._k) if self._obs.preview else None
+
     def reset(self, **kwargs):
         _, info = self.env.reset(**kwargs)
-        obs = self._obs.reset(self._measure(info), np.asarray(info["reference"]))
+        obs = self._obs.reset(self._measure(info), np.asarray(info["reference"]), ahead=self._ahead())
         return obs.astype(np.float32), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if info.get("physics_error"):
             return obs, reward, terminated, truncated, info
-        obs = self._obs.step(self._measure(info), np.asarray(info["reference"]))
+        obs = self._obs.step(self._measure(info), np.asarray(info["reference"]), ahead=self._ahead())
         return obs.astype(np.float32), reward, terminated, truncated, info
 
 
@@ -178,7 +184,7 @@ class RobotRandomization(gym.Wrapper):
     def reset(self, **kwargs):
         u = self.env.unwrapped
         if kwargs.get("seed") is not None:
-            u.reset(seed=kwargs["seed"])  # seed the generator first, then draw this episode's robot
+            _seed_only(u, kwargs["seed"])  # seed the generator first, then draw this episode's robot
             kwargs = {**kwargs, "seed": None}
         draws = {k: self._value(k, u.np_random.uniform(lo, hi)) for k, (lo, hi) in self.ranges.items()}
         u.set_params(self.nominal.replace(**draws))
@@ -191,6 +197,8 @@ class StartStates(gym.Wrapper):
     """Episodes start from a :class:`~ewip_bullet.task.StartDistribution` (e.g. exploring starts over
     x, larger θ); ``reset(options={"state": s})`` still sets an exact start.
 
+    It becomes the env's ``start``, so :meth:`EWIPEnv.reset` draws it (times ``reset_noise_scale``,
+    ``x_range`` kept) for the episode's own robot, after any :class:`RobotRandomization`.
     Args are those of :class:`~ewip_bullet.task.StartDistribution`: ``theta``, ``theta_dot``, ``x``,
     ``x_range``, ``l``.
     """
@@ -198,14 +206,7 @@ class StartStates(gym.Wrapper):
     def __init__(self, env: gym.Env, **distribution: Any) -> None:
         super().__init__(env)
         self.distribution = StartDistribution.from_dict(distribution, "StartStates")
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if options and options.get("state") is not None:
-            return self.env.reset(seed=seed, options=options)
-        u = self.env.unwrapped
-        if seed is not None:
-            u.reset(seed=seed)  # seed the env's generator, then draw the start from it
-        return self.env.reset(options={**(options or {}), "state": self.distribution.sample(u.np_random, u.params)})
+        env.unwrapped.start = self.distribution
 
 
 class ReferenceSampler(gym.Wrapper):
@@ -236,7 +237,7 @@ class ReferenceSampler(gym.Wrapper):
 
         u = self.env.unwrapped
         if kwargs.get("seed") is not None:
-            u.reset(seed=kwargs["seed"])
+            _seed_only(u, kwargs["seed"])
             kwargs = {**kwargs, "seed": None}
         rng = u.np_random
         paper = rng.uniform() < self.paper_probability
@@ -244,6 +245,11 @@ class ReferenceSampler(gym.Wrapper):
         obs, info = self.env.reset(**kwargs)
         info["trajectory"] = u.trajectory
         return obs, info
+
+
+def _seed_only(env: gym.Env, seed: int) -> None:
+    """Seed ``env.np_random`` as ``env.reset(seed=seed)`` would, without resetting (so no draw is spent)."""
+    gym.Env.reset(env, seed=seed)
 
 
 #: Config names of the wrappers (``wrappers:`` in training configs and robustness scenarios).
