@@ -14,6 +14,7 @@ from pathlib import Path
 
 from . import evaluation as ev
 from .params import EWIPParams
+from .video import slugify
 
 #: Relative to the current directory: ``ewip eval`` runs from a checkout (or pass --config).
 DEFAULT_CONFIG = Path("eval") / "paper.yaml"
@@ -49,6 +50,13 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
 
+    if args.scenario:
+        try:  # before minutes of rollouts and videos, not after
+            for name in ([] if "all" in args.scenario else args.scenario):
+                ev.scenario(name)
+        except ValueError as err:
+            print(f"ewip eval: {err}", file=sys.stderr)
+            return 2
     try:
         config = ev.load_eval_config(args.config, policy_root=args.policy_root)
         controllers = ev.build_controllers(config)
@@ -66,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
                       progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"))
     (out / "logs").mkdir(exist_ok=True)
     for log in logs:
-        log.save(out / "logs" / f"{log.controller_name.lower().replace(' ', '_')}.npz")
+        log.save(out / "logs" / f"{slugify(log.controller_name).lower()}.npz")  # the videos' file-safe names
     rows = [ev.metrics(log) for log in logs]  # a fall is judged against the goal, not where it fell
     table = ev.write_metrics(rows, out)
     _say("figures 7–9")

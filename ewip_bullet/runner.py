@@ -176,7 +176,8 @@ def run_episode(
             default controllers). Pass other values to test a controller against a mismatched plant.
         physics_dt: physics step [s]; ``controller.control_dt`` must be a whole multiple of it.
         initial_state: the 10-state to start from, or a :class:`~ewip_bullet.task.StartDistribution`
-            to draw it from with ``seed`` (default: :func:`~ewip_bullet.task.rest_state`, exactly).
+            to draw it from (a generator of its own, derived from ``seed``; default:
+            :func:`~ewip_bullet.task.rest_state`, exactly).
         duration: episode length [s] (default: the trajectory's duration). Rows run at
             t = 0, dt, …, duration inclusive, so the last row holds the state at ``duration``.
         wrappers: a ``wrappers:`` list of :func:`~ewip_bullet.envs.wrappers.apply_wrappers`
@@ -208,7 +209,8 @@ def run_episode(
         raise ValueError(f"duration must be non-negative, got {duration!r}")
     n_steps = int(round(duration / dt))
     if isinstance(initial_state, StartDistribution):
-        start = initial_state.sample(np.random.default_rng(seed), params)
+        # Its own stream: the env (and its wrappers) are seeded with ``seed`` itself.
+        start = initial_state.sample(np.random.default_rng(None if seed is None else [int(seed), 1]), params)
     else:
         start = rest_state(params) if initial_state is None else np.asarray(initial_state, dtype=float)
 

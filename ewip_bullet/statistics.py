@@ -186,7 +186,7 @@ def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int,
 
     refs = [(getattr(trajectory, "name", "paper"), trajectory or PAPER_TRAJECTORY)]
     if plan.held_out:
-        rng = np.random.default_rng(plan.seed_base)
+        rng = np.random.default_rng([plan.seed_base, 0])  # apart from the starts' streams
         refs = [(f"held_out_{k}", ReferenceFamily().sample(rng, name=f"held_out_{k}")) for k in range(plan.held_out)]
     rows = []
     for ref_name, traj in refs:
@@ -219,6 +219,11 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
     rows = []
     for r in runs:
         run_dir = Path(r["run_dir"])
+        if not run_dir.exists():
+            # summary.csv names run folders relative to where the study ran; the layout is DIR/<variant>/seed_<s>
+            run_dir = study_dir / r["variant"] / f"seed_{r['seed']}"
+        if not run_dir.exists():
+            raise FileNotFoundError(f"{summary}: run folder {r['run_dir']} not found (also not under {study_dir})")
         dest = run_dir / "policy"
         if not (dest / "policy.json").exists():
             choice = which if (run_dir / which).exists() else "final_model"
@@ -262,16 +267,14 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.starts < 1 or args.held_out < 0 or args.reps < 100:
         p.error("--starts must be >= 1, --held-out >= 0 and --reps >= 100")
+    if (args.evaluate or args.evaluate_config) and (len(args.episodes) != 1 or (args.evaluate and args.evaluate_config)):
+        p.error("--evaluate / --evaluate-config write one episode table: give exactly one path, and only one of them")
     try:
         if args.evaluate is not None:
-            if len(args.episodes) != 1:
-                p.error("--evaluate writes one episode table: give exactly one path")
             rows = evaluate_study(args.evaluate, EvalPlan(args.protocol, args.config, args.starts, args.held_out))
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
         if args.evaluate_config is not None:
-            if len(args.episodes) != 1 or args.evaluate is not None:
-                p.error("--evaluate-config writes one episode table: give exactly one path (and no --evaluate)")
             rows = evaluate_controllers(args.evaluate_config, EvalPlan(args.protocol, args.config, args.starts,
                                                                        args.held_out))
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)

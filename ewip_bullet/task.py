@@ -8,21 +8,21 @@ callbacks, the evaluation and the tests.
 The functions work on one robot (a ``(10,)`` state) or on a batch (``(N, 10)``), so the
 batched analytic backend shares them with the PyBullet env instead of copying them.
 
-=====================  ==========================================================
-name                   definition
-=====================  ==========================================================
-:data:`FALL_ANGLE`     |θ| beyond which the robot has fallen (the paper's eq. 29)
-:data:`MAX_ABS_X`      |x| beyond which the robot is out of bounds (eq. 29)
-:data:`SUCCESS_TOLERANCE`  final |x − goal| of a successful episode [m]
-:data:`SETTLE_BAND`    |x − goal| within which the robot counts as arrived [m]
-:func:`rest_state`     upright at rest on the ground, nominal link length
-:class:`StartDistribution`  the start perturbation (uniform θ, θ̇, x)
-:func:`goal`           ``x_ref`` at the planned end of a run (the trajectory's end)
-:func:`final_x_error`  |x − goal|
-:func:`is_success`     no fall and a final error within :data:`SUCCESS_TOLERANCE`
-:class:`Observation`   the observation: 10-state + ``error_history`` error pairs
-:class:`Reward`        the per-step reward and its terms
-=====================  ==========================================================
+==========================  =====================================================================
+name                        definition
+==========================  =====================================================================
+:data:`FALL_ANGLE`          |θ| beyond which the robot has fallen (the paper's eq. 29)
+:data:`MAX_ABS_X`           |x| beyond which the robot is out of bounds (eq. 29)
+:data:`SUCCESS_TOLERANCE`   final |x − goal| of a successful episode [m]
+:data:`SETTLE_BAND`         |x − goal| within which the robot counts as arrived [m]
+:func:`rest_state`          upright at rest on the ground, nominal link length
+:class:`StartDistribution`  the start perturbation (uniform θ, θ̇, x); :data:`DEFAULT_START`
+:func:`goal`                ``x_ref`` at the planned end of a run (the trajectory's end)
+:func:`final_x_error`       |x − goal|
+:func:`is_success`          no fall and a final error within :data:`SUCCESS_TOLERANCE`
+:class:`Observation`        the observation: 10-state + ``error_history`` error pairs (+ options)
+:class:`Reward`             the per-step reward and its terms (``default`` or ``paper``)
+==========================  =====================================================================
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from .trajectory import Trajectory
 
 __all__ = [
     "STATE_DIM", "FALL_ANGLE", "MAX_ABS_X", "SUCCESS_TOLERANCE", "SETTLE_BAND", "rest_state",
-    "StartDistribution", "DEFAULT_START", "fell", "out_of_bounds", "goal", "final_x_error", "is_success",
+    "StartDistribution", "DEFAULT_START", "goal", "final_x_error", "is_success",
     "Observation", "Reward", "REWARD_KINDS", "COST_TERMS",
 ]
 
@@ -133,16 +133,6 @@ class StartDistribution:
 
 #: The env's own start noise (``reset_noise_scale=1``).
 DEFAULT_START = StartDistribution()
-
-
-def fell(theta) -> Any:
-    """Whether |θ| exceeds :data:`FALL_ANGLE` (works on arrays)."""
-    return np.abs(theta) > FALL_ANGLE
-
-
-def out_of_bounds(x, max_abs_x: float = MAX_ABS_X) -> Any:
-    """Whether |x| exceeds ``max_abs_x`` (works on arrays)."""
-    return np.abs(x) > max_abs_x
 
 
 def goal(trajectory: Trajectory, t_end: float | None = None) -> float:
@@ -346,7 +336,7 @@ class Reward:
             action: the normalised, clipped action ``(..., 2)``.
             reference: ``(x_ref, z_ref)`` at the new state's time.
             ref_velocity: ``(ẋ_ref, ż_ref)`` there.
-            did_fall, out: the termination flags of :func:`fell` and :func:`out_of_bounds`.
+            did_fall, out: whether the new state has fallen (|θ| past the fall angle) or left the |x| bounds.
         Returns:
             ``(reward, terms)``; ``terms`` holds ``cost_<term>`` for :data:`COST_TERMS`, ``cost_total``,
             ``cost_saturated``, ``reward_alive`` and ``reward_penalty``, so that

@@ -44,6 +44,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.resume and args.init_from:
         p.error("--init-from starts a new run; it cannot be combined with --resume")
+    for flag, value in (("--n-envs", args.n_envs), ("--total-timesteps", args.total_timesteps)):
+        if value is not None and value < 1:
+            p.error(f"{flag} must be at least 1, got {value}")
+    if args.max_minutes is not None and not args.max_minutes > 0:
+        p.error(f"--max-minutes must be positive, got {args.max_minutes}")
 
     from .training.config import ConfigError
     from .training.trainer import train

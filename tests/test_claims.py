@@ -51,7 +51,7 @@ def test_every_claim_is_decided_and_one_seed_is_flagged():
     assert v["DDPG-EH's torque map has closely converged to the MPC's"] == "partly"
     assert v["EH variants learn faster"].startswith("inconclusive")  # other rewards
     assert "one seed" in v["EH helps both algorithms (lower tracking error)"]
-    assert v["The MPC falls behind (RL follows the waypoints)"].startswith("reproduced")
+    assert v["The MPC falls behind (RL follows the waypoints)"].startswith("partly")  # no RL variant follows better
 
 
 def test_verdicts_follow_the_numbers():

@@ -317,7 +317,8 @@ def test_init_from_a_policy_copies_the_actor_and_its_statistics(tmp_path):
 
     shipped = Path(__file__).resolve().parent.parent / "policies" / "ppo_eh"
     cfg = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, eval_freq=10_000, checkpoint_freq=10_000,
-                 policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}}, learning_rate=0.0)
+                 policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}}, learning_rate=0.0,
+                 normalize={"norm_obs": True, "norm_reward": False})
     cfg["ppo"]["env_kwargs"] = {"control_dt": 0.01}
     cfg["ppo"]["env_id"] = "EWIP-EH-v0"
     out = tmp_path / "run"
@@ -332,8 +333,16 @@ def test_init_from_a_policy_copies_the_actor_and_its_statistics(tmp_path):
     with torch.no_grad():
         mine = model.policy.get_distribution(torch.as_tensor(src.normalize(obs))).distribution.mean.numpy()
     np.testing.assert_allclose(np.clip(mine, -1, 1), src.policy(obs), atol=1e-5)
-    wrong = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, policy_kwargs={"net_arch": [16]})
-    wrong["ppo"]["env_id"] = "EWIP-EH-v0"
+    wrong = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, policy_kwargs={"net_arch": [16]},
+                   normalize={"norm_obs": True, "norm_reward": False})
+    wrong["ppo"]["env_id"], wrong["ppo"]["env_kwargs"] = "EWIP-EH-v0", {"control_dt": 0.01}
     with pytest.raises(ConfigError, match="do not match"):
         train(_write(tmp_path, wrong, "wrong.yaml"), seed=0, out=tmp_path / "run2", progress_bar=False, verbose=0,
+              init_from=shipped)
+    assert not (tmp_path / "run2").exists()  # no half-made run left behind
+    raw = _small("ppo", n_timesteps=64, n_steps=32, batch_size=32, normalize=False,
+                 policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}})
+    raw["ppo"]["env_id"], raw["ppo"]["env_kwargs"] = "EWIP-EH-v0", {"control_dt": 0.01}
+    with pytest.raises(ConfigError, match="normalisation"):
+        train(_write(tmp_path, raw, "raw.yaml"), seed=0, out=tmp_path / "run3", progress_bar=False, verbose=0,
               init_from=shipped)

@@ -39,7 +39,7 @@ With the default parameters ``tau_max = 0.5`` N·m and ``f_in_max = 5.0`` N.
 
 ## Observation Space
 
-``Box(-inf, inf, (10 + 2·error_history,), float32)``, unscaled SI values (computed in
+``Box(-inf, inf, (10 + 2·error_history + len(reference_preview),), float32)``, unscaled SI values (computed in
 float64, returned as float32).
 
 =======  ========================================================  =====

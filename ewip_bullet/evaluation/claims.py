@@ -169,9 +169,11 @@ def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str
         behind = e.iqm(MPC_PAPER, "rms_x_error")[0]
         ahead = [v for v in RL if e.iqm(v, "rms_x_error")[0] < behind]
         nums += f"; RL variants tracking better than the MPC without preview: {', '.join(ahead) or 'none'}"
-        holds = behind > 3 * e.iqm(MPC_PREVIEW, "rms_x_error")[0]
-        return nums, ("reproduced: the MPC without preview lags" if holds else "refuted") + (
-            "; but no RL variant follows better" if not ahead else "")
+        lags = behind > 3 * e.iqm(MPC_PREVIEW, "rms_x_error")[0]
+        if lags and ahead:
+            return nums, _rl_verdict(e, True, False, ahead)
+        return nums, ("partly: the MPC without preview lags, but no RL variant follows better" if lags
+                      else "refuted: the MPC without preview does not lag")
 
     def ddpg_less_power(e: Evidence):
         mpc = e.iqm(MPC_PAPER, "energy")[0]

@@ -19,6 +19,7 @@ import csv
 import datetime as _dt
 import functools
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -30,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from ..task import SUCCESS_TOLERANCE
 from .callbacks import (Checkpointer, EpisodeLogger, PaperEval, RunState, WallClockLimit, truncate_csv,
                         write_json_atomic)
 from .checkpoint import latest_checkpoint, load_replay_buffer
@@ -106,7 +108,12 @@ def _live_actor_linears(model) -> list:
     return [[m for m in g if isinstance(m, nn.Linear)] for g in groups]
 
 
-def init_from_policy(model, venv, source: str | Path) -> dict[str, Any]:
+#: Env options that change what an observation means: a source policy must have the config's.
+_OBSERVATION_OPTIONS = ("relative_observation", "reference_preview")
+
+
+def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any] | None = None,
+                     control_dt: float | None = None) -> dict[str, Any]:
     """Start ``model`` from a trained actor: a data-only policy folder, or a run folder (exported
     first: the project's own run, so its SB3 files are trusted). The actor's weights are copied
     (the critic starts fresh) and, with ``VecNormalize``, its observation statistics. Returns the
@@ -133,6 +140,20 @@ def init_from_policy(model, venv, source: str | Path) -> dict[str, Any]:
             ctrl = load_policy(source)
         except (OSError, ValueError) as err:
             raise ConfigError(f"--init-from {source}: {err}") from None
+        meta = ctrl.meta
+        if control_dt is not None and abs(float(meta["control_dt"]) - float(control_dt)) > 1e-12:
+            raise ConfigError(f"--init-from {source}: the policy acts every {meta['control_dt']} s, the config "
+                              f"every {control_dt} s")
+        mine, theirs = dict(env_kwargs or {}), dict(meta.get("env_kwargs") or {})
+        for key in _OBSERVATION_OPTIONS:
+            if mine.get(key) != theirs.get(key):
+                raise ConfigError(f"--init-from {source}: env option {key} is {theirs.get(key)!r} there, "
+                                  f"{mine.get(key)!r} in the config: the observations would mean different things")
+        normalizes = isinstance(venv, VecNormalize) and venv.norm_obs
+        if normalizes != (ctrl.normalization is not None):
+            raise ConfigError(f"--init-from {source}: the policy was trained "
+                              f"{'with' if ctrl.normalization is not None else 'without'} observation normalisation, "
+                              f"the config runs {'with' if normalizes else 'without'}")
         want, _ = sb3_actor(model)
         got = ctrl.policy.net
         src_spec = tuple(m.out_features for m in got if isinstance(m, torch.nn.Linear))
@@ -233,7 +254,7 @@ def write_summary(run_dir: Path) -> dict[str, Any]:
     returns = [float(r["return"]) for r in eps]
     first = next((e for e in evals if int(e["success"])), None)
     successes = [e for e in evals if int(e["success"])]
-    best_success = (min(successes, key=lambda e: (abs(float(e["final_error_x"])) >= 0.05, float(e["tracking_rms_x"])))
+    best_success = (min(successes, key=lambda e: (abs(float(e["final_error_x"])) >= 0.5 * SUCCESS_TOLERANCE, float(e["tracking_rms_x"])))
                     if successes else None)
     best_eval = max(evals, key=lambda e: float(e["return"])) if evals else None
     summary = {
@@ -302,6 +323,7 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     ckpt = latest_checkpoint(out) if resume else None
     if not resume and (out / "run.json").exists():
         raise FileExistsError(f"{out} already holds a run; use --resume to continue it or choose another --out")
+    fresh_folder = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
 
@@ -333,7 +355,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         "git_commit": meta.get("git_commit", git_commit(config_path)), "python": sys.version.split()[0],
         "started": meta.get("started", _now()), "status": "running",
     })
-    meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps, "git_commit": git_commit(config_path)})
+    meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps,
+                                            "git_commit": git_commit(config_path)})
     meta.update({"num_timesteps": done_steps, "episodes": state.episodes, "wall_s": state.wall_s})
     write_json_atomic(out / "run.json", meta)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
@@ -364,7 +387,12 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         extra = {"action_noise": _action_noise(cfg, venv.action_space.shape[0])} if cfg.algo == "ddpg" else {}
         model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
         if init_from is not None:
-            source = init_from_policy(model, venv, init_from)
+            try:
+                source = init_from_policy(model, venv, init_from, cfg.env_kwargs, env_info.get("control_dt"))
+            except ConfigError:
+                if fresh_folder:  # leave no half-made run behind: a corrected rerun must not need --resume
+                    shutil.rmtree(out, ignore_errors=True)
+                raise
             meta["init_from"] = {"path": str(init_from), "variant": source.get("variant"),
                                  "git_commit": source.get("git_commit")}
             print(f"[train] actor initialised from {init_from}", flush=True)
