@@ -57,8 +57,10 @@ def test_every_claim_is_decided_and_one_seed_is_flagged():
 def test_verdicts_follow_the_numbers():
     better = {**VALUES, "DDPG": dict(VALUES["DDPG"], energy=0.1), "DDPG-EH": dict(VALUES["DDPG-EH"], energy=0.1)}
     v = _verdicts(_episodes(better, seeds=3))
-    assert v["DDPG uses less wheel power than the MPC"] == "reproduced"
-    assert v["DDPG-EH is the best RL controller"] == "reproduced"  # lowest RMS of the four, three seeds
+    assert v["DDPG uses less wheel power than the MPC"] == "reproduced (over 3 seeds: tentative)"
+    assert v["DDPG-EH is the best RL controller"] == "reproduced (over 3 seeds: tentative)"  # lowest RMS of the four
+    v = _verdicts(_episodes(better, seeds=5))
+    assert v["DDPG-EH is the best RL controller"] == "reproduced"
 
 
 def test_missing_inputs_are_clear_errors(tmp_path, capsys):
@@ -66,3 +68,11 @@ def test_missing_inputs_are_clear_errors(tmp_path, capsys):
     assert "none.csv" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no episodes of 'PPO"):
         cl.claims_table(cl.Evidence(_episodes({k: VALUES[k] for k in ("DDPG", "DDPG-EH")}), SIMILARITY, FIRST, 100))
+
+
+def test_no_success_within_the_budget_counts_as_slowest():
+    first = [dict(r, reward="default") for r in FIRST]
+    first[1] = dict(first[1], env_steps="")  # DDPG never succeeded
+    v = cl.claims_table(cl.Evidence(_episodes(VALUES, seeds=3), SIMILARITY, first, reps=100))
+    row = [r for r in v if r["claim"] == "EH variants learn faster"][0]
+    assert "none within the budget" in row["numbers"] and row["verdict"].startswith("reproduced")

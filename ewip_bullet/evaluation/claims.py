@@ -91,14 +91,16 @@ class Evidence:
 
 
 def _basis(ev: Evidence, variants: Sequence[str]) -> str:
-    return ", ".join(f"{v}: {ev.n_seeds.get(v, 0)} seed × {ev.n_starts.get(v, 0)} starts" for v in variants)
+    return ", ".join(f"{v}: {ev.n_seeds.get(v, 0)} seed{'s' if ev.n_seeds.get(v, 0) != 1 else ''} × "
+                     f"{ev.n_starts.get(v, 0)} starts" for v in variants)
 
 
 def _rl_verdict(ev: Evidence, holds: bool, partly: bool, variants: Sequence[str]) -> str:
     verdict = "reproduced" if holds else ("partly" if partly else "refuted")
     if ev.one_seed(variants):
         return f"{verdict} for the shipped policies; inconclusive for the algorithms (one seed each)"
-    return verdict
+    few = min(ev.n_seeds.get(v, 0) for v in variants)
+    return verdict if few >= 5 else f"{verdict} (over {few} seeds: tentative)"
 
 
 def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str]]]]:
@@ -109,13 +111,16 @@ def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str
                           e.fmt_poi("DDPG-EH", "DDPG", "rms_x_error"), e.fmt_poi("PPO-EH", "PPO", "rms_x_error")])
         return nums, _rl_verdict(e, pd > 0.75 and pp > 0.75, pd > 0.75 or pp > 0.75, RL)
 
+    def steps(r: dict) -> float:  # an empty entry: no success within the budget
+        return float(r["env_steps"]) if r["env_steps"] not in ("", "never") else float("inf")
+
     def eh_faster(e: Evidence):
         rows = [e.first[v] for v in RL if v in e.first]
-        nums = "; ".join(f"{r['variant']}: first success at {int(float(r['env_steps'])):,} steps "
-                         f"({r['reward']})" for r in rows)
+        nums = "; ".join(f"{r['variant']}: first success at "
+                         f"{f'{int(steps(r)):,} steps' if steps(r) < float('inf') else 'none within the budget'} "
+                         f"({r['reward']}{', ' + r['note'] if r.get('note') else ''})" for r in rows)
         same = len({r["reward"] for r in rows}) == 1
-        faster = all(float(e.first[a]["env_steps"]) < float(e.first[b]["env_steps"])
-                     for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO")))
+        faster = all(steps(e.first[a]) < steps(e.first[b]) for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO")))
         if not same:
             return nums + " — the variants without EH trained on other rewards", "inconclusive (confounded, one seed)"
         return nums, _rl_verdict(e, faster, False, RL)
@@ -239,14 +244,21 @@ def write_claims(rows: Sequence[dict[str, str]], out: Path, basis: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ewip claims", description="The paper's claims table from committed results.")
     p.add_argument("--episodes", default="docs/data/shipped_episodes.csv")
+    p.add_argument("--rl-episodes", default=None,
+                   help="take the RL variants' episodes from this table instead (e.g. a multi-seed study's; its "
+                        "variants ddpg, ddpg_eh, ppo, ppo_eh are read as DDPG, DDPG-EH, PPO, PPO-EH)")
     p.add_argument("--similarity", default="docs/data/torque_map_similarity.csv")
     p.add_argument("--first-success", default="docs/data/first_success.csv")
     p.add_argument("--out", default="docs/data/claims.md")
     p.add_argument("--reps", type=int, default=2000)
     args = p.parse_args(argv)
     try:
-        ev = Evidence(read_episodes([args.episodes]), _read_csv(Path(args.similarity)),
-                      _read_csv(Path(args.first_success)), reps=args.reps)
+        episodes = read_episodes([args.episodes])
+        if args.rl_episodes is not None:
+            names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
+            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes([args.rl_episodes])]
+            episodes = [r for r in episodes if r["variant"] not in RL] + [r for r in rl if r["variant"] in RL]
+        ev = Evidence(episodes, _read_csv(Path(args.similarity)), _read_csv(Path(args.first_success)), reps=args.reps)
         rows = claims_table(ev)
     except (FileNotFoundError, ValueError, KeyError) as err:
         print(f"ewip claims: {err}", file=sys.stderr)
