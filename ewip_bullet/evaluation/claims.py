@@ -244,8 +244,8 @@ def write_claims(rows: Sequence[dict[str, str]], out: Path, basis: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ewip claims", description="The paper's claims table from committed results.")
     p.add_argument("--episodes", default="docs/data/shipped_episodes.csv")
-    p.add_argument("--rl-episodes", default=None,
-                   help="take the RL variants' episodes from this table instead (e.g. a multi-seed study's; its "
+    p.add_argument("--rl-episodes", nargs="+", default=None,
+                   help="take the RL variants' episodes from these tables instead (e.g. a multi-seed study's; its "
                         "variants ddpg, ddpg_eh, ppo, ppo_eh are read as DDPG, DDPG-EH, PPO, PPO-EH)")
     p.add_argument("--similarity", default="docs/data/torque_map_similarity.csv")
     p.add_argument("--first-success", default="docs/data/first_success.csv")
@@ -256,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         episodes = read_episodes([args.episodes])
         if args.rl_episodes is not None:
             names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
-            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes([args.rl_episodes])]
+            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)]
             episodes = [r for r in episodes if r["variant"] not in RL] + [r for r in rl if r["variant"] in RL]
         ev = Evidence(episodes, _read_csv(Path(args.similarity)), _read_csv(Path(args.first_success)), reps=args.reps)
         rows = claims_table(ev)
