@@ -149,3 +149,17 @@ def test_fall_angle_is_the_envs_and_the_runners():
     from ewip_bullet import runner
 
     assert runner.FALL_ANGLE == FALL_ANGLE == _env().unwrapped.max_abs_theta
+
+
+def test_observation_noise_keeps_the_envs_observation_options():
+    base = gymnasium.make("EWIP-EH-v0", control_dt=0.01, relative_observation=True, reference_preview=[10, 50])
+    env = ObservationNoise(base, scale=0.0)
+    assert env.observation_space.shape == (24,)
+    clean = gymnasium.make("EWIP-EH-v0", control_dt=0.01, relative_observation=True, reference_preview=[10, 50])
+    a, b = env.reset(seed=0)[0], clean.reset(seed=0)[0]
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    for _ in range(5):
+        a = env.step(np.zeros(2, np.float32))[0]
+        b = clean.step(np.zeros(2, np.float32))[0]
+    assert a.shape == (24,)
+    np.testing.assert_allclose(a, b, atol=1e-6)  # zero noise: exactly the env's own observation

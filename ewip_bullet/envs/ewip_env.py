@@ -159,9 +159,8 @@ argument                   default                        meaning
 
 With the two observation options (see :class:`ewip_bullet.task.Observation`) the observation has
 ``10 + 2·error_history + len(reference_preview)`` entries; :func:`ewip_bullet.controllers.load_policy`
-rebuilds it from the ``env_kwargs`` an exported ``policy.json`` holds. The ``observation_noise``
-wrapper rebuilds only the default observation; with these options, add sensor noise through the
-batched env's ``disturbances`` or the runner (a controller sees the measured state).
+rebuilds it from the ``env_kwargs`` an exported ``policy.json`` holds, and the ``observation_noise``
+wrapper rebuilds it (with the options) from the noisy measurement.
 
 ``render_mode="rgb_array"`` returns 640×480 uint8 frames from PyBullet's TinyRenderer
 (:class:`ewip_bullet.render.Renderer`, imported only when a frame is asked for);
