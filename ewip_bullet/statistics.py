@@ -157,7 +157,7 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
             ax.plot([r["iqm"]] * 2, [y - 0.3, y + 0.3], color="k", lw=2)
         ax.set_yticks(range(len(labels)))
         ax.set_yticklabels([f"{v} ({p}, {c})" for p, c, v in labels] if ax is axes[0][0] else [])
-        ax.set_title(f"{metric} (IQM, 95 % CI)")
+        ax.set_title(f"{metric} ({'mean' if AGGREGATE.get(metric) == 'mean' else 'IQM'}, 95 % CI)")
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)
