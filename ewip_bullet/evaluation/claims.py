@@ -120,10 +120,18 @@ def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str
                          f"{f'{int(steps(r)):,} steps' if steps(r) < float('inf') else 'none within the budget'} "
                          f"({r['reward']}{', ' + r['note'] if r.get('note') else ''})" for r in rows)
         same = len({r["reward"] for r in rows}) == 1
-        faster = all(steps(e.first[a]) < steps(e.first[b]) for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO")))
+
+        def quicker(a: dict, b: dict) -> bool:
+            # the median first success; when neither's median is reached, more seeds that succeeded at all
+            if steps(a) == steps(b) == float("inf") and a.get("successes") and b.get("successes"):
+                return int(a["successes"]) > int(b["successes"])
+            return steps(a) < steps(b)
+
+        pairs = [quicker(e.first[a], e.first[b]) for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO"))]
+        faster, some = all(pairs), any(pairs)
         if not same:
             return nums + " — the variants without EH trained on other rewards", "inconclusive (confounded, one seed)"
-        return nums, _rl_verdict(e, faster, False, RL)
+        return nums, _rl_verdict(e, faster, some, RL)
 
     def ddpg_follows_best(e: Evidence):
         best = min(RL, key=lambda v: e.iqm(v, "rms_x_error")[0])
