@@ -12,7 +12,10 @@ controllers:
   - {name: PPO, kind: policy, path: policies/ppo}
   - {name: PPO-EH, kind: policy, path: policies/ppo_eh}
 video: {enabled: true, fps: 30, width: 640, height: 480, workers: 2}
-heatmaps: {enabled: true, grid: 15, theta_range: [-0.3, 0.3], x_range: [-0.3, 0.3], theta_dot_range: [-1.5, 1.5]}
+# Figs. 10-11: DDPG-EH, the paper's "best RL controller", and PPO-EH, the best RL variant by the
+# statistics over seeds (docs/evaluation.md), each beside the MPC as the paper ran it.
+heatmaps: {enabled: true, controllers: [DDPG-EH, PPO-EH], grid: 15, theta_range: [-0.3, 0.3], x_range: [-0.3, 0.3],
+           theta_dot_range: [-1.5, 1.5]}
 robustness:
   seeds: 3
   scenarios: [push, noise, bob_mass-20%, bob_mass+20%, friction-30%, friction+30%]

@@ -81,15 +81,19 @@ def main(argv: list[str] | None = None) -> int:
     ev.plot_paper_figures(logs, out)
 
     if config.heatmaps.enabled and not args.no_heatmaps:
-        # The paper's Figs. 10-11: DDPG-EH (its "best RL controller") and the best RL controller of this
-        # run, each beside the MPC as the paper ran it (no preview) when the line-up has it.
+        # The paper's Figs. 10-11: the config's controllers, else DDPG-EH (its "best RL controller") and the
+        # best RL controller of this run, each beside the MPC as the paper ran it (no preview) when the line-up
+        # has it.
         rl = [(r, c) for r, c in zip(rows, controllers) if type(c).__name__ == "PolicyController" and not r["fell"]]
         mpcs = [c for c in controllers if type(c).__name__ == "MPCController"]
         mpc = next((c for c in mpcs if not getattr(c, "preview", True)), mpcs[0] if mpcs else None)
-        chosen = [c for _, c in rl if c.name == "DDPG-EH"]
-        if rl:
-            best = min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]
-            chosen += [best] if best not in chosen else []
+        if config.heatmaps.controllers:
+            chosen = [c for c in controllers if c.name in config.heatmaps.controllers]
+        else:
+            chosen = [c for _, c in rl if c.name == "DDPG-EH"]
+            if rl:
+                best = min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]
+                chosen += [best] if best not in chosen else []
         pair = chosen + ([mpc] if mpc is not None else [])
         if pair:
             _say(f"figures 10–11: torque maps of {', '.join(c.name for c in pair)}")

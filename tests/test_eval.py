@@ -141,6 +141,7 @@ def test_config_errors_name_the_problem(tmp_path, capsys):
     ("video: {fps: 'thirty'}", "video.fps"),
     ("video: {enabled: 'no'}", "video.enabled"),
     ("heatmaps: {grid: 2.5}", "heatmaps.grid"),
+    ("heatmaps: {controllers: [Nope]}", "heatmaps.controllers"),
     ("heatmaps: {theta_range: [0.3, -0.3]}", "heatmaps.theta_range"),
     ("robustness: {seeds: 0}", "robustness.seeds"),
     ("robustness: {scenarios: [quake]}", "quake"),

@@ -53,7 +53,11 @@ class VideoSpec:
 
 @dataclass(frozen=True)
 class HeatmapSpec:
+    """Figs. 10–11. ``controllers``: the names to map beside the MPC; empty: DDPG-EH (the paper's "best RL
+    controller") and the best RL controller of the run (lowest RMS error among those that did not fall)."""
+
     enabled: bool = True
+    controllers: tuple = ()
     grid: int = 15
     theta_range: tuple[float, float] = (-0.3, 0.3)
     x_range: tuple[float, float] = (-0.3, 0.3)
@@ -218,6 +222,10 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     for key, cls in (("video", VideoSpec), ("heatmaps", HeatmapSpec), ("robustness", RobustnessSpec)):
         if key in data:
             kwargs[key] = _strict(cls, data[key] or {}, f"{path}: {key}")
+    hm = kwargs.get("heatmaps", HeatmapSpec())
+    unknown_maps = [n for n in hm.controllers if n not in names]
+    if unknown_maps:
+        raise ValueError(f"{path}: heatmaps.controllers names {unknown_maps}, not in the line-up {names}")
     rob = kwargs.get("robustness", RobustnessSpec())
     kwargs["robustness"] = RobustnessSpec(rob.seeds, _check_scenarios(rob.scenarios, f"{path}: robustness.scenarios"),
                                           rob.push_impulse, rob.push_time)
