@@ -131,6 +131,7 @@ class EWIPVectorEnv(VectorEnv):
         self._done = np.zeros(n, dtype=bool)
         self._push_k = np.full(n, -1, dtype=np.int64)
         self._push_impulse = np.zeros(n)
+        self._measured: np.ndarray | None = None  # the noisy measurement of the last step (observation noise)
         self._rows = np.arange(n)
         for i in range(n):  # the fixed reference; a reference sampler redraws it per episode
             self._set_reference(i, trajectory)
@@ -237,7 +238,10 @@ class EWIPVectorEnv(VectorEnv):
         if self._noisy is not None:
             measured = state + self._noise_std * self._step_rng.standard_normal(state.shape)
             self._noisy.reset(measured, ref0, mask=mask, ahead=ahead0)
-            self._measured = measured
+            if self._measured is None or len(rows) == self.num_envs:
+                self._measured = measured
+            else:
+                self._measured[mask] = measured[mask]  # the other robots keep this step's measurement
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
         if options:
@@ -351,6 +355,8 @@ class EWIPVectorEnv(VectorEnv):
                 for key in ("physics_error", "model_invalid"):
                     info[key] = info[key] & ~restart
                 info["action_physical"] = np.where(restart[:, None], 0.0, info["action_physical"])
+                if self._noisy is not None:
+                    info["observed_state"] = self._measured.copy()
             self._done = done
             obs = self._observation()
         else:
