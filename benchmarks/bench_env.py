@@ -26,17 +26,15 @@ time is the mean over frames of ``render_mode="rgb_array"`` at 640×480.
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import math
 import os
-import platform
-import re
 import time
 from pathlib import Path
 
 import numpy as np
 import pybullet
 
+from _common import machine, write_section
 from ewip_bullet import EWIPEnv
 
 RESULTS = Path(__file__).with_name("RESULTS.md")
@@ -123,21 +121,6 @@ def _render_ms(frames: int) -> float | None:
     return 1e3 * total / frames
 
 
-def machine() -> str:
-    cpu = "unknown"
-    try:
-        m = re.search(r"^model name\s*:\s*(.+)$", Path("/proc/cpuinfo").read_text(), re.M)
-        cpu = m.group(1).strip() if m else cpu
-    except OSError:
-        pass
-    v = importlib.metadata.version
-    return (
-        f"{os.cpu_count()} CPUs (`nproc`: {len(os.sched_getaffinity(0))}), {cpu}; "
-        f"Python {platform.python_version()}, pybullet {v('pybullet')}, numpy {v('numpy')}, "
-        f"gymnasium {v('gymnasium')}; {platform.system()} {platform.release()}"
-    )
-
-
 def run(rounds: int, seconds: float) -> tuple[list[dict], float | None]:
     rows = []
     clock = time.perf_counter
@@ -169,7 +152,7 @@ def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
         SECTION,
         "",
         f"`python benchmarks/bench_env.py --write` (variants interleaved step by step, {rounds}×{rows[0]['steps']}/{rows[1]['steps']} steps each, rate = 1/median step time; one process, no rendering; load average {os.getloadavg()[0]:.1f} at the end).",
-        f"Machine: {machine()}.",
+        f"Machine: {machine('pybullet', 'numpy', 'gymnasium')}.",
         "",
         "| control_dt [s] | substeps | bare PyBullet [steps/s] | EWIPSim.step+state [steps/s] "
         "| EWIP-v0 [steps/s] | EWIP-EH-v0 [steps/s] | env / bare |",
@@ -192,14 +175,6 @@ def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
     return "\n".join(lines)
 
 
-def write_section(text: str, path: Path = RESULTS) -> None:
-    """Replace (or append) the "Environment speed" section of RESULTS.md, keeping other sections."""
-    old = path.read_text() if path.exists() else "# Benchmark results\n\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.M | re.S)
-    new = pattern.sub(lambda _: text + "\n", old, count=1) if pattern.search(old) else old.rstrip("\n") + "\n\n" + text + "\n"
-    path.write_text(new.rstrip("\n") + "\n")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=4, help="number of blocks of steps per variant")
@@ -210,7 +185,7 @@ def main() -> None:
     text = table(rows, render_ms, args.rounds)
     print(text)
     if args.write:
-        write_section(text)
+        write_section(text, SECTION, RESULTS)
         print(f"written to {RESULTS}")
     assert all(math.isfinite(r["env"]) for r in rows)
 

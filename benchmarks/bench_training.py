@@ -42,12 +42,9 @@ import argparse
 import contextlib
 import copy
 import datetime as _dt
-import importlib.metadata
 import io
 import json
-import platform
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -55,6 +52,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import yaml
+from _common import background_jobs, load_avg, machine, write_section
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).with_name("RESULTS.md")
@@ -173,33 +171,6 @@ def run_one(kind: str, label: str, overrides: dict, steps: int, eval_freq: int, 
     return row
 
 
-def background_jobs() -> list[str]:
-    try:
-        out = subprocess.run(["ps", "-eo", "pid,pcpu,args"], capture_output=True, text=True, check=False).stdout
-    except OSError:
-        return []
-    me = os.getpid()
-    jobs = []
-    for line in out.splitlines()[1:]:
-        pid, pcpu, args = line.strip().split(None, 2)
-        if int(pid) != me and ("ewip train" in args or "bench_" in args) and "ps -eo" not in args:
-            jobs.append(f"`{args.split('/')[-1][:100]}` ({pcpu}% CPU)")
-    return jobs
-
-
-def machine() -> str:
-    cpu = "unknown"
-    try:
-        m = re.search(r"^model name\s*:\s*(.+)$", Path("/proc/cpuinfo").read_text(), re.MULTILINE)
-        cpu = m.group(1).strip() if m else cpu
-    except OSError:
-        pass
-    v = importlib.metadata.version
-    return (f"{os.cpu_count()} CPUs (`nproc`: {len(os.sched_getaffinity(0))}), {cpu}; Python {platform.python_version()}, "
-            f"torch {v('torch')}, stable-baselines3 {v('stable-baselines3')}, pybullet {v('pybullet')}, "
-            f"numpy {v('numpy')}")
-
-
 def _pct(x: float, whole: float) -> str:
     return f"{x:.1f} s ({100 * x / whole:.0f}%)"
 
@@ -210,7 +181,7 @@ def tables(e2e: list[dict], sweep: list[dict], cmd: str, load_before: str, load_
     ratio = an["rate"] / pb["rate"]
     lines = [
         SECTION, "",
-        f"`{cmd}` ({_dt.date.today().isoformat()}). Machine: {machine()}.",
+        f"`{cmd}` ({_dt.date.today().isoformat()}). Machine: {machine('torch', 'stable-baselines3', 'pybullet', 'numpy', system=False)}.",
         f"Load average (1/5/15 min): {load_before} before, {load_after} after"
         + (f"; running alongside at the start: {'; '.join(jobs)}." if jobs else "; no other training job at the start."),
         "",
@@ -262,22 +233,6 @@ def tables(e2e: list[dict], sweep: list[dict], cmd: str, load_before: str, load_
     return "\n".join(lines)
 
 
-def write_section(text: str, path: Path = RESULTS, section: str = SECTION) -> None:
-    """Replace (or append) ``section`` of RESULTS.md, keeping the other sections and its "### Notes"."""
-    old = path.read_text() if path.exists() else "# Benchmark results\n\n"
-    pattern = re.compile(rf"^{re.escape(section)}\n.*?(?=^## |\Z)", re.MULTILINE | re.DOTALL)
-    m = pattern.search(old)
-    if m:
-        # A hand-written "### Notes" subsection at the section's end is kept.
-        notes = m.group(0).find("\n### Notes")
-        keep = m.group(0)[notes:].strip("\n") if notes >= 0 else ""
-        full = text.rstrip("\n") + ("\n\n" + keep if keep else "")
-        new = pattern.sub(lambda _: full + "\n\n", old, count=1)
-    else:
-        new = old.rstrip("\n") + "\n\n" + text + "\n"
-    path.write_text(new.rstrip("\n") + "\n")
-
-
 def cprofile(steps: int, seed: int, top: int = 40) -> None:
     """cProfile one analytic run (no evaluation) and print the functions by cumulative and own time."""
     import cProfile
@@ -311,8 +266,7 @@ def main() -> None:
     if args.cprofile:
         cprofile(args.cprofile, args.seed)
         return
-    load = lambda: ", ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731
-    load_before, jobs = load(), background_jobs()
+    load_before, jobs = load_avg(), background_jobs(100)
     e2e, sweep = [], []
     with tempfile.TemporaryDirectory(prefix="ewip_bench_training_") as tmp:
         for kind in ([args.only] if args.only else ("pybullet", "analytic")):
@@ -331,10 +285,10 @@ def main() -> None:
     if args.only:
         return
     cmd = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:])
-    text = tables(e2e, sweep, cmd.strip(), load_before, load(), jobs, args.eval_freq)
+    text = tables(e2e, sweep, cmd.strip(), load_before, load_avg(), jobs, args.eval_freq)
     print(text)
     if args.write:
-        write_section(text)
+        write_section(text, SECTION, RESULTS, keep_notes=True)
         print(f"written to {RESULTS}")
 
 

@@ -36,16 +36,13 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXP
 
 import argparse
 import datetime as _dt
-import importlib.metadata
-import platform
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from _common import background_jobs, load_avg, machine, write_section
 import ewip_bullet  # noqa: F401  (registers the ids)
 from ewip_bullet import EWIPEnv
 from ewip_bullet.envs.vector import EWIPVectorEnv
@@ -130,39 +127,6 @@ def _vector(n: int, mode: str, seed: int, sb3: bool = False):
     return run, n, venv, count
 
 
-def _load() -> str:
-    a, b, c = os.getloadavg()
-    return f"{a:.2f}, {b:.2f}, {c:.2f}"
-
-
-def background_jobs() -> list[str]:
-    """Other `ewip train` / benchmark processes running now (for the record)."""
-    try:
-        out = subprocess.run(["ps", "-eo", "pid,pcpu,args"], capture_output=True, text=True, check=False).stdout
-    except OSError:
-        return []
-    me = os.getpid()
-    jobs = []
-    for line in out.splitlines()[1:]:
-        pid, pcpu, args = line.strip().split(None, 2)
-        if int(pid) != me and ("ewip train" in args or "bench_" in args) and "ps -eo" not in args:
-            jobs.append(f"{args.split('/')[-1][:90]} ({pcpu}% CPU)")
-    return jobs
-
-
-def machine() -> str:
-    cpu = "unknown"
-    try:
-        m = re.search(r"^model name\s*:\s*(.+)$", Path("/proc/cpuinfo").read_text(), re.MULTILINE)
-        cpu = m.group(1).strip() if m else cpu
-    except OSError:
-        pass
-    v = importlib.metadata.version
-    return (f"{os.cpu_count()} CPUs (`nproc`: {len(os.sched_getaffinity(0))}), {cpu}; "
-            f"Python {platform.python_version()}, pybullet {v('pybullet')}, numpy {v('numpy')}, "
-            f"gymnasium {v('gymnasium')}; {platform.system()} {platform.release()}")
-
-
 def run(rounds: int, block: float, sb3: bool) -> list[dict]:
     # Vector steps per block, from a rough rate guess so each block lasts about `block` seconds.
     specs = [("PyBullet EWIPEnv", lambda m, s: _single("pybullet", m, s), 4500.0),
@@ -207,7 +171,7 @@ def table(rows: list[dict], rounds: int, block: float, load_before: str, load_af
         f"`{cmd}` ({_dt.date.today().isoformat()}). EWIP-EH-v0 at control_dt = {CONTROL_DT} s (10 physics steps "
         f"of 1 ms), one process, torch/OMP/BLAS threads 1; variants take turns in blocks of ≈{block:.2f} s, "
         f"rate = env steps (robots × vector steps) per second of the median of {rounds} blocks (min–max in brackets).",
-        f"Machine: {machine()}.",
+        f"Machine: {machine('pybullet', 'numpy', 'gymnasium')}.",
         f"Load average (1/5/15 min): {load_before} before, {load_after} after."
         + (f" Running alongside: {'; '.join(jobs)}." if jobs else " No other training job running."),
         "",
@@ -237,14 +201,6 @@ def table(rows: list[dict], rounds: int, block: float, load_before: str, load_af
     return "\n".join(lines)
 
 
-def write_section(text: str, path: Path = RESULTS, section: str = SECTION) -> None:
-    """Replace (or append) ``section`` of RESULTS.md, keeping the other sections."""
-    old = path.read_text() if path.exists() else "# Benchmark results\n\n"
-    pattern = re.compile(rf"^{re.escape(section)}\n.*?(?=^## |\Z)", re.MULTILINE | re.DOTALL)
-    new = pattern.sub(lambda _: text + "\n", old, count=1) if pattern.search(old) else old.rstrip("\n") + "\n\n" + text + "\n"
-    path.write_text(new.rstrip("\n") + "\n")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7, help="blocks per variant")
@@ -258,14 +214,14 @@ def main() -> None:
         torch.set_num_threads(1)
     except ImportError:
         pass
-    load_before, jobs = _load(), background_jobs()
+    load_before, jobs = load_avg(), background_jobs()
     rows = run(args.rounds, args.block, not args.no_sb3)
     cmd = "python benchmarks/bench_vector_env.py" + (" --write" if args.write else "") + \
         ("".join(f" {a}" for a in sys.argv[1:] if a != "--write"))
-    text = table(rows, args.rounds, args.block, load_before, _load(), jobs, cmd)
+    text = table(rows, args.rounds, args.block, load_before, load_avg(), jobs, cmd)
     print(text)
     if args.write:
-        write_section(text)
+        write_section(text, SECTION, RESULTS)
         print(f"written to {RESULTS}")
 
 
