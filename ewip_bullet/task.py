@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import require_known_keys
 from .params import EWIPParams
 from .trajectory import Trajectory
 
@@ -94,12 +95,7 @@ class StartDistribution:
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "start") -> "StartDistribution":
         """Build from a config mapping; unknown keys are errors naming them."""
-        if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+        require_known_keys(data, (f.name for f in fields(cls)), where)
         try:
             return cls(**data)
         except (TypeError, ValueError) as err:

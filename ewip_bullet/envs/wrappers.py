@@ -42,6 +42,7 @@ from typing import Any, Mapping, Sequence
 import gymnasium as gym
 import numpy as np
 
+from .._validate import require_known_keys
 from ..params import EWIPParams
 from ..task import STATE_DIM, Observation, StartDistribution
 from ..trajectory import ReferenceFamily
@@ -220,10 +221,7 @@ class ReferenceSampler(gym.Wrapper):
 
     def __init__(self, env: gym.Env, paper_probability: float = 0.0, **family: Any) -> None:
         super().__init__(env)
-        known = {f.name for f in dataclasses.fields(ReferenceFamily)}
-        unknown = set(family) - known
-        if unknown:
-            raise ValueError(f"ReferenceSampler: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+        require_known_keys(family, (f.name for f in dataclasses.fields(ReferenceFamily)), "ReferenceSampler")
         try:
             self.family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in family.items()})
         except (TypeError, ValueError) as err:

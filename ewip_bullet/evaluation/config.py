@@ -21,6 +21,7 @@ from typing import Any, Union
 
 import yaml
 
+from .._validate import require_known_keys
 from ..envs.wrappers import check_wrapper_specs
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
 
@@ -130,12 +131,7 @@ def _check(value: Any, kind: Any, where: str) -> Any:
 
 
 def _strict(cls, data: Any, where: str):
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
-    known = {f.name for f in fields(cls)}
-    unknown = set(data) - known
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+    require_known_keys(data, (f.name for f in fields(cls)), where)
     hints = typing.get_type_hints(cls)
     out = {name: _check(value, hints[name], f"{where}.{name}") for name, value in data.items()}
     try:
@@ -185,12 +181,7 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ValueError(f"{path}: not valid YAML ({err})") from err
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping at the top level")
-    known = {f.name for f in fields(EvalConfig)}
-    unknown = set(data) - known
-    if unknown:
-        raise ValueError(f"{path}: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
+    require_known_keys(data, (f.name for f in fields(EvalConfig)), str(path))
     if not isinstance(data.get("controllers"), list) or not data["controllers"]:
         raise ValueError(f"{path}: 'controllers' must list at least one controller")
     if data.get("policy_root") is not None:
