@@ -43,7 +43,7 @@ def test_paper_protocol_grid(tmp_path: Path) -> None:
     counts: dict[str, int] = {}
     for r in study.runs:
         counts[r.variant] = counts.get(r.variant, 0) + 1
-    assert counts == {"ddpg": 10, "ddpg_eh": 10, "ppo": 10, "ppo_eh": 10,
+    assert counts == {"ddpg": 5, "ddpg_eh": 5, "ppo": 5, "ppo_eh": 5,
                       "ddpg_paper": 3, "ddpg_eh_paper": 3, "ppo_paper": 3, "ppo_eh_paper": 3}
     paper = {r.variant: r.config_path.name for r in study.runs if r.variant.endswith("_paper")}
     assert paper == {"ddpg_paper": "ddpg.yaml", "ddpg_eh_paper": "ddpg_eh.yaml", "ppo_paper": "ppo.yaml",
