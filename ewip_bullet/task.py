@@ -268,7 +268,7 @@ class Observation:
 
 
 #: The reward terms reported in ``info`` (each also ``cost_<term>``).
-COST_TERMS = ("theta", "theta_dot", "action", "x_error", "z_error", "velocity_error")
+COST_TERMS = ("theta", "theta_dot", "action", "x_error", "z_error", "velocity_error", "action_rate")
 #: ``"default"``: the env's reading of eq. 30–32 (absolute values, a velocity-tracking error,
 #: saturated); ``"paper"``: eq. 30–32 as printed (signed terms, raw velocities, unsaturated).
 REWARD_KINDS = ("default", "paper")
@@ -281,8 +281,10 @@ class Reward:
     ``kind="default"``::
 
         cost = θw·θ² + θ̇w·θ̇² + aw·(|a0| + |a1|) + xw·|e_x| + zw·|e_z| + vw·(|ẋ − ẋ_ref| + |ż − ż_ref|)
-        reward = alive − alive·tanh(cost / alive) + penalty        (saturate_cost=True)
-        reward = alive − cost + penalty                            (saturate_cost=False)
+             + rw·(|a0 − a0'| + |a1 − a1'|)
+        reward = alive − alive·tanh(cost / alive) + precision + penalty        (saturate_cost=True)
+        reward = alive − cost + precision + penalty                            (saturate_cost=False)
+        precision = pw·exp(−(e_x / ps)²)
 
     ``kind="paper"`` (eq. 31 as printed, unsaturated)::
 
@@ -290,6 +292,12 @@ class Reward:
 
     with τ, F_in the normalised actions and ẋ, ż the velocities of the previous state. The penalty
     (eq. 32) is ``−fall_penalty`` for a fall, else ``−out_of_bounds_penalty`` out of bounds.
+
+    Two additions, off by default (weight 0), for the tracking protocol (either kind):
+    ``action_rate_weight`` (rw) charges the change of the normalised action since the previous
+    control step (``a'``, zero after a reset): a smoothness cost, as a robot's motors want.
+    ``x_precision_weight`` (pw) adds a bonus peaked at zero x error, of width ``x_precision_scale``
+    (ps, m): the |e_x| cost alone leaves an offset of a few tens of cm nearly free.
     """
 
     theta_weight: float = 0.2
@@ -303,6 +311,9 @@ class Reward:
     out_of_bounds_penalty: float = 100.0
     saturate_cost: bool = True
     kind: str = "default"
+    action_rate_weight: float = 0.0
+    x_precision_weight: float = 0.0
+    x_precision_scale: float = 0.1
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -316,6 +327,8 @@ class Reward:
             elif isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
                     or not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f.name} must be a non-negative number, got {v!r}")
+        if not self.x_precision_scale > 0:
+            raise ValueError(f"x_precision_scale must be positive, got {self.x_precision_scale!r}")
         if self.kind == "default" and self.saturate_cost and not self.alive_bonus > 0:
             raise ValueError("saturate_cost=True needs alive_bonus > 0 (the cost saturates at alive_bonus)")
 
@@ -323,7 +336,8 @@ class Reward:
     def saturated(self) -> bool:
         return self.kind == "default" and self.saturate_cost
 
-    def __call__(self, state, prev_state, action, reference, ref_velocity, did_fall, out) -> tuple[Any, dict[str, Any]]:
+    def __call__(self, state, prev_state, action, reference, ref_velocity, did_fall, out,
+                 prev_action=None) -> tuple[Any, dict[str, Any]]:
         """Reward and its terms for the step that led to ``state`` (one robot or a batch).
 
         Args:
@@ -333,10 +347,11 @@ class Reward:
             reference: ``(x_ref, z_ref)`` at the new state's time.
             ref_velocity: ``(ẋ_ref, ż_ref)`` there.
             did_fall, out: whether the new state has fallen (|θ| past the fall angle) or left the |x| bounds.
+            prev_action: the normalised action of the previous control step (``None``: as zero).
         Returns:
             ``(reward, terms)``; ``terms`` holds ``cost_<term>`` for :data:`COST_TERMS`, ``cost_total``,
-            ``cost_saturated``, ``reward_alive`` and ``reward_penalty``, so that
-            ``reward == reward_alive − cost_saturated + reward_penalty``.
+            ``cost_saturated``, ``reward_alive``, ``reward_precision`` and ``reward_penalty``, so that
+            ``reward == reward_alive − cost_saturated + reward_precision + reward_penalty``.
         """
         th, thd = state[..., 2], state[..., 7]
         e_x = reference[..., 0] - state[..., 0]
@@ -357,14 +372,24 @@ class Reward:
             "cost_z_error": self.z_error_weight * ez,
             "cost_velocity_error": self.velocity_error_weight * vel,
         }
+        if self.action_rate_weight > 0:
+            da = action if prev_action is None else action - prev_action
+            terms["cost_action_rate"] = self.action_rate_weight * (np.abs(da[..., 0]) + np.abs(da[..., 1]))
+        else:
+            terms["cost_action_rate"] = 0.0 * th
+        if self.x_precision_weight > 0:
+            precision = self.x_precision_weight * np.exp(-(e_x / self.x_precision_scale) ** 2)
+        else:
+            precision = 0.0 * th
         cost = sum(terms.values())
         bonus = self.alive_bonus
         cost_sat = bonus * np.tanh(cost / bonus) if self.saturated else cost
         penalty = np.where(did_fall, -self.fall_penalty, np.where(out, -self.out_of_bounds_penalty, 0.0))
         if np.ndim(penalty) == 0:
             penalty = float(penalty)
-        terms.update(cost_total=cost, cost_saturated=cost_sat, reward_alive=bonus, reward_penalty=penalty)
-        return bonus - cost_sat + penalty, terms
+        terms.update(cost_total=cost, cost_saturated=cost_sat, reward_alive=bonus, reward_precision=precision,
+                     reward_penalty=penalty)
+        return bonus - cost_sat + precision + penalty, terms
 
     @property
     def physics_error_penalty(self) -> float:

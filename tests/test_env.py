@@ -20,7 +20,8 @@ R = P.wheel_radius
 IDS = ("EWIP-v0", "EWIP-EH-v0")
 STEP_INFO_KEYS = {
     "reward_alive", "cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
-    "cost_velocity_error", "cost_total", "cost_saturated", "reward_penalty", "tracking_error_x",
+    "cost_velocity_error", "cost_action_rate", "cost_total", "cost_saturated", "reward_precision",
+    "reward_penalty", "tracking_error_x",
     "tracking_error_z", "time", "reference", "action_physical", "action_scale", "state", "physics_error",
     "model_invalid",
 }
@@ -318,7 +319,9 @@ def test_reward_terms_add_up(env):
     for a in np.random.default_rng(1).uniform(-1, 1, size=(20, 2)).astype(np.float32):
         _, r, term, _, info = env.step(a)
         assert set(info) == STEP_INFO_KEYS
-        parts = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error", "cost_velocity_error")
+        parts = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error", "cost_velocity_error",
+                 "cost_action_rate")
+        assert info["cost_action_rate"] == 0.0 and info["reward_precision"] == 0.0  # off by default
         assert info["cost_total"] == pytest.approx(sum(info[p] for p in parts))
         assert info["cost_saturated"] == pytest.approx(0.3 * math.tanh(info["cost_total"] / 0.3))
         assert r == pytest.approx(info["reward_alive"] - info["cost_saturated"] + info["reward_penalty"])

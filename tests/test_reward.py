@@ -42,3 +42,34 @@ def test_bad_reward_arguments():
         gymnasium.make("EWIP-v0", theta_weight=-1.0)
     with pytest.raises(ValueError, match="saturate_cost"):
         Reward(saturate_cost="yes")
+
+
+def test_action_rate_and_precision_terms():
+    """The tracking protocol's two optional terms: the action change since the last step (zero after a
+    reset) and a bonus peaked at zero x error; off by default."""
+    state, prev, vel = np.zeros(10), np.zeros(10), np.zeros(2)
+    ref = np.array([0.1, 0.0])  # 10 cm behind the reference
+    a, a_prev = np.array([0.5, -0.2]), np.array([0.1, 0.2])
+    base, _ = Reward(saturate_cost=False)(state, prev, a, ref, vel, False, False, prev_action=a_prev)
+    r, info = Reward(saturate_cost=False, action_rate_weight=0.1, x_precision_weight=0.4,
+                     x_precision_scale=0.1)(state, prev, a, ref, vel, False, False, prev_action=a_prev)
+    assert info["cost_action_rate"] == pytest.approx(0.1 * (0.4 + 0.4))
+    assert info["reward_precision"] == pytest.approx(0.4 * np.exp(-1.0))
+    assert r == pytest.approx(base - 0.08 + 0.4 * np.exp(-1.0))
+    assert r == pytest.approx(info["reward_alive"] - info["cost_saturated"] + info["reward_precision"]
+                              + info["reward_penalty"])
+    # in the env: the first step after a reset charges the whole action, the next one its change
+    env = gymnasium.make("EWIP-v0", action_rate_weight=0.1, control_dt=0.01)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0.2, 0.0], np.float32))
+    assert info["cost_action_rate"] == pytest.approx(0.1 * 0.2, rel=1e-6)
+    _, _, _, _, info = env.step(np.array([0.25, 0.0], np.float32))
+    assert info["cost_action_rate"] == pytest.approx(0.1 * 0.05, rel=1e-5)
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(np.array([0.25, 0.0], np.float32))
+    assert info["cost_action_rate"] == pytest.approx(0.1 * 0.25, rel=1e-6)
+    env.close()
+    with pytest.raises(ValueError, match="x_precision_scale"):
+        Reward(x_precision_scale=0.0)
+    with pytest.raises(ValueError, match="action_rate_weight"):
+        Reward(action_rate_weight=-1.0)

@@ -59,9 +59,12 @@ def test_shipped_configs_load(path):
     name = path.stem
     cfg = load_config(path)
     assert cfg.env_id == ("EWIP-EH-v0" if "_eh" in name else "EWIP-v0")
-    # The paper's discount, except where a tracking config documents its longer horizon.
-    assert cfg.hyperparams["gamma"] == (0.995 if name in ("ppo_eh_tracking_reward", "ppo_eh_tracking_finetune")
-                                        else 0.99)
+    # The paper's discount, except where a tracking config documents its own horizon (>= 1 s).
+    if "tracking" in name and name != "ppo_eh_tracking":
+        horizon = cfg.env_kwargs["control_dt"] / (1.0 - cfg.hyperparams["gamma"])
+        assert cfg.hyperparams["gamma"] != 0.99 and 1.0 <= horizon <= 5.0
+    else:
+        assert cfg.hyperparams["gamma"] == 0.99
     if cfg.algo == "ddpg":
         assert cfg.env_kwargs["control_dt"] == 0.05
         assert cfg.hyperparams["buffer_size"] == 1_000_000

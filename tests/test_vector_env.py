@@ -34,9 +34,12 @@ def test_make_vec_gives_the_native_vector_env():
         EWIPVectorEnv(2, error_history=-1)
 
 
-def test_matches_sync_vector_env_of_single_envs_through_falls_and_autoresets():
-    """Row by row, the batched env is Gymnasium's SyncVectorEnv over the single env (next-step autoreset)."""
-    vec, sync = _vec(4), _sync(4)
+@pytest.mark.parametrize("reward_kw", [{}, {"action_rate_weight": 0.05, "x_precision_weight": 0.5,
+                                         "saturate_cost": False, "relative_observation": True}])
+def test_matches_sync_vector_env_of_single_envs_through_falls_and_autoresets(reward_kw):
+    """Row by row, the batched env is Gymnasium's SyncVectorEnv over the single env (next-step autoreset),
+    also with the action-rate term, whose previous action restarts at zero with each episode."""
+    vec, sync = _vec(4, **reward_kw), _sync(4, **reward_kw)
     o1, _ = vec.reset(seed=7)
     o2, _ = sync.reset(seed=7)
     np.testing.assert_allclose(o1, o2, atol=1e-6)

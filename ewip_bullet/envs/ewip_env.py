@@ -73,8 +73,13 @@ all evaluated on the state after the step:
          + x_error_weight·|e_x| + z_error_weight·|e_z|
          + velocity_error_weight·(|ẋ − ẋ_ref| + |ż − ż_ref|)
 
-    reward = alive_bonus − alive_bonus·tanh(cost / alive_bonus) + penalty   (saturate_cost=True)
-    reward = alive_bonus − cost + penalty                                   (saturate_cost=False)
+    reward = alive_bonus − alive_bonus·tanh(cost / alive_bonus) + precision + penalty   (saturate_cost=True)
+    reward = alive_bonus − cost + precision + penalty                                   (saturate_cost=False)
+
+Two optional terms (weight 0 by default, so the paper protocol's reward is the one above):
+``cost`` also holds ``action_rate_weight·(|a0 − a0'| + |a1 − a1'|)``, the change of the action
+since the previous step (zero after a reset), and ``precision = x_precision_weight·exp(−(e_x /
+x_precision_scale)²)`` rewards being close to the reference.
 
 The saturated form equals the paper's ``0.3 − cost`` for small cost but never drops
 below 0, so every step survived earns ≥ 0 while a fall costs ``−fall_penalty``: with
@@ -84,10 +89,10 @@ the literal form, falling early is the better policy (see ``docs/paper-notes.md`
 
 Every term is in ``info``: ``reward_alive`` (= alive_bonus), ``cost_theta``,
 ``cost_theta_dot``, ``cost_action``, ``cost_x_error``, ``cost_z_error``,
-``cost_velocity_error``, ``cost_total`` (their sum), ``cost_saturated`` (the cost
-actually subtracted: ``alive_bonus·tanh(cost_total/alive_bonus)``, or ``cost_total``)
-and ``reward_penalty``, so that ``reward == reward_alive − cost_saturated +
-reward_penalty``. Also: ``tracking_error_x``, ``tracking_error_z``, ``time`` [s],
+``cost_velocity_error``, ``cost_action_rate``, ``cost_total`` (their sum), ``cost_saturated``
+(the cost actually subtracted: ``alive_bonus·tanh(cost_total/alive_bonus)``, or ``cost_total``),
+``reward_precision`` and ``reward_penalty``, so that ``reward == reward_alive − cost_saturated +
+reward_precision + reward_penalty``. Also: ``tracking_error_x``, ``tracking_error_z``, ``time`` [s],
 ``reference`` ``(x_ref, z_ref)``, ``action_physical`` ``(tau, f_in)`` as applied,
 ``action_scale``, ``state`` (a float64 copy of the 10-state), ``physics_error`` and
 ``model_invalid``. The observation, the reward and the fall test are those of
@@ -146,6 +151,10 @@ argument                   default                        meaning
 ``max_abs_theta``          π/4                            fall threshold [rad]
 ``max_abs_x``              4.0                            bounds on x [m]
 ``saturate_cost``          True                           tanh-saturate the cost (see Rewards)
+``action_rate_weight``     0.0                            weight of |a0−a0'| + |a1−a1'| (the change
+                                                          since the previous step; a smoothness cost)
+``x_precision_weight``     0.0                            weight of the bonus exp(−(e_x/scale)²)
+``x_precision_scale``      0.1                            its width [m]
 ``backend``                ``"pybullet"``                 ``"pybullet"`` or ``"analytic"`` (the
                                                           no-slip model, :mod:`ewip_bullet.analytic`)
 ``relative_observation``   False                          observe ``x − x_ref`` in place of ``x``
@@ -221,6 +230,9 @@ class EWIPEnv(gym.Env):
         max_abs_theta: float = task.FALL_ANGLE,
         max_abs_x: float = task.MAX_ABS_X,
         saturate_cost: bool = True,
+        action_rate_weight: float = 0.0,
+        x_precision_weight: float = 0.0,
+        x_precision_scale: float = 0.1,
         backend: str = "pybullet",
         relative_observation: bool = False,
         reference_preview: tuple = (),
@@ -260,6 +272,8 @@ class EWIPEnv(gym.Env):
             x_error_weight=x_error_weight, z_error_weight=z_error_weight,
             velocity_error_weight=velocity_error_weight, alive_bonus=alive_bonus, fall_penalty=fall_penalty,
             out_of_bounds_penalty=out_of_bounds_penalty, saturate_cost=saturate_cost, kind=reward,
+            action_rate_weight=action_rate_weight, x_precision_weight=x_precision_weight,
+            x_precision_scale=x_precision_scale,
         )
 
         self.params = params
@@ -289,6 +303,7 @@ class EWIPEnv(gym.Env):
         self._sim_broken = False
         self._k = 0
         self._state = np.zeros(STATE_DIM)
+        self._prev_action = np.zeros(2)
         self._last_render_wall = None
         self._sim = self._make_sim()
 
@@ -369,6 +384,7 @@ class EWIPEnv(gym.Env):
         state = self._read_state()
         self._state = state
         self._k = 0
+        self._prev_action = np.zeros(2)
         ref = self._ref[0]
         obs = self.observation_builder.reset(state, ref, ahead=self._ahead(0))
         info = {
@@ -440,8 +456,10 @@ class EWIPEnv(gym.Env):
         out = abs(state[0]) > self.max_abs_x
         model_invalid = bool(self.backend == "analytic" and sim.model_invalid[0])
         terminated = did_fall or out or model_invalid
-        reward, info = self.reward_fn(state, prev, np.array((a0, a1)), ref,
-                                      self._ref_vel[k], did_fall, out)
+        action = np.array((a0, a1))
+        reward, info = self.reward_fn(state, prev, action, ref, self._ref_vel[k], did_fall, out,
+                                      prev_action=self._prev_action)
+        self._prev_action = action
         if model_invalid and not (did_fall or out):
             # The no-slip model stopped holding: end as a fall, so no policy learns physics PyBullet lacks.
             info["reward_penalty"] = -self.reward_fn.fall_penalty
@@ -461,7 +479,7 @@ class EWIPEnv(gym.Env):
         """A non-finite simulation state: terminate with a penalty, keep the last finite observation."""
         self._sim_broken = True
         penalty = self.reward_fn.physics_error_penalty
-        info = {name: 0.0 for name in ("reward_alive", "cost_total", "cost_saturated")}
+        info = {name: 0.0 for name in ("reward_alive", "reward_precision", "cost_total", "cost_saturated")}
         info.update({f"cost_{term}": 0.0 for term in task.COST_TERMS})
         info.update(
             reward_penalty=penalty, tracking_error_x=math.nan, tracking_error_z=math.nan, time=t,

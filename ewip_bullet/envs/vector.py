@@ -128,6 +128,7 @@ class EWIPVectorEnv(VectorEnv):
         self._max_steps = np.ones(n, dtype=np.int64)
         self._k = np.zeros(n, dtype=np.int64)
         self._state = np.zeros((n, STATE_DIM))
+        self._prev_action = np.zeros((n, 2))
         self._done = np.zeros(n, dtype=bool)
         self._push_k = np.full(n, -1, dtype=np.int64)
         self._push_impulse = np.zeros(n)
@@ -231,6 +232,7 @@ class EWIPVectorEnv(VectorEnv):
         self.sim.reset(starts, mask=mask)
         state = self.sim.state()
         self._state[mask] = state[mask]
+        self._prev_action[mask] = 0.0
         self._k[mask] = 0
         ref0 = self._ref[self._rows, 0]
         ahead0 = self._ahead()
@@ -306,7 +308,8 @@ class EWIPVectorEnv(VectorEnv):
         did_fall = np.abs(state[:, 2]) > self.max_abs_theta
         out = np.abs(state[:, 0]) > self.max_abs_x
         invalid = np.asarray(self.sim.model_invalid, dtype=bool) & ~broken
-        reward, info = self.reward_fn(state, prev, a, ref, ref_vel, did_fall, out)
+        reward, info = self.reward_fn(state, prev, a, ref, ref_vel, did_fall, out, prev_action=self._prev_action)
+        self._prev_action = a
         penalty = np.where(invalid & ~did_fall & ~out, -self.reward_fn.fall_penalty, info["reward_penalty"])
         reward = reward - info["reward_penalty"] + penalty
         info["reward_penalty"] = penalty
@@ -328,7 +331,7 @@ class EWIPVectorEnv(VectorEnv):
             info["push"] = np.where(pushed, self._push_impulse, 0.0)
         info = {key: np.full(self.num_envs, value) if np.ndim(value) == 0 else np.asarray(value)
                 for key, value in info.items()}
-        terms = [k for k in info if k.startswith("cost_") or k == "reward_alive"]
+        terms = [k for k in info if k.startswith("cost_") or k in ("reward_alive", "reward_precision")]
         if broken.any():  # as EWIPEnv._physics_error: no cost terms, the penalty, NaN errors
             for key in terms:
                 info[key] = np.where(broken, 0.0, info[key])
