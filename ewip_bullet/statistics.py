@@ -20,23 +20,30 @@ import argparse
 import csv
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
 __all__ = ["METRICS", "HIGHER_IS_BETTER", "score_matrix", "interval_estimate", "probability_of_improvement",
-           "statistics_table", "evaluate_study", "main"]
+           "statistics_table", "seed_ranking", "median_seed", "tracking_targets", "evaluate_study", "main"]
 
 #: Metrics aggregated, with the episode-table column each comes from.
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
 HIGHER_IS_BETTER = {"success_rate"}
 #: A rate is aggregated as a mean (the IQM of 0/1 outcomes is 0 or 1); everything else as the IQM.
 AGGREGATE = {"success_rate": "mean"}
-EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "reference", "rms_x_error", "final_x_error",
-                  "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold", "max_x_dot", "settle_time")
-STAT_FIELDS = ("protocol", "config", "variant", "metric", "n_seeds", "n_episodes", "iqm", "ci_low", "ci_high")
+EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "evaluation", "reference", "rms_x_error",
+                  "final_x_error", "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold",
+                  "abs_theta_last_second", "max_x_dot", "settle_time")
+STAT_FIELDS = ("protocol", "config", "variant", "evaluation", "metric", "n_seeds", "n_episodes", "iqm", "ci_low",
+               "ci_high")
+#: Columns an episode table may lack (tables written before they existed): their value when absent.
+OPTIONAL_FIELDS = {"evaluation": None, "abs_theta_last_second": "nan"}
+#: What an episode was evaluated on (the ``evaluation`` column): the paper trajectory, held-out references
+#: of the tracking protocol, or a robustness scenario's name (on the paper trajectory).
+PAPER_EVALUATION, HELD_OUT_EVALUATION = "paper_trajectory", "held_out"
 
 
 def score_matrix(rows: Sequence[dict[str, Any]], metric: str) -> np.ndarray:
@@ -110,24 +117,34 @@ def read_episodes(paths: Iterable[str | Path]) -> list[dict[str, str]]:
             raise FileNotFoundError(f"episode table not found: {path}")
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
-            missing = set(EPISODE_FIELDS) - set(reader.fieldnames or ())
+            missing = set(EPISODE_FIELDS) - set(reader.fieldnames or ()) - set(OPTIONAL_FIELDS)
             if missing:
                 raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
-            rows += list(reader)
+            for r in reader:
+                for key, default in OPTIONAL_FIELDS.items():
+                    if r.get(key) in (None, ""):
+                        r[key] = default if default is not None else _evaluation_of(r["reference"])
+                rows.append(r)
     return rows
 
 
+def _evaluation_of(reference: str) -> str:
+    return HELD_OUT_EVALUATION if reference.startswith("held_out") else PAPER_EVALUATION
+
+
 def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
-    """One row per protocol × config × variant × metric: IQM and 95 % CI."""
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    """One row per protocol × config × variant × evaluation × metric: IQM and 95 % CI."""
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["protocol"], r["config"], r["variant"]), []).append(r)
+        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
+        groups.setdefault(key, []).append(r)
     out = []
-    for (protocol, config, variant), group in sorted(groups.items()):
+    for (protocol, config, variant, evaluation), group in sorted(groups.items()):
         for metric in METRICS:
             m = score_matrix(group, metric)
             iqm, lo, hi = interval_estimate(m, reps, aggregate=AGGREGATE.get(metric, "iqm"))
-            out.append({"protocol": protocol, "config": config, "variant": variant, "metric": metric,
+            out.append({"protocol": protocol, "config": config, "variant": variant, "evaluation": evaluation,
+                        "metric": metric,
                         "n_seeds": len({r["seed"] for r in group}), "n_episodes": int(len(group)), "iqm": iqm,
                         "ci_low": lo, "ci_high": hi})
     return out
@@ -143,30 +160,125 @@ def write_table(rows: Sequence[dict[str, Any]], path: Path, fields: Sequence[str
 
 
 def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequence[str] = ("rms_x_error",
-                    "final_x_error", "success_rate", "energy")) -> Path:
-    """IQM with 95 % CI bars per variant and metric, the way rliable draws aggregate metrics."""
+                    "final_x_error", "success_rate", "energy"),
+                    evaluations: Sequence[str] = (PAPER_EVALUATION, HELD_OUT_EVALUATION)) -> Path:
+    """IQM with 95 % CI bars per variant and metric, the way rliable draws aggregate metrics (the
+    ``evaluations`` given: by default the paper trajectory and the held-out references)."""
     from .plotting import pyplot, save_figure
 
     plt = pyplot()
-    labels = sorted({(r["protocol"], r["config"], r["variant"]) for r in stats})
+    stats = [r for r in stats if r["evaluation"] in evaluations] or list(stats)
+    labels = sorted({(r["protocol"], r["config"], r["variant"], r["evaluation"]) for r in stats})
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 0.45 * len(labels) + 1.6), squeeze=False)
     for ax, metric in zip(axes[0], metrics):
         for y, label in enumerate(labels):
-            (r,) = [s for s in stats if (s["protocol"], s["config"], s["variant"]) == label and s["metric"] == metric]
+            (r,) = [s for s in stats if (s["protocol"], s["config"], s["variant"], s["evaluation"]) == label
+                    and s["metric"] == metric]
             ax.barh(y, r["ci_high"] - r["ci_low"], left=r["ci_low"], height=0.6, alpha=0.6, color=f"C{y % 10}")
             ax.plot([r["iqm"]] * 2, [y - 0.3, y + 0.3], color="k", lw=2)
         ax.set_yticks(range(len(labels)))
-        ax.set_yticklabels([f"{v} ({p}, {c})" for p, c, v in labels] if ax is axes[0][0] else [])
+        ax.set_yticklabels([f"{v} ({p}, {c}; {e.replace('_', ' ')})" for p, c, v, e in labels]
+                           if ax is axes[0][0] else [])
         ax.set_title(f"{metric} ({'mean' if AGGREGATE.get(metric) == 'mean' else 'IQM'}, 95 % CI)")
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)
 
 
+def seed_ranking(rows: Sequence[dict[str, Any]], evaluation: str | None = None) -> list[tuple[int, float, float]]:
+    """The seeds of one variant's rows, best first: ``(seed, success rate, median RMS x error)``, ranked
+    by success rate, then by the median RMS (on ``evaluation`` only, when given)."""
+    rows = [r for r in rows if evaluation is None or r["evaluation"] == evaluation]
+    ranked = []
+    for seed in sorted({int(r["seed"]) for r in rows}):
+        mine = [r for r in rows if int(r["seed"]) == seed]
+        ranked.append((seed, float(np.mean([float(r["success"]) for r in mine])),
+                       float(np.median([float(r["rms_x_error"]) for r in mine]))))
+    return sorted(ranked, key=lambda t: (-t[1], t[2], t[0]))
+
+
+def median_seed(rows: Sequence[dict[str, Any]], evaluation: str | None = None) -> int:
+    """The median seed by :func:`seed_ranking` (the lower middle one of an even count): the run a
+    study ships, typical of its configuration rather than its luckiest seed."""
+    ranked = seed_ranking(rows, evaluation)
+    if not ranked:
+        raise ValueError("median_seed: no episodes")
+    return ranked[(len(ranked) - 1) // 2][0]
+
+
+#: The tracking protocol's targets for a shipped policy (issue: "RL controllers that track any reference").
+TRACKING_TARGETS = (
+    ("held-out success", ">=", 0.95),
+    ("held-out median RMS x error / LQR's", "<=", 1.0),
+    ("paper trajectory median RMS x error [m]", "<=", 0.05),
+    ("worst robustness-scenario success", ">=", 0.90),
+    ("final hold median |theta|, last second [rad]", "<=", 0.03),
+    ("held-out median energy / MPC's", "<=", 3.0),
+)
+
+
+def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | None = None,
+                     lqr: str = "LQR", mpc: str = "MPC (preview)") -> list[dict[str, Any]]:
+    """The tracking targets of one tracking-protocol variant (one ``seed``, or all its seeds), each with
+    its value and whether it is met; the LQR and MPC rows (same held-out references and starts) are
+    the baselines. Also reported, without a target: the smoothness (mean |Δτ| per step)."""
+    def pick(v, ev, sd=None):
+        return [r for r in rows if r["variant"] == v and r["evaluation"] == ev and (sd is None or int(r["seed"]) == sd)]
+
+    def med(rs, key, skip_nan=False):
+        vals = [float(r[key]) for r in rs]
+        vals = [v for v in vals if not (skip_nan and math.isnan(v))]
+        return float(np.median(vals)) if vals else math.nan
+
+    mine = [r for r in rows if r["variant"] == variant and r["protocol"] == "tracking"
+            and (seed is None or int(r["seed"]) == seed)]
+    held, paper = pick(variant, HELD_OUT_EVALUATION, seed), pick(variant, PAPER_EVALUATION, seed)
+    scenarios = sorted({r["evaluation"] for r in mine} - {HELD_OUT_EVALUATION, PAPER_EVALUATION})
+    lqr_held, mpc_held = pick(lqr, HELD_OUT_EVALUATION), pick(mpc, HELD_OUT_EVALUATION)
+    if not held or not lqr_held or not mpc_held:
+        raise ValueError(f"tracking_targets: need held-out episodes of {variant!r}, {lqr!r} and {mpc!r}")
+    scen = {sc: float(np.mean([float(r["success"]) for r in pick(variant, sc, seed)])) for sc in scenarios}
+    values = (
+        float(np.mean([float(r["success"]) for r in held])),
+        med(held, "rms_x_error") / med(lqr_held, "rms_x_error"),
+        med(paper, "rms_x_error") if paper else math.nan,
+        min(scen.values()) if scen else math.nan,
+        med(held + paper, "abs_theta_last_second", skip_nan=True),
+        med(held, "energy") / med(mpc_held, "energy"),
+    )
+    out = []
+    for (name, op, target), value in zip(TRACKING_TARGETS, values):
+        met = (value >= target) if op == ">=" else (value <= target)
+        out.append({"variant": variant, "seed": "all" if seed is None else seed, "target": name,
+                    "goal": f"{op} {target:g}", "value": value, "met": bool(met) and math.isfinite(value)})
+    detail = [(f"success under {sc}", v) for sc, v in scen.items()]
+    detail += [("held-out median RMS x error [m]", med(held, "rms_x_error")),
+               ("LQR held-out median RMS x error [m]", med(lqr_held, "rms_x_error")),
+               ("held-out median energy [J]", med(held, "energy")),
+               ("MPC held-out median energy [J]", med(mpc_held, "energy")),
+               ("held-out median smoothness, mean |dtau| per step [N*m]", med(held, "smoothness")),
+               ("LQR held-out median smoothness [N*m]", med(lqr_held, "smoothness")),
+               ("final hold median max |theta| (whole final hold) [rad]",
+                med(held + paper, "max_abs_theta_final_hold", skip_nan=True)),
+               ("held-out falls", float(sum(int(r["fell"]) for r in held)))]
+    out += [{"variant": variant, "seed": "all" if seed is None else seed, "target": name, "goal": "",
+             "value": value, "met": ""} for name, value in detail]
+    return out
+
+
+TARGET_FIELDS = ("variant", "seed", "target", "goal", "value", "met")
+
+
 # --------------------------------------------------------------------------- evaluation of runs
 @dataclass(frozen=True)
 class EvalPlan:
-    """How a study's runs are evaluated: ``n_starts`` starts from the env's start noise on each reference."""
+    """How a study's runs are evaluated: ``n_starts`` starts from the env's start noise on each reference.
+
+    The paper protocol evaluates on the paper trajectory. The tracking protocol evaluates on
+    ``held_out`` references drawn from :class:`~ewip_bullet.trajectory.ReferenceFamily` with a seed that
+    training never used, and (``paper=True``) on the paper trajectory too; ``scenarios`` adds the
+    robustness scenarios (:func:`ewip_bullet.evaluation.robustness.scenario` names, on the paper
+    trajectory, ``scenario_starts`` starts each, with the eval config's push)."""
 
     protocol: str
     config: str
@@ -174,39 +286,70 @@ class EvalPlan:
     held_out: int = 0          # tracking protocol: references drawn from ReferenceFamily with seed_base
     seed_base: int = 10_000    # a seed that training never used
     backend: str = "pybullet"  # "analytic" too, to compare a policy across the two (sim-to-sim)
+    paper: bool = False        # with held_out: also the paper trajectory
+    scenarios: tuple = ()
+    scenario_starts: int = 4
+
+
+def held_out_references(plan: EvalPlan) -> list[tuple[str, Any]]:
+    """The plan's held-out references, the same for every policy and baseline evaluated with it."""
+    from .trajectory import ReferenceFamily
+
+    rng = np.random.default_rng([plan.seed_base, 0])  # apart from the starts' streams
+    return [(f"held_out_{k}", ReferenceFamily().sample(rng, name=f"held_out_{k}")) for k in range(plan.held_out)]
 
 
 def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int, trajectory=None) -> list[dict[str, Any]]:
     """Episode rows of one trained policy: ``controller_factory(trajectory)`` gives its controller. The
-    references: ``plan.held_out`` drawn ones, else ``trajectory`` (default: the paper's)."""
+    references: ``plan.held_out`` drawn ones (and the paper's with ``plan.paper``), else ``trajectory``
+    (default: the paper's); then each of ``plan.scenarios`` on ``trajectory``."""
+    from .evaluation.config import RobustnessSpec
     from .evaluation.metrics import metrics
+    from .evaluation.robustness import scenario, scenario_wrappers
     from .runner import run_episode
     from .task import DEFAULT_START
-    from .trajectory import PAPER_TRAJECTORY, ReferenceFamily
+    from .trajectory import PAPER_TRAJECTORY
 
-    refs = [(getattr(trajectory, "name", "paper"), trajectory or PAPER_TRAJECTORY)]
+    paper = trajectory or PAPER_TRAJECTORY
+    sets = []  # (evaluation, reference name, trajectory, wrappers, starts)
     if plan.held_out:
-        rng = np.random.default_rng([plan.seed_base, 0])  # apart from the starts' streams
-        refs = [(f"held_out_{k}", ReferenceFamily().sample(rng, name=f"held_out_{k}")) for k in range(plan.held_out)]
+        sets += [(HELD_OUT_EVALUATION, name, traj, None, plan.n_starts) for name, traj in held_out_references(plan)]
+    if not plan.held_out or plan.paper:
+        sets.append((PAPER_EVALUATION, getattr(trajectory, "name", "paper"), paper, None, plan.n_starts))
+    spec = RobustnessSpec(seeds=plan.scenario_starts, scenarios=tuple(plan.scenarios))
+    for entry in plan.scenarios:
+        sc = scenario(entry)
+        sets.append((sc.name, getattr(trajectory, "name", "paper"), paper, scenario_wrappers(sc, spec, paper),
+                     plan.scenario_starts))
     rows = []
-    for ref_name, traj in refs:
-        controller = controller_factory(traj)
-        for k in range(plan.n_starts):
+    controllers: dict[int, Any] = {}
+    for evaluation, ref_name, traj, wrappers, n_starts in sets:
+        if id(traj) not in controllers:
+            controllers = {id(traj): controller_factory(traj)}  # one at a time: an MPC holds its solver
+        controller = controllers[id(traj)]
+        for k in range(n_starts):
             log = run_episode(controller, traj, initial_state=DEFAULT_START, seed=plan.seed_base + k,
-                              backend=plan.backend)
+                              backend=plan.backend, wrappers=wrappers)
             m = metrics(log)
             hold = log.t >= (traj.times[-2] if len(traj.times) > 2 else 0.0)
+            last = log.t >= log.t[-1] - 1.0 + 1e-9
             rows.append({"protocol": plan.protocol, "config": plan.config, "variant": variant, "seed": seed,
-                         "episode": len(rows), "reference": ref_name, "rms_x_error": m["rms_x_error"],
-                         "final_x_error": m["final_x_error"], "success": int(m["success"]), "fell": int(m["fell"]),
+                         "episode": len(rows), "evaluation": evaluation, "reference": ref_name,
+                         "rms_x_error": m["rms_x_error"], "final_x_error": m["final_x_error"],
+                         "success": int(m["success"]), "fell": int(m["fell"]),
                          "energy": m["wheel_energy"], "smoothness": m["smoothness"],
                          "max_abs_theta_final_hold": float(np.max(np.abs(log.state[hold, 2]))) if hold.any() else math.nan,
+                         "abs_theta_last_second": math.nan if log.fell else float(np.max(np.abs(log.state[last, 2]))),
                          "max_x_dot": m["max_x_dot"], "settle_time": m["settle_time"]})
     return rows
 
 
 def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_success") -> list[dict[str, Any]]:
-    """Evaluate every finished run of an ``ewip study`` folder (its ``summary.csv``)."""
+    """Evaluate every finished run of an ``ewip study`` folder (its ``summary.csv``).
+
+    ``which`` model of each run is exported and evaluated (``best_success``, else ``final_model``
+    when the run has none; or ``final_model``: the fixed budget's last). A variant named
+    ``<name>_paper`` (the paper's hyperparameters) is reported as ``<name>`` with config ``paper``."""
     from .controllers import load_policy
     from .training.export import export_policy
 
@@ -224,11 +367,14 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
             run_dir = study_dir / r["variant"] / f"seed_{r['seed']}"
         if not run_dir.exists():
             raise FileNotFoundError(f"{summary}: run folder {r['run_dir']} not found (also not under {study_dir})")
-        dest = run_dir / "policy"
+        choice = which if (run_dir / which).exists() else "final_model"
+        dest = run_dir / f"policy_{choice}"
         if not (dest / "policy.json").exists():
-            choice = which if (run_dir / which).exists() else "final_model"
             export_policy(run_dir, dest, which=choice)
-        rows += evaluate_policy(lambda traj, d=dest: load_policy(d, trajectory=traj), plan, r["variant"], int(r["seed"]))
+        variant, run_plan = r["variant"], plan
+        if variant.endswith("_paper"):
+            variant, run_plan = variant[: -len("_paper")], replace(plan, config="paper")
+        rows += evaluate_policy(lambda traj, d=dest: load_policy(d, trajectory=traj), run_plan, variant, int(r["seed"]))
     return rows
 
 
@@ -261,32 +407,68 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", choices=("tuned", "paper", "shipped"), default="tuned")
     p.add_argument("--starts", type=int, default=8, help="evaluation starts per reference")
     p.add_argument("--held-out", type=int, default=0, help="held-out references (tracking protocol)")
+    p.add_argument("--paper", action="store_true", help="with --held-out: also evaluate on the paper trajectory")
+    p.add_argument("--scenarios", nargs="*", default=(), metavar="SCENARIO",
+                   help="also evaluate under these robustness scenarios (push, noise, bob_mass-20%%, ...), on the "
+                        "paper trajectory")
+    p.add_argument("--scenario-starts", type=int, default=4, help="starts per robustness scenario")
+    p.add_argument("--which", choices=("best_success", "final_model"), default="best_success",
+                   help="--evaluate: the model of each run (best_success falls back to final_model)")
     p.add_argument("--out", default="docs/data/rl_statistics.csv")
     p.add_argument("--figure", default="docs/img/rl_statistics.png")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--targets", default=None, metavar="CSV",
+                   help="also write the tracking targets of every tracking-protocol variant (all seeds and its "
+                        "median seed; needs LQR and MPC (preview) held-out episodes) to this CSV")
     args = p.parse_args(argv)
-    if args.starts < 1 or args.held_out < 0 or args.reps < 100:
-        p.error("--starts must be >= 1, --held-out >= 0 and --reps >= 100")
+    if args.starts < 1 or args.held_out < 0 or args.reps < 100 or args.scenario_starts < 1:
+        p.error("--starts and --scenario-starts must be >= 1, --held-out >= 0 and --reps >= 100")
     if (args.evaluate or args.evaluate_config) and (len(args.episodes) != 1 or (args.evaluate and args.evaluate_config)):
         p.error("--evaluate / --evaluate-config write one episode table: give exactly one path, and only one of them")
     try:
+        if args.scenarios:
+            from .evaluation.robustness import scenario
+
+            for entry in args.scenarios:
+                scenario(entry)  # an unknown name fails here, before any evaluation runs
+        plan = EvalPlan(args.protocol, args.config, args.starts, args.held_out, paper=args.paper,
+                        scenarios=tuple(args.scenarios), scenario_starts=args.scenario_starts)
         if args.evaluate is not None:
-            rows = evaluate_study(args.evaluate, EvalPlan(args.protocol, args.config, args.starts, args.held_out))
+            rows = evaluate_study(args.evaluate, plan, which=args.which)
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
         if args.evaluate_config is not None:
-            rows = evaluate_controllers(args.evaluate_config, EvalPlan(args.protocol, args.config, args.starts,
-                                                                       args.held_out))
+            rows = evaluate_controllers(args.evaluate_config, plan)
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
-        stats = statistics_table(read_episodes(args.episodes), reps=args.reps)
+        episodes = read_episodes(args.episodes)
+        stats = statistics_table(episodes, reps=args.reps)
+        targets = []
+        if args.targets is not None:
+            for variant in sorted({r["variant"] for r in episodes if r["protocol"] == "tracking"
+                                   and r["config"] != "baseline"}):
+                mine = [r for r in episodes if r["variant"] == variant and r["protocol"] == "tracking"]
+                targets += tracking_targets(episodes, variant)
+                targets += tracking_targets(episodes, variant, median_seed(mine, HELD_OUT_EVALUATION))
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip stats: {err}", file=sys.stderr)
         return 2
     write_table(stats, Path(args.out), STAT_FIELDS)
     plot_statistics(stats, Path(args.figure))
     for r in stats:
-        print(f"{r['protocol']:8s} {r['config']:6s} {r['variant']:18s} {r['metric']:14s} n={r['n_seeds']:2d} "
+        print(f"{r['protocol']:8s} {r['config']:6s} {r['variant']:18s} {r['evaluation']:16s} {r['metric']:14s} "
+              f"n={r['n_seeds']:2d} "
               f"IQM {r['iqm']:.4g} [{r['ci_low']:.4g}, {r['ci_high']:.4g}]")
+    for variant in sorted({(r["protocol"], r["config"], r["variant"]) for r in episodes
+                           if r["config"] not in ("baseline", "shipped")}):
+        mine = [r for r in episodes if (r["protocol"], r["config"], r["variant"]) == variant]
+        if len({r["seed"] for r in mine}) > 1:
+            ranking = ", ".join(f"{sd} ({sr:.0%}, {rms:.3f} m)" for sd, sr, rms in seed_ranking(mine))
+            print(f"[stats] {' '.join(variant)}: median seed {median_seed(mine)}; seeds best first: {ranking}")
+    if args.targets is not None:
+        write_table(targets, Path(args.targets), TARGET_FIELDS)
+        for t in targets:
+            print(f"[targets] {t['variant']} seed {t['seed']}: {t['target']} = {t['value']:.4g} {t['goal']}"
+                  + ("" if t["met"] == "" else (" met" if t["met"] else " NOT met")))
     print(f"[stats] {args.out}, {args.figure}")
     return 0

@@ -28,7 +28,7 @@ ddpg:
     - robot_randomization: {bob_mass: [0.8, 1.2], ground_friction: [0.7, 1.3]}
     - push: {impulse: [0.01, 0.04], probability: 0.5}
     - observation_noise: {}
-  n_timesteps: 1500000
+  n_timesteps: 500000             # ~11 min on one core (~800 env steps/s: 4 updates per 16 steps)
   normalize: {norm_obs: true, norm_reward: false}
   learning_rate_actor: 1.0e-4
   learning_rate_critic: 1.0e-3
@@ -43,7 +43,7 @@ ddpg:
   noise_std: 0.1
   policy_kwargs:
     net_arch: [128, 128]
-  eval_freq: 100000
+  eval_freq: 50000
   eval_episodes: 2
-  checkpoint_freq: 200000
+  checkpoint_freq: 100000
   stop_on_success: false

@@ -9,6 +9,7 @@
 #     at the end of the paper trajectory (0.1 m is the success tolerance);
 #   - action_rate_weight 0.2 and action_weight 0.05: smooth, economical torque (the issue's smoothness
 #     and energy targets); theta_dot_weight 0.05 (from 0.25): moving needs pitch rate;
+#   - plain Gaussian exploration at log_std -2 instead of gSDE (see use_sde);
 #   - gamma 0.995 (a 2 s horizon: a move is prepared and a lag caught up over seconds).
 ppo:
   env_id: EWIP-EH-v0
@@ -34,7 +35,7 @@ ppo:
     - robot_randomization: {bob_mass: [0.8, 1.2], ground_friction: [0.7, 1.3]}   # the robustness range
     - push: {impulse: [0.01, 0.04], probability: 0.5}   # up to the robustness scenario's 0.04 N*s
     - observation_noise: {}                             # the default sensor noise (NOISE_STD)
-  n_timesteps: 10000000
+  n_timesteps: 12000000           # ~12 min on one core (with the other core busy)
   normalize: {norm_obs: true, norm_reward: true}
   learning_rate: 3.0e-4
   gamma: 0.995
@@ -44,10 +45,12 @@ ppo:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  use_sde: true
-  sde_sample_freq: 4
+  use_sde: false                  # changed from true: gSDE's noise (std ~1 from 64 tanh features at
+                                  # log_std -1.5) slammed the link into its stops and slipped the wheel:
+                                  # every training episode ended (model_invalid) within 10 steps
   policy_kwargs:
-    log_std_init: -1.5            # exploration std 0.11 N*m: larger makes the wheel slip (model_invalid)
+    log_std_init: -2.0            # std 0.135: 0.07 N*m, 0.7 N. Random actions of std 0.3 slip the wheel
+                                  # within 8 steps on average
     net_arch: {pi: [64, 64], vf: [64, 64]}
   eval_freq: 1000000              # a PyBullet evaluation on the paper trajectory costs ~2 s
   eval_episodes: 2
