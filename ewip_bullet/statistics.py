@@ -404,7 +404,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--evaluate-config", metavar="EVAL_YAML", default=None,
                    help="evaluate every controller of an eval config (one seed each) into the episode table given")
     p.add_argument("--protocol", choices=("paper", "tracking", "shipped"), default="paper")
-    p.add_argument("--config", choices=("tuned", "paper", "shipped"), default="tuned")
+    p.add_argument("--config", choices=("tuned", "paper", "shipped", "baseline"), default="tuned",
+                   help="the config column: tuned or paper hyperparameters; shipped policies; baseline (MPC, LQR)")
     p.add_argument("--starts", type=int, default=8, help="evaluation starts per reference")
     p.add_argument("--held-out", type=int, default=0, help="held-out references (tracking protocol)")
     p.add_argument("--paper", action="store_true", help="with --held-out: also evaluate on the paper trajectory")

@@ -80,3 +80,54 @@ def test_one_seed_bootstraps_over_its_episodes():
     assert lo < iqm < hi
     rate = st.score_matrix([dict(r, success=int(i < 3)) for i, r in enumerate(rows)], "success_rate")
     assert st.interval_estimate(rate, reps=200, aggregate="mean")[0] == pytest.approx(0.25)
+
+
+def test_evaluations_are_aggregated_apart_and_old_tables_still_read(tmp_path):
+    held = [dict(r, evaluation="held_out", reference=f"held_out_{r['episode']}") for r in _rows("A", 0.3)]
+    rows = _rows("A", 0.1) + held  # the paper trajectory at 0.1 m, held-out references at 0.3 m
+    stats = {(r["evaluation"], r["metric"]): r for r in st.statistics_table(rows, reps=200)}
+    assert stats[("paper_trajectory", "rms_x_error")]["iqm"] == pytest.approx(0.1, abs=0.02)
+    assert stats[("held_out", "rms_x_error")]["iqm"] == pytest.approx(0.3, abs=0.02)
+    old = tmp_path / "old.csv"  # a table from before the evaluation column: its reference decides
+    fields = [f for f in st.EPISODE_FIELDS if f not in st.OPTIONAL_FIELDS]
+    st.write_table(held, old, fields)
+    assert {r["evaluation"] for r in st.read_episodes([old])} == {"held_out"}
+
+
+def test_median_seed_is_the_middle_of_the_ranking_not_the_best():
+    rows = []
+    for seed, (success, rms) in enumerate([(1, 0.5), (1, 0.1), (0, 0.05), (1, 0.3), (0, 0.9)]):
+        rows += [dict(r, seed=seed, success=success) for r in _rows("A", rms, seeds=1)]
+    ranking = [s for s, _, _ in st.seed_ranking(rows)]
+    assert ranking == [1, 3, 0, 2, 4]  # successes first, then by RMS
+    assert st.median_seed(rows) == 0
+    assert st.median_seed([r for r in rows if r["seed"] in (1, 3)]) == 1  # even count: the lower middle
+
+
+def test_tracking_targets_against_the_baselines():
+    def rows(variant, rms, energy, success=1, evaluation="held_out", seeds=3, config="tuned"):
+        return [dict(r, protocol="tracking", config=config, evaluation=evaluation, energy=energy,
+                     abs_theta_last_second=0.01) for r in _rows(variant, rms, seeds=seeds, success=success)]
+
+    episodes = (rows("PPO-EH-T", 0.05, 0.5) + rows("PPO-EH-T", 0.03, 0.5, evaluation="paper_trajectory")
+                + rows("PPO-EH-T", 0.05, 0.5, evaluation="push", success=0)
+                + rows("LQR", 0.07, 0.8, seeds=1, config="baseline") + rows("MPC (preview)", 0.01, 0.2, seeds=1,
+                                                                            config="baseline"))
+    t = {r["target"]: r for r in st.tracking_targets(episodes, "PPO-EH-T")}
+    assert t["held-out success"]["met"] and t["held-out success"]["value"] == 1.0
+    assert t["held-out median RMS x error / LQR's"]["value"] == pytest.approx(0.05 / 0.07, rel=0.2)
+    assert t["paper trajectory median RMS x error [m]"]["met"]
+    assert not t["worst robustness-scenario success"]["met"]  # every push run failed
+    assert t["held-out median energy / MPC's"]["value"] == pytest.approx(2.5) and t["held-out median energy / MPC's"]["met"]
+    with pytest.raises(ValueError, match="held-out episodes"):
+        st.tracking_targets(episodes, "nobody")
+
+
+def test_a_plan_with_scenarios_evaluates_each_on_the_trajectory(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("trajectory: {hold: 0.2, move: 0.5, distance: 0.2}\ncontrollers:\n  - {name: LQR, kind: lqr}\n")
+    plan = st.EvalPlan("tracking", "baseline", n_starts=1, scenarios=("push", "bob_mass+20%"), scenario_starts=2)
+    rows = st.evaluate_controllers(cfg, plan)
+    assert [r["evaluation"] for r in rows] == ["paper_trajectory", "push", "push", "bob_mass+20%", "bob_mass+20%"]
+    assert rows[1]["rms_x_error"] != rows[0]["rms_x_error"]  # the push changed the run
+    assert all(r["success"] == 1 for r in rows)

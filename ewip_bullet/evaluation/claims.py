@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 from pathlib import Path
 from typing import Callable, Sequence
@@ -249,14 +250,40 @@ def write_claims(rows: Sequence[dict[str, str]], out: Path, basis: str) -> str:
     return text
 
 
+def first_success_from_summary(summary: Sequence[dict[str, str]], suffix: str = "") -> list[dict[str, str]]:
+    """first_success rows from an ``ewip study`` summary: per variant (``ddpg`` … ``ppo_eh`` + ``suffix``),
+    the median over seeds of the env steps to the first successful evaluation, a run without one counting
+    as never (so the median is "none" when fewer than half succeeded)."""
+    names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
+    out = []
+    for key, name in names.items():
+        runs = [r for r in summary if r["variant"] == key + suffix]
+        if not runs:
+            continue
+        steps = sorted(float(r["first_success_steps"]) if r["first_success_steps"] not in ("", "None") else math.inf
+                       for r in runs)
+        med = steps[(len(steps) - 1) // 2]
+        ok = sum(1 for v in steps if v < math.inf)
+        out.append({"variant": name, "config": runs[0]["config"], "reward": "default",
+                    "env_steps": "" if med == math.inf else str(int(med)), "episodes": "",
+                    "minutes": f"{np.median([float(r['minutes']) for r in runs]):.1f}",
+                    "note": f"median over {len(runs)} seeds; {ok} of {len(runs)} succeeded within the budget",
+                    "successes": str(ok), "seeds": str(len(runs))})
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ewip claims", description="The paper's claims table from committed results.")
     p.add_argument("--episodes", default="docs/data/shipped_episodes.csv")
     p.add_argument("--rl-episodes", nargs="+", default=None,
                    help="take the RL variants' episodes from these tables instead (e.g. a multi-seed study's; its "
                         "variants ddpg, ddpg_eh, ppo, ppo_eh are read as DDPG, DDPG-EH, PPO, PPO-EH)")
+    p.add_argument("--rl-config", default="tuned", choices=("tuned", "paper"),
+                   help="with --rl-episodes: the hyperparameter configuration whose rows are read (default tuned)")
     p.add_argument("--similarity", default="docs/data/torque_map_similarity.csv")
-    p.add_argument("--first-success", default="docs/data/first_success.csv")
+    p.add_argument("--first-success", default="docs/data/first_success.csv",
+                   help="the training cost per variant: a first_success.csv, or an 'ewip study' summary.csv "
+                        "(its first_success_steps per run, summarised over seeds)")
     p.add_argument("--out", default="docs/data/claims.md")
     p.add_argument("--reps", type=int, default=2000)
     args = p.parse_args(argv)
@@ -264,9 +291,13 @@ def main(argv: list[str] | None = None) -> int:
         episodes = read_episodes([args.episodes])
         if args.rl_episodes is not None:
             names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
-            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)]
+            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)
+                  if r["config"] == args.rl_config and r["evaluation"] == "paper_trajectory"]
             episodes = [r for r in episodes if r["variant"] not in RL] + [r for r in rl if r["variant"] in RL]
-        ev = Evidence(episodes, _read_csv(Path(args.similarity)), _read_csv(Path(args.first_success)), reps=args.reps)
+        first = _read_csv(Path(args.first_success))
+        if first and "first_success_steps" in first[0]:
+            first = first_success_from_summary(first, suffix="" if args.rl_config == "tuned" else "_paper")
+        ev = Evidence(episodes, _read_csv(Path(args.similarity)), first, reps=args.reps)
         rows = claims_table(ev)
     except (FileNotFoundError, ValueError, KeyError) as err:
         print(f"ewip claims: {err}", file=sys.stderr)
