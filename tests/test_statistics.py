@@ -1,6 +1,7 @@
 """Statistics over seeds: IQM, stratified bootstrap CIs, probability of improvement, the stats CLI."""
 
 import csv
+import zlib
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from ewip_bullet import statistics as st
 
 
 def _rows(variant, rms, seeds=5, episodes=4, success=1):
-    rng = np.random.default_rng(hash(variant) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(variant.encode()))  # hash() changes per process
     return [{"protocol": "paper", "config": "tuned", "variant": variant, "seed": s, "episode": e, "reference": "paper",
              "rms_x_error": rms + 0.01 * rng.standard_normal(), "final_x_error": 0.01, "success": success, "fell": 0,
              "energy": 1.0, "smoothness": 0.01, "max_abs_theta_final_hold": 0.01, "max_x_dot": 0.5,
