@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
+import json
 import math
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -355,10 +357,22 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
 
     study_dir = Path(study_dir)
     summary = study_dir / "summary.csv"
-    if not summary.is_file():
-        raise FileNotFoundError(f"no summary.csv in {study_dir}: is it an 'ewip study' output folder?")
-    with open(summary, newline="") as f:
-        runs = [r for r in csv.DictReader(f) if r["status"] in ("finished", "stopped")]
+    if summary.is_file():
+        with open(summary, newline="") as f:
+            runs = [r for r in csv.DictReader(f) if r["status"] in ("finished", "stopped")]
+    else:  # a study still running: its runs that have finished so far (summary.csv comes at the end)
+        runs = []
+        for meta in sorted(study_dir.glob("*/seed_*/run.json")):
+            status = json.loads(meta.read_text()).get("status")
+            if status in ("finished", "stopped"):
+                runs.append({"variant": meta.parent.parent.name, "seed": meta.parent.name[len("seed_"):],
+                             "run_dir": str(meta.parent)})
+        if not runs:
+            raise FileNotFoundError(f"no summary.csv and no finished run in {study_dir}: is it an 'ewip study' "
+                                    "output folder?")
+    # Each run's episodes are kept beside it, per plan and model, so that a rerun (or a study evaluated
+    # while it runs) evaluates only what is new.
+    key = hashlib.sha1(json.dumps([asdict(plan), which], sort_keys=True, default=str).encode()).hexdigest()[:10]
     rows = []
     for r in runs:
         run_dir = Path(r["run_dir"])
@@ -374,7 +388,15 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
         variant, run_plan = r["variant"], plan
         if variant.endswith("_paper"):
             variant, run_plan = variant[: -len("_paper")], replace(plan, config="paper")
-        rows += evaluate_policy(lambda traj, d=dest: load_policy(d, trajectory=traj), run_plan, variant, int(r["seed"]))
+        cache = run_dir / f"evaluation_{key}.csv"
+        if cache.is_file():
+            with open(cache, newline="") as f:
+                mine = list(csv.DictReader(f))
+        else:
+            mine = evaluate_policy(lambda traj, d=dest: load_policy(d, trajectory=traj), run_plan, variant,
+                                   int(r["seed"]))
+            write_table(mine, cache, EPISODE_FIELDS)
+        rows += mine
     return rows
 
 

@@ -163,3 +163,21 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
     assert (rows[("ddpg_eh", 0)]["action"], rows[("ddpg_eh", 0)]["status"]) == ("skip", "finished")
     assert "--resume" in (out / "ppo" / "seed_0" / "study.log").read_text()
     assert (out / "ddpg_eh" / "seed_0" / "study.log").read_text().count("===") == 1   # not run again
+
+    # Its runs evaluated (ewip stats --evaluate): once per run, plan and model; a rerun reads them back.
+    from ewip_bullet.statistics import EvalPlan, evaluate_study
+
+    plan = EvalPlan("paper", "tuned", n_starts=2)
+    first = evaluate_study(out, plan, which="final_model")
+    assert sorted((r["variant"], r["seed"], r["evaluation"]) for r in first) == \
+        [("ddpg_eh", 0, "paper_trajectory")] * 2 + [("ppo", 0, "paper_trajectory")] * 2
+    caches = sorted(out.glob("*/seed_0/evaluation_*.csv"))
+    assert len(caches) == 2
+    stamp = [c.stat().st_mtime_ns for c in caches]
+    again = evaluate_study(out, plan, which="final_model")
+    assert [c.stat().st_mtime_ns for c in caches] == stamp  # not evaluated again
+    assert [float(r["rms_x_error"]) for r in again] == pytest.approx([float(r["rms_x_error"]) for r in first],
+                                                                   rel=1e-5)  # the tables keep 6 digits
+    assert len(list(out.glob("*/seed_0/evaluation_*.csv"))) == 2
+    evaluate_study(out, EvalPlan("paper", "tuned", n_starts=1), which="final_model")
+    assert len(list(out.glob("*/seed_0/evaluation_*.csv"))) == 4  # another plan: evaluated anew
