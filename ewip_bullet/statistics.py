@@ -29,7 +29,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 __all__ = ["METRICS", "HIGHER_IS_BETTER", "score_matrix", "interval_estimate", "probability_of_improvement",
-           "statistics_table", "seed_ranking", "median_seed", "tracking_targets", "evaluate_study", "main"]
+           "statistics_table", "seed_ranking", "median_seed", "tracking_targets", "evaluate_study", "ship_median_seed",
+           "main"]
 
 #: Metrics aggregated, with the episode-table column each comes from.
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
@@ -400,6 +401,46 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
     return rows
 
 
+def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], variant: str, dest: str | Path,
+                     config: str = "tuned", evaluation: str | None = None, which: str = "best_success") -> int:
+    """Copy the median seed's evaluated policy of ``variant`` (a study variant name: ``ppo_eh``,
+    ``ppo_eh_paper``, …) from ``study_dir`` to ``dest`` (replacing it), and record in its ``policy.json``
+    why it was picked: the seed ranking and the chosen seed's own numbers. Returns the seed."""
+    import shutil
+
+    name, cfg = (variant[: -len("_paper")], "paper") if variant.endswith("_paper") else (variant, config)
+    mine = [r for r in episodes if r["variant"] == name and r["config"] == cfg]
+    if not mine:
+        raise ValueError(f"ship: no episodes of {name!r} ({cfg}) to pick a seed from")
+    evaluation = evaluation or (HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in mine)
+                                else PAPER_EVALUATION)
+    ranking = seed_ranking(mine, evaluation)
+    seed = median_seed(mine, evaluation)
+    run_dir = Path(study_dir) / variant / f"seed_{seed}"
+    choice = which if (run_dir / which).exists() else "final_model"
+    source = run_dir / f"policy_{choice}"
+    if not (source / "policy.json").is_file():
+        raise FileNotFoundError(f"ship: {source} has no policy.json: evaluate the study first (ewip stats --evaluate)")
+    dest = Path(dest)
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(source, dest)
+    meta = json.loads((dest / "policy.json").read_text())
+    chosen = [r for r in mine if int(r["seed"]) == seed and r["evaluation"] == evaluation]
+    meta["selection"] = {
+        "rule": "the median seed of the study's evaluation (ranked by success rate, then median RMS x error)",
+        "study": variant, "config": cfg, "evaluation": evaluation, "model": choice, "seed": seed,
+        "ranking": [{"seed": s, "success_rate": sr, "rms_x_error_median": rms} for s, sr, rms in ranking],
+        "episodes": len(chosen),
+        "success_rate": float(np.mean([float(r["success"]) for r in chosen])),
+        "rms_x_error_median": float(np.median([float(r["rms_x_error"]) for r in chosen])),
+        "final_x_error_median": float(np.median([float(r["final_x_error"]) for r in chosen])),
+        "falls": int(sum(int(r["fell"]) for r in chosen)),
+    }
+    (dest / "policy.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return seed
+
+
 def evaluate_controllers(config_path: str | Path, plan: EvalPlan, policy_root: str | Path | None = None
                          ) -> list[dict[str, Any]]:
     """Episode rows of every controller of an evaluation config (e.g. the shipped policies, the MPC and
@@ -440,6 +481,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="docs/data/rl_statistics.csv")
     p.add_argument("--figure", default="docs/img/rl_statistics.png")
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    p.add_argument("--ship", nargs="*", default=(), metavar="VARIANT=DEST",
+                   help="with --evaluate: copy each VARIANT's median seed to DEST (e.g. ppo_eh=policies/ppo_eh)")
     p.add_argument("--targets", default=None, metavar="CSV",
                    help="also write the tracking targets of every tracking-protocol variant (all seeds and its "
                         "median seed; needs LQR and MPC (preview) held-out episodes) to this CSV")
@@ -460,6 +503,14 @@ def main(argv: list[str] | None = None) -> int:
             rows = evaluate_study(args.evaluate, plan, which=args.which)
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
+            for item in args.ship:
+                variant, sep, dest = item.partition("=")
+                if not sep or not variant or not dest:
+                    raise ValueError(f"--ship takes VARIANT=DEST, got {item!r}")
+                seed = ship_median_seed(args.evaluate, rows, variant, dest, config=args.config, which=args.which)
+                print(f"[stats] shipped {variant} seed {seed} -> {dest}")
+        elif args.ship:
+            raise ValueError("--ship needs --evaluate (the study whose median seeds are shipped)")
         if args.evaluate_config is not None:
             rows = evaluate_controllers(args.evaluate_config, plan)
             write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)

@@ -181,3 +181,17 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
     assert len(list(out.glob("*/seed_0/evaluation_*.csv"))) == 2
     evaluate_study(out, EvalPlan("paper", "tuned", n_starts=1), which="final_model")
     assert len(list(out.glob("*/seed_0/evaluation_*.csv"))) == 4  # another plan: evaluated anew
+
+    # The median seed shipped, with why it was picked.
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.statistics import ship_median_seed
+
+    assert ship_median_seed(out, first, "ppo", tmp_path / "shipped", which="final_model") == 0
+    meta = json.loads((tmp_path / "shipped" / "policy.json").read_text())
+    assert meta["selection"]["seed"] == 0 and meta["selection"]["episodes"] == 2
+    assert [r["seed"] for r in meta["selection"]["ranking"]] == [0]
+    assert sorted(p.name for p in (tmp_path / "shipped").iterdir()) == ["actor.safetensors", "policy.json",
+                                                                          "policy.onnx"]
+    assert load_policy(tmp_path / "shipped").error_history == 0
+    with pytest.raises(ValueError, match="no episodes"):
+        ship_median_seed(out, first, "ppo_eh", tmp_path / "none")
