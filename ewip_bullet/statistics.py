@@ -426,16 +426,20 @@ def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], 
         shutil.rmtree(dest)
     shutil.copytree(source, dest)
     meta = json.loads((dest / "policy.json").read_text())
-    chosen = [r for r in mine if int(r["seed"]) == seed and r["evaluation"] == evaluation]
+    def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+        return {"episodes": len(rows), "success_rate": float(np.mean([float(r["success"]) for r in rows])),
+                "rms_x_error_median": float(np.median([float(r["rms_x_error"]) for r in rows])),
+                "final_x_error_median": float(np.median([float(r["final_x_error"]) for r in rows])),
+                "falls": int(sum(int(r["fell"]) for r in rows))}
+
+    chosen = [r for r in mine if int(r["seed"]) == seed]
     meta["selection"] = {
         "rule": "the median seed of the study's evaluation (ranked by success rate, then median RMS x error)",
         "study": variant, "config": cfg, "evaluation": evaluation, "model": choice, "seed": seed,
         "ranking": [{"seed": s, "success_rate": sr, "rms_x_error_median": rms} for s, sr, rms in ranking],
-        "episodes": len(chosen),
-        "success_rate": float(np.mean([float(r["success"]) for r in chosen])),
-        "rms_x_error_median": float(np.median([float(r["rms_x_error"]) for r in chosen])),
-        "final_x_error_median": float(np.median([float(r["final_x_error"]) for r in chosen])),
-        "falls": int(sum(int(r["fell"]) for r in chosen)),
+        # the chosen seed's own numbers on each evaluation (starts: seeds seed_base + k of the plan)
+        "results": {ev: summary([r for r in chosen if r["evaluation"] == ev])
+                    for ev in sorted({r["evaluation"] for r in chosen})},
     }
     (dest / "policy.json").write_text(json.dumps(meta, indent=2) + "\n")
     return seed

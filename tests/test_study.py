@@ -188,7 +188,7 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
 
     assert ship_median_seed(out, first, "ppo", tmp_path / "shipped", which="final_model") == 0
     meta = json.loads((tmp_path / "shipped" / "policy.json").read_text())
-    assert meta["selection"]["seed"] == 0 and meta["selection"]["episodes"] == 2
+    assert meta["selection"]["seed"] == 0 and meta["selection"]["results"]["paper_trajectory"]["episodes"] == 2
     assert [r["seed"] for r in meta["selection"]["ranking"]] == [0]
     assert sorted(p.name for p in (tmp_path / "shipped").iterdir()) == ["actor.safetensors", "policy.json",
                                                                           "policy.onnx"]
