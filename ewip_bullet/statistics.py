@@ -541,8 +541,10 @@ def main(argv: list[str] | None = None) -> int:
                            if r["config"] not in ("baseline", "shipped")}):
         mine = [r for r in episodes if (r["protocol"], r["config"], r["variant"]) == variant]
         if len({r["seed"] for r in mine}) > 1:
-            ranking = ", ".join(f"{sd} ({sr:.0%}, {rms:.3f} m)" for sd, sr, rms in seed_ranking(mine))
-            print(f"[stats] {' '.join(variant)}: median seed {median_seed(mine)}; seeds best first: {ranking}")
+            ev = HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in mine) else PAPER_EVALUATION
+            ranking = ", ".join(f"{sd} ({sr:.0%}, {rms:.3f} m)" for sd, sr, rms in seed_ranking(mine, ev))
+            print(f"[stats] {' '.join(variant)}: median seed {median_seed(mine, ev)} on {ev}; seeds best first "
+                  f"(success, median RMS): {ranking}")
     if args.targets is not None:
         write_table(targets, Path(args.targets), TARGET_FIELDS)
         for t in targets:

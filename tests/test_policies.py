@@ -1,5 +1,5 @@
 """The shipped trained policies (policies/<variant>/): data-only folders that build the env's
-observation and complete the paper trajectory from perturbed starts."""
+observation and reproduce, as statistics, the evaluation they were picked by."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh")
+VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh")          # the paper protocol's median seeds
+TRACKING = ("ppo_eh_tracking", "ddpg_eh_tracking")       # the tracking protocol's
 DATA_FILES = ["actor.safetensors", "policy.json", "policy.onnx"]
 
 
@@ -22,7 +23,7 @@ def _folder(variant: str) -> Path:
     return folder
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("variant", VARIANTS + TRACKING)
 def test_policy_metadata(variant):
     folder = _folder(variant)
     assert sorted(p.name for p in folder.iterdir()) == DATA_FILES  # data only: no model.zip, no pickles
@@ -32,17 +33,22 @@ def test_policy_metadata(variant):
         assert key in meta, key
     assert meta["format_version"] == 1
     assert meta["algo"] == variant.split("_")[0]
-    assert meta["error_history"] == (6 if variant.endswith("_eh") else 0)
+    assert meta["error_history"] == (6 if "_eh" in variant else 0)
     assert meta["control_dt"] == (0.05 if variant.startswith("ddpg") else 0.01)
-    assert meta["actor"]["layers"][0] == 10 + 2 * meta["error_history"]
+    preview = meta["env_kwargs"].get("reference_preview") or []
+    assert meta["actor"]["layers"][0] == 10 + 2 * meta["error_history"] + len(preview)
+    assert bool(preview) == (variant in TRACKING)  # the tracking policies see the reference ahead
+    assert not meta["commit"].endswith("+dirty"), f"policies/{variant} was trained from an uncommitted tree"
+    assert meta["selection"]["seed"] == meta["seed"]
     assert meta["actor"]["output"] == ("tanh" if variant.startswith("ddpg") else "clip")
     size = sum(p.stat().st_size for p in folder.iterdir())
     assert size < 2_000_000, f"policies/{variant} is {size} bytes"
 
 
-@pytest.mark.parametrize("variant", ["ddpg_eh", "ppo_eh"])
+@pytest.mark.parametrize("variant", ["ddpg_eh", "ppo_eh", *TRACKING])
 def test_controller_builds_the_env_observation(variant):
-    """Step by step, for longer than the error history, so its oldest entries age out."""
+    """Step by step, for longer than the error history, so its oldest entries age out (with the
+    tracking policies' relative observation and preview too)."""
     import gymnasium as gym
 
     from ewip_bullet.controllers import load_policy
@@ -50,7 +56,9 @@ def test_controller_builds_the_env_observation(variant):
     ctrl = load_policy(_folder(variant))
     assert ctrl.error_history == 6
     n_steps = 20
-    env = gym.make("EWIP-EH-v0", control_dt=ctrl.control_dt)
+    options = {k: v for k, v in json.loads((_folder(variant) / "policy.json").read_text())["env_kwargs"].items()
+               if k in ("relative_observation", "reference_preview")}
+    env = gym.make("EWIP-EH-v0", control_dt=ctrl.control_dt, **options)
     obs, info = env.reset(seed=3)
     ctrl.reset()
     for k in range(n_steps):
@@ -62,39 +70,30 @@ def test_controller_builds_the_env_observation(variant):
     env.close()
 
 
-#: Starts: the env's start distribution at a tenth of its amplitude (θ ±2 mrad, θ̇ ±5 mrad/s, x ±1 mm).
-#: The policies were picked on the nominal start only; at the full amplitude PPO-EH falls in about half
-#: the runs, so that is not what "completes the trajectory" can ask of them.
-START_SCALE = 0.1
-N_STARTS = 8
-#: "Completes": no fall over the 10 s and ends within this distance of the 2 m goal. The paper's 10 cm
-#: success is knife-edge for DDPG and PPO (their final errors spread over ±0.4 m from one start to the
-#: next), so the test asks for the run to arrive, and prints the 10 cm rate beside.
-ARRIVE_TOLERANCE = 0.5
-#: Measured over 24 starts at this scale: DDPG 24/24, DDPG-EH 23/24, PPO 24/24, PPO-EH 20/24 (it runs
-#: backwards and falls at t ≈ 9 s in the others); on the 8 seeds used here PPO-EH completes 5.
-MIN_COMPLETED = 4
+#: Reproduction tolerance, over the same 8 starts the protocol evaluated (DEFAULT_START, seeds
+#: 10000 + k): the success count within 3 of 8 and the median RMS x error within a factor of 2 of
+#: what policy.json recorded. A learned closed loop is chaotic: on another CPU single runs differ
+#: (torch's kernels round differently), so the test compares statistics, with room for that, while a
+#: broken observation, normalisation or actor moves them far more.
+SUCCESS_SLACK = 3 / 8
+RMS_FACTOR = 2.0
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_policy_completes_the_paper_trajectory(variant):
-    """A statistic over perturbed starts: one rollout would rest on bit-exact physics, and a learned
-    policy is chaotic enough for a last-bit difference to change the run."""
-    from ewip_bullet import run_episode
+@pytest.mark.parametrize("variant", VARIANTS + TRACKING)
+def test_policy_reproduces_its_recorded_evaluation(variant):
+    """The shipped policy is the median seed of its study (policy.json's ``selection``); on the paper
+    trajectory it gives, within the slack above, the numbers recorded when it was picked."""
     from ewip_bullet.controllers import load_policy
-    from ewip_bullet.task import DEFAULT_START, final_x_error, is_success
-    from ewip_bullet.trajectory import PAPER_TRAJECTORY
+    from ewip_bullet.statistics import PAPER_EVALUATION, EvalPlan, evaluate_policy
 
-    ctrl = load_policy(_folder(variant))
-    start = DEFAULT_START.scaled(START_SCALE)
-    completed, success, errors = 0, 0, []
-    for seed in range(N_STARTS):
-        log = run_episode(ctrl, PAPER_TRAJECTORY, initial_state=start.sample(np.random.default_rng(seed), ctrl.params))
-        err = final_x_error(log.state[-1, 0], PAPER_TRAJECTORY)
-        whole = log.t[-1] == pytest.approx(PAPER_TRAJECTORY.duration)
-        completed += bool(whole) and is_success(log.fell, err, tolerance=ARRIVE_TOLERANCE)
-        success += is_success(log.fell, err)
-        errors.append(err)
-    print(f"{variant}: completed {completed}/{N_STARTS}, 10 cm success {success}/{N_STARTS}, "
-          f"final |x − 2| median {np.median(errors):.3f} m, max {np.max(errors):.3f} m")
-    assert completed >= MIN_COMPLETED, f"{variant}: completed {completed}/{N_STARTS} (final errors {errors})"
+    folder = _folder(variant)
+    selection = json.loads((folder / "policy.json").read_text())["selection"]
+    recorded = selection["results"][PAPER_EVALUATION]
+    plan = EvalPlan("paper", selection["config"], n_starts=recorded["episodes"])
+    rows = evaluate_policy(lambda traj: load_policy(folder, trajectory=traj), plan, variant, selection["seed"])
+    success = float(np.mean([r["success"] for r in rows]))
+    rms = float(np.median([r["rms_x_error"] for r in rows]))
+    print(f"{variant}: success {success:.2f} (recorded {recorded['success_rate']:.2f}), median RMS {rms:.3f} m "
+          f"(recorded {recorded['rms_x_error_median']:.3f} m), falls {sum(r['fell'] for r in rows)}")
+    assert abs(success - recorded["success_rate"]) <= SUCCESS_SLACK + 1e-9
+    assert recorded["rms_x_error_median"] / RMS_FACTOR <= rms <= recorded["rms_x_error_median"] * RMS_FACTOR

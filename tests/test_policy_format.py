@@ -23,7 +23,7 @@ import pytest
 from ewip_bullet.controllers.policy import PickleRefusedError, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh")
+VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh", "ppo_eh_tracking", "ddpg_eh_tracking")
 
 
 def _shipped(variant: str) -> Path:
@@ -59,7 +59,7 @@ def _sb3_folder(variant: str, dest: Path) -> Path:
     src = _shipped(variant)
     meta = json.loads((src / "policy.json").read_text())
     hp = meta["config"][meta["algo"]]
-    dim = 10 + 2 * meta["error_history"]
+    dim = meta["actor"]["layers"][0]  # 10 + 2 * error_history (+ a reference preview)
 
     class Spaces(gym.Env):  # only the spaces matter to build the model (and the env is not under test)
         observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
