@@ -201,8 +201,8 @@ def seed_ranking(rows: Sequence[dict[str, Any]], evaluation: str | None = None) 
 
 
 def median_seed(rows: Sequence[dict[str, Any]], evaluation: str | None = None) -> int:
-    """The median seed by :func:`seed_ranking` (the lower middle one of an even count): the run a
-    study ships, typical of its configuration rather than its luckiest seed."""
+    """The median seed by :func:`seed_ranking`: the run a study ships, typical of its configuration
+    rather than its luckiest seed. With an even count it is the better of the two middle ones."""
     ranked = seed_ranking(rows, evaluation)
     if not ranked:
         raise ValueError("median_seed: no episodes")
@@ -215,32 +215,39 @@ TRACKING_TARGETS = (
     ("held-out median RMS x error / LQR's", "<=", 1.0),
     ("paper trajectory median RMS x error [m]", "<=", 0.05),
     ("worst robustness-scenario success", ">=", 0.90),
-    ("final hold median |theta|, last second [rad]", "<=", 0.03),
+    ("final hold median |theta|, last second, runs that did not fall [rad]", "<=", 0.03),
     ("held-out median energy / MPC's", "<=", 3.0),
 )
 
 
 def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | None = None,
-                     lqr: str = "LQR", mpc: str = "MPC (preview)") -> list[dict[str, Any]]:
+                     lqr: str = "LQR", mpc: str = "MPC (preview)", config: str = "tuned") -> list[dict[str, Any]]:
     """The tracking targets of one tracking-protocol variant (one ``seed``, or all its seeds), each with
     its value and whether it is met; the LQR and MPC rows (same held-out references and starts) are
     the baselines. Also reported, without a target: the smoothness (mean |Δτ| per step)."""
-    def pick(v, ev, sd=None):
-        return [r for r in rows if r["variant"] == v and r["evaluation"] == ev and (sd is None or int(r["seed"]) == sd)]
+    def pick(v, ev, sd=None, cfg=None):
+        return [r for r in rows if r["variant"] == v and r["evaluation"] == ev and (sd is None or int(r["seed"]) == sd)
+                and (cfg is None or r["config"] == cfg) and r["protocol"] == "tracking"]
 
     def med(rs, key, skip_nan=False):
         vals = [float(r[key]) for r in rs]
         vals = [v for v in vals if not (skip_nan and math.isnan(v))]
         return float(np.median(vals)) if vals else math.nan
 
-    mine = [r for r in rows if r["variant"] == variant and r["protocol"] == "tracking"
+    mine = [r for r in rows if r["variant"] == variant and r["protocol"] == "tracking" and r["config"] == config
             and (seed is None or int(r["seed"]) == seed)]
-    held, paper = pick(variant, HELD_OUT_EVALUATION, seed), pick(variant, PAPER_EVALUATION, seed)
+    held = pick(variant, HELD_OUT_EVALUATION, seed, config)
+    paper = pick(variant, PAPER_EVALUATION, seed, config)
     scenarios = sorted({r["evaluation"] for r in mine} - {HELD_OUT_EVALUATION, PAPER_EVALUATION})
     lqr_held, mpc_held = pick(lqr, HELD_OUT_EVALUATION), pick(mpc, HELD_OUT_EVALUATION)
     if not held or not lqr_held or not mpc_held:
-        raise ValueError(f"tracking_targets: need held-out episodes of {variant!r}, {lqr!r} and {mpc!r}")
-    scen = {sc: float(np.mean([float(r["success"]) for r in pick(variant, sc, seed)])) for sc in scenarios}
+        raise ValueError(f"tracking_targets: need held-out episodes of {variant!r} ({config}), {lqr!r} and {mpc!r}")
+    for base in (lqr_held, mpc_held):  # "on the same runs": the same references, the same starts per reference
+        if {r["reference"] for r in base} != {r["reference"] for r in held} or \
+                len(base) * len({r["seed"] for r in held}) != len(held) * len({r["seed"] for r in base}):
+            raise ValueError(f"tracking_targets: {variant!r} and {base[0]['variant']!r} were not evaluated on the same "
+                             "held-out references and starts (evaluate both with the same --held-out/--starts)")
+    scen = {sc: float(np.mean([float(r["success"]) for r in pick(variant, sc, seed, config)])) for sc in scenarios}
     values = (
         float(np.mean([float(r["success"]) for r in held])),
         med(held, "rms_x_error") / med(lqr_held, "rms_x_error"),
@@ -252,7 +259,7 @@ def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | N
     out = []
     for (name, op, target), value in zip(TRACKING_TARGETS, values):
         met = (value >= target) if op == ">=" else (value <= target)
-        out.append({"variant": variant, "seed": "all" if seed is None else seed, "target": name,
+        out.append({"variant": variant, "config": config, "seed": "all" if seed is None else seed, "target": name,
                     "goal": f"{op} {target:g}", "value": value, "met": bool(met) and math.isfinite(value)})
     detail = [(f"success under {sc}", v) for sc, v in scen.items()]
     detail += [("held-out median RMS x error [m]", med(held, "rms_x_error")),
@@ -264,12 +271,12 @@ def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | N
                ("final hold median max |theta| (whole final hold) [rad]",
                 med(held + paper, "max_abs_theta_final_hold", skip_nan=True)),
                ("held-out falls", float(sum(int(r["fell"]) for r in held)))]
-    out += [{"variant": variant, "seed": "all" if seed is None else seed, "target": name, "goal": "",
+    out += [{"variant": variant, "config": config, "seed": "all" if seed is None else seed, "target": name, "goal": "",
              "value": value, "met": ""} for name, value in detail]
     return out
 
 
-TARGET_FIELDS = ("variant", "seed", "target", "goal", "value", "met")
+TARGET_FIELDS = ("variant", "config", "seed", "target", "goal", "value", "met")
 
 
 # --------------------------------------------------------------------------- evaluation of runs
@@ -279,9 +286,11 @@ class EvalPlan:
 
     The paper protocol evaluates on the paper trajectory. The tracking protocol evaluates on
     ``held_out`` references drawn from :class:`~ewip_bullet.trajectory.ReferenceFamily` with a seed that
-    training never used, and (``paper=True``) on the paper trajectory too; ``scenarios`` adds the
-    robustness scenarios (:func:`ewip_bullet.evaluation.robustness.scenario` names, on the paper
-    trajectory, ``scenario_starts`` starts each, with the eval config's push)."""
+    training never used, and (``paper=True``) on the paper trajectory too, from ``paper_starts``
+    starts (default ``n_starts``); ``scenarios`` adds the robustness scenarios
+    (:func:`ewip_bullet.evaluation.robustness.scenario` names, on the paper trajectory,
+    ``scenario_starts`` starts each; the push is :class:`~ewip_bullet.evaluation.config.RobustnessSpec`'s
+    default: 0.5–1 × 0.04 N·s on the bob at the trajectory's middle, as ``eval/paper.yaml`` sets it)."""
 
     protocol: str
     config: str
@@ -290,6 +299,7 @@ class EvalPlan:
     seed_base: int = 10_000    # a seed that training never used
     backend: str = "pybullet"  # "analytic" too, to compare a policy across the two (sim-to-sim)
     paper: bool = False        # with held_out: also the paper trajectory
+    paper_starts: int | None = None
     scenarios: tuple = ()
     scenario_starts: int = 4
 
@@ -314,16 +324,18 @@ def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int,
     from .trajectory import PAPER_TRAJECTORY
 
     paper = trajectory or PAPER_TRAJECTORY
+    name = getattr(paper, "name", "") or "custom"
+    # The paper's trajectory is labelled as such; any other one by its name (not mistaken for the paper's).
+    nominal = PAPER_EVALUATION if paper == PAPER_TRAJECTORY else f"trajectory_{name}"
     sets = []  # (evaluation, reference name, trajectory, wrappers, starts)
     if plan.held_out:
-        sets += [(HELD_OUT_EVALUATION, name, traj, None, plan.n_starts) for name, traj in held_out_references(plan)]
+        sets += [(HELD_OUT_EVALUATION, ref, traj, None, plan.n_starts) for ref, traj in held_out_references(plan)]
     if not plan.held_out or plan.paper:
-        sets.append((PAPER_EVALUATION, getattr(trajectory, "name", "paper"), paper, None, plan.n_starts))
+        sets.append((nominal, name, paper, None, plan.paper_starts or plan.n_starts))
     spec = RobustnessSpec(seeds=plan.scenario_starts, scenarios=tuple(plan.scenarios))
     for entry in plan.scenarios:
         sc = scenario(entry)
-        sets.append((sc.name, getattr(trajectory, "name", "paper"), paper, scenario_wrappers(sc, spec, paper),
-                     plan.scenario_starts))
+        sets.append((sc.name, name, paper, scenario_wrappers(sc, spec, paper), plan.scenario_starts))
     rows = []
     controllers: dict[int, Any] = {}
     for evaluation, ref_name, traj, wrappers, n_starts in sets:
@@ -347,41 +359,69 @@ def evaluate_policy(controller_factory, plan: EvalPlan, variant: str, seed: int,
     return rows
 
 
+def _study_runs(study_dir: Path) -> tuple[list[dict[str, str]], list[str]]:
+    """The study's finished runs (``variant``, ``seed``, ``run_dir``) and the names of those that are
+    not (yet): each run's own ``run.json`` decides, not ``summary.csv``, which is written when a
+    study invocation ends and can be stale (a run failed then and finished since, a study still running)."""
+    from .study import DONE_STATUSES
+
+    done, pending = [], []
+    for meta in sorted(study_dir.glob("*/seed_*/run.json")):
+        try:
+            status = json.loads(meta.read_text()).get("status")
+        except (OSError, ValueError):
+            status = None
+        name = f"{meta.parent.parent.name}/{meta.parent.name}"
+        if status in DONE_STATUSES:
+            done.append({"variant": meta.parent.parent.name, "seed": meta.parent.name[len("seed_"):],
+                         "run_dir": str(meta.parent)})
+        else:
+            pending.append(name)
+    return done, pending
+
+
+def _typed(row: dict[str, str]) -> dict[str, Any]:
+    """An episode row read back from CSV with the types :func:`evaluate_policy` gives it."""
+    out: dict[str, Any] = dict(row)
+    for key in ("seed", "episode", "success", "fell"):
+        out[key] = int(row[key])
+    for key in EPISODE_FIELDS:
+        if key not in out or key in ("protocol", "config", "variant", "evaluation", "reference", "seed", "episode",
+                                     "success", "fell"):
+            continue
+        out[key] = float(row[key])
+    return out
+
+
+#: Bumped when what an evaluation writes changes, so that older cached evaluations are not reused.
+EVALUATION_VERSION = 2
+
+
 def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_success") -> list[dict[str, Any]]:
-    """Evaluate every finished run of an ``ewip study`` folder (its ``summary.csv``).
+    """Evaluate every finished run of an ``ewip study`` folder (each run's ``run.json`` says; the
+    others are reported and left out, so a study can be evaluated while it runs).
 
     ``which`` model of each run is exported and evaluated (``best_success``, else ``final_model``
     when the run has none; or ``final_model``: the fixed budget's last). A variant named
-    ``<name>_paper`` (the paper's hyperparameters) is reported as ``<name>`` with config ``paper``."""
+    ``<name>_paper`` (the paper's hyperparameters) is reported as ``<name>`` with config ``paper``;
+    every other variant with ``plan.config``, which therefore must not be ``paper``."""
     from .controllers import load_policy
     from .training.export import export_policy
 
     study_dir = Path(study_dir)
-    summary = study_dir / "summary.csv"
-    if summary.is_file():
-        with open(summary, newline="") as f:
-            runs = [r for r in csv.DictReader(f) if r["status"] in ("finished", "stopped")]
-    else:  # a study still running: its runs that have finished so far (summary.csv comes at the end)
-        runs = []
-        for meta in sorted(study_dir.glob("*/seed_*/run.json")):
-            status = json.loads(meta.read_text()).get("status")
-            if status in ("finished", "stopped"):
-                runs.append({"variant": meta.parent.parent.name, "seed": meta.parent.name[len("seed_"):],
-                             "run_dir": str(meta.parent)})
-        if not runs:
-            raise FileNotFoundError(f"no summary.csv and no finished run in {study_dir}: is it an 'ewip study' "
-                                    "output folder?")
-    # Each run's episodes are kept beside it, per plan and model, so that a rerun (or a study evaluated
-    # while it runs) evaluates only what is new.
-    key = hashlib.sha1(json.dumps([asdict(plan), which], sort_keys=True, default=str).encode()).hexdigest()[:10]
+    if not study_dir.is_dir():
+        raise FileNotFoundError(f"study folder not found: {study_dir}")
+    runs, pending = _study_runs(study_dir)
+    if not runs:
+        raise FileNotFoundError(f"no finished run in {study_dir}: is it an 'ewip study' output folder?")
+    if pending:
+        print(f"[stats] {study_dir}: not finished, left out: {', '.join(pending)}", file=sys.stderr)
+    if plan.config == "paper" and any(not r["variant"].endswith("_paper") for r in runs):
+        raise ValueError("--config paper would label the tuned runs as the paper's: the <name>_paper variants are "
+                         "reported as config paper by themselves; use --config tuned")
     rows = []
     for r in runs:
         run_dir = Path(r["run_dir"])
-        if not run_dir.exists():
-            # summary.csv names run folders relative to where the study ran; the layout is DIR/<variant>/seed_<s>
-            run_dir = study_dir / r["variant"] / f"seed_{r['seed']}"
-        if not run_dir.exists():
-            raise FileNotFoundError(f"{summary}: run folder {r['run_dir']} not found (also not under {study_dir})")
         choice = which if (run_dir / which).exists() else "final_model"
         dest = run_dir / f"policy_{choice}"
         if not (dest / "policy.json").exists():
@@ -389,11 +429,19 @@ def evaluate_study(study_dir: str | Path, plan: EvalPlan, which: str = "best_suc
         variant, run_plan = r["variant"], plan
         if variant.endswith("_paper"):
             variant, run_plan = variant[: -len("_paper")], replace(plan, config="paper")
+        # Each run's episodes are kept beside it, per plan, model and evaluation version, so that a rerun
+        # (or a study evaluated while it runs) evaluates only what is new.
+        stamp = [asdict(run_plan), choice, EVALUATION_VERSION, EPISODE_FIELDS,
+                 hashlib.sha1((dest / "actor.safetensors").read_bytes()).hexdigest()]
+        key = hashlib.sha1(json.dumps(stamp, sort_keys=True, default=str).encode()).hexdigest()[:10]
         cache = run_dir / f"evaluation_{key}.csv"
+        mine = None
         if cache.is_file():
             with open(cache, newline="") as f:
-                mine = list(csv.DictReader(f))
-        else:
+                reader = csv.DictReader(f)
+                if tuple(reader.fieldnames or ()) == EPISODE_FIELDS:
+                    mine = [_typed(row) for row in reader]
+        if mine is None:
             mine = evaluate_policy(lambda traj, d=dest: load_policy(d, trajectory=traj), run_plan, variant,
                                    int(r["seed"]))
             write_table(mine, cache, EPISODE_FIELDS)
@@ -412,6 +460,14 @@ def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], 
     mine = [r for r in episodes if r["variant"] == name and r["config"] == cfg]
     if not mine:
         raise ValueError(f"ship: no episodes of {name!r} ({cfg}) to pick a seed from")
+    _, pending = _study_runs(Path(study_dir))
+    unfinished = [p for p in pending if p.split("/")[0] == variant]
+    if unfinished:
+        raise ValueError(f"ship {variant}: runs not finished ({', '.join(unfinished)}): the median of the seeds "
+                         "so far is not the study's")
+    dest = Path(dest)
+    if dest.exists() and not (dest / "policy.json").is_file():
+        raise ValueError(f"ship: {dest} exists and is not a policy folder (no policy.json); not replacing it")
     evaluation = evaluation or (HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in mine)
                                 else PAPER_EVALUATION)
     ranking = seed_ranking(mine, evaluation)
@@ -421,7 +477,6 @@ def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], 
     source = run_dir / f"policy_{choice}"
     if not (source / "policy.json").is_file():
         raise FileNotFoundError(f"ship: {source} has no policy.json: evaluate the study first (ewip stats --evaluate)")
-    dest = Path(dest)
     if dest.exists():
         shutil.rmtree(dest)
     shutil.copytree(source, dest)
@@ -476,6 +531,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--starts", type=int, default=8, help="evaluation starts per reference")
     p.add_argument("--held-out", type=int, default=0, help="held-out references (tracking protocol)")
     p.add_argument("--paper", action="store_true", help="with --held-out: also evaluate on the paper trajectory")
+    p.add_argument("--paper-starts", type=int, default=None, help="starts on the paper trajectory (default --starts)")
     p.add_argument("--scenarios", nargs="*", default=(), metavar="SCENARIO",
                    help="also evaluate under these robustness scenarios (push, noise, bob_mass-20%%, ...), on the "
                         "paper trajectory")
@@ -501,7 +557,10 @@ def main(argv: list[str] | None = None) -> int:
 
             for entry in args.scenarios:
                 scenario(entry)  # an unknown name fails here, before any evaluation runs
+        if args.paper_starts is not None and args.paper_starts < 1:
+            raise ValueError("--paper-starts must be >= 1")
         plan = EvalPlan(args.protocol, args.config, args.starts, args.held_out, paper=args.paper,
+                        paper_starts=args.paper_starts,
                         scenarios=tuple(args.scenarios), scenario_starts=args.scenario_starts)
         if args.evaluate is not None:
             rows = evaluate_study(args.evaluate, plan, which=args.which)
@@ -523,11 +582,11 @@ def main(argv: list[str] | None = None) -> int:
         stats = statistics_table(episodes, reps=args.reps)
         targets = []
         if args.targets is not None:
-            for variant in sorted({r["variant"] for r in episodes if r["protocol"] == "tracking"
-                                   and r["config"] != "baseline"}):
-                mine = [r for r in episodes if r["variant"] == variant and r["protocol"] == "tracking"]
-                targets += tracking_targets(episodes, variant)
-                targets += tracking_targets(episodes, variant, median_seed(mine, HELD_OUT_EVALUATION))
+            for variant, config in sorted({(r["variant"], r["config"]) for r in episodes
+                                           if r["protocol"] == "tracking" and r["config"] not in ("baseline", "shipped")}):
+                mine = [r for r in episodes if (r["variant"], r["config"], r["protocol"]) == (variant, config, "tracking")]
+                targets += tracking_targets(episodes, variant, config=config)
+                targets += tracking_targets(episodes, variant, median_seed(mine, HELD_OUT_EVALUATION), config=config)
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip stats: {err}", file=sys.stderr)
         return 2

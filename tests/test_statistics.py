@@ -122,6 +122,9 @@ def test_tracking_targets_against_the_baselines():
     assert t["held-out median energy / MPC's"]["value"] == pytest.approx(2.5) and t["held-out median energy / MPC's"]["met"]
     with pytest.raises(ValueError, match="held-out episodes"):
         st.tracking_targets(episodes, "nobody")
+    other = [dict(r, reference="held_out_99") if r["variant"] == "LQR" else r for r in episodes]
+    with pytest.raises(ValueError, match="same held-out references"):
+        st.tracking_targets(other, "PPO-EH-T")
 
 
 def test_a_plan_with_scenarios_evaluates_each_on_the_trajectory(tmp_path):
@@ -129,6 +132,8 @@ def test_a_plan_with_scenarios_evaluates_each_on_the_trajectory(tmp_path):
     cfg.write_text("trajectory: {hold: 0.2, move: 0.5, distance: 0.2}\ncontrollers:\n  - {name: LQR, kind: lqr}\n")
     plan = st.EvalPlan("tracking", "baseline", n_starts=1, scenarios=("push", "bob_mass+20%"), scenario_starts=2)
     rows = st.evaluate_controllers(cfg, plan)
-    assert [r["evaluation"] for r in rows] == ["paper_trajectory", "push", "push", "bob_mass+20%", "bob_mass+20%"]
+    nominal = rows[0]["evaluation"]
+    assert nominal.startswith("trajectory_")  # the config's own trajectory, not mistaken for the paper's
+    assert [r["evaluation"] for r in rows] == [nominal, "push", "push", "bob_mass+20%", "bob_mass+20%"]
     assert rows[1]["rms_x_error"] != rows[0]["rms_x_error"]  # the push changed the run
     assert all(r["success"] == 1 for r in rows)

@@ -195,3 +195,7 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
     assert load_policy(tmp_path / "shipped").error_history == 0
     with pytest.raises(ValueError, match="no episodes"):
         ship_median_seed(out, first, "ppo_eh", tmp_path / "none")
+    with pytest.raises(ValueError, match="not a policy folder"):  # a typo must not delete a folder of policies
+        ship_median_seed(out, first, "ppo", tmp_path, which="final_model")
+    with pytest.raises(ValueError, match="config paper"):
+        evaluate_study(out, EvalPlan("paper", "paper", n_starts=1))

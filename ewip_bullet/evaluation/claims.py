@@ -257,7 +257,7 @@ def first_success_from_summary(summary: Sequence[dict[str, str]], suffix: str = 
     names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
     out = []
     for key, name in names.items():
-        runs = [r for r in summary if r["variant"] == key + suffix]
+        runs = [r for r in summary if r["variant"] == key + suffix and r.get("status") in ("finished", "stopped")]
         if not runs:
             continue
         steps = sorted(float(r["first_success_steps"]) if r["first_success_steps"] not in ("", "None") else math.inf

@@ -4,7 +4,8 @@
 # Changed from ppo_eh_tracking, and why:
 #   - the reward is unsaturated (saturate_cost: false, alive_bonus 1.0): with the tanh the cost is flat
 #     beyond ~0.5 m of lag, and the first design's policies lagged 0.3-1 m. Unsaturated, a 1 m lag still
-#     earns 1 - 0.5 > 0 per step, so surviving always beats falling, and every cm of lag has a gradient;
+#     earns 1 - 0.5 > 0 per step from the x term (surviving beats falling unless the pitch, velocity and
+#     action terms are large too), and every cm of lag has a gradient;
 #   - x_precision_weight 0.5 (exp(-(e_x/0.1 m)^2)): the |e_x| cost alone left the first design ~19 cm off
 #     at the end of the paper trajectory (0.1 m is the success tolerance);
 #   - action_rate_weight 0.2 and action_weight 0.05: smooth, economical torque (the issue's smoothness
