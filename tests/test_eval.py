@@ -196,3 +196,15 @@ def test_default_config_outside_a_checkout_is_a_clear_error(tmp_path, monkeypatc
     monkeypatch.chdir(tmp_path)
     assert eval_main([]) == 2
     assert "--config" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "eval").glob("*.yaml")))
+def test_every_shipped_eval_config_builds_its_controllers(name):
+    """eval/*.yaml (the paper's line-up, the baselines, the tracking policies) load, and every controller
+    they name, shipped policies included, is built."""
+    from ewip_bullet.evaluation.config import build_controllers, load_eval_config
+
+    repo = Path(__file__).resolve().parents[1]
+    config = load_eval_config(repo / "eval" / name, policy_root=repo)
+    controllers = build_controllers(config, config.trajectory)
+    assert [c.name for c in controllers] == [spec.name for spec in config.controllers] and controllers
