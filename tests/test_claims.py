@@ -76,3 +76,27 @@ def test_no_success_within_the_budget_counts_as_slowest():
     v = cl.claims_table(cl.Evidence(_episodes(VALUES, seeds=3), SIMILARITY, first, reps=100))
     row = [r for r in v if r["claim"] == "EH variants learn faster"][0]
     assert "none within the budget" in row["numbers"] and row["verdict"].startswith("reproduced")
+
+
+def test_learning_speed_is_undecided_when_nothing_succeeded():
+    """With no successful run of any variant (e.g. the paper's settings on a short budget) the learning-speed
+    claim is neither reproduced nor refuted."""
+    first = [dict(r, reward="default", env_steps="", successes="0", seeds="3") for r in FIRST]
+    v = {r["claim"]: r["verdict"] for r in cl.claims_table(cl.Evidence(_episodes(VALUES, seeds=3), SIMILARITY, first,
+                                                                          reps=100))}
+    assert v["EH variants learn faster"].startswith("inconclusive")
+    first[0] = dict(first[0], env_steps="30000", successes="2")  # one DDPG-EH seed did: decided again
+    v = {r["claim"]: r["verdict"] for r in cl.claims_table(cl.Evidence(_episodes(VALUES, seeds=3), SIMILARITY, first,
+                                                                          reps=100))}
+    assert not v["EH variants learn faster"].startswith("inconclusive: no run")
+
+
+def test_first_success_from_a_study_summary():
+    summary = [{"variant": v, "seed": str(s), "config": f"{v}.yaml", "status": status, "minutes": "3.0",
+                "first_success_steps": steps}
+               for v, runs in {"ppo_eh": [("finished", "100000"), ("finished", "160000"), ("finished", "")],
+                               "ppo": [("finished", ""), ("finished", ""), ("failed", "")]}.items()
+               for s, (status, steps) in enumerate(runs)]
+    rows = {r["variant"]: r for r in cl.first_success_from_summary(summary)}
+    assert rows["PPO-EH"]["env_steps"] == "160000" and rows["PPO-EH"]["successes"] == "2"
+    assert rows["PPO"]["env_steps"] == "" and rows["PPO"]["seeds"] == "2"  # the failed run is left out

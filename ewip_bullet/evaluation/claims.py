@@ -128,7 +128,13 @@ def _claims(ev: Evidence) -> list[tuple[str, Callable[[Evidence], tuple[str, str
                 return int(a["successes"]) > int(b["successes"])
             return steps(a) < steps(b)
 
-        pairs = [quicker(e.first[a], e.first[b]) for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO"))]
+        def never(r: dict) -> bool:  # no seed of the variant succeeded at all within the budget
+            return steps(r) == float("inf") and str(r.get("successes", "")) in ("0", "")
+
+        pairs = [(e.first[a], e.first[b]) for a, b in (("DDPG-EH", "DDPG"), ("PPO-EH", "PPO"))]
+        if all(never(a) and never(b) for a, b in pairs):
+            return nums, "inconclusive: no run of any variant succeeded within the budget"
+        pairs = [quicker(a, b) for a, b in pairs]
         faster, some = all(pairs), any(pairs)
         if not same:
             return nums + " — the variants without EH trained on other rewards", "inconclusive (confounded, one seed)"
