@@ -200,6 +200,12 @@ def seed_ranking(rows: Sequence[dict[str, Any]], evaluation: str | None = None) 
     return sorted(ranked, key=lambda t: (-t[1], t[2], t[0]))
 
 
+def ranking_evaluation(rows: Sequence[dict[str, Any]]) -> str:
+    """The evaluation a variant's seeds are ranked on: the held-out references when it has them (the
+    tracking protocol), else the paper trajectory."""
+    return HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in rows) else PAPER_EVALUATION
+
+
 def median_seed(rows: Sequence[dict[str, Any]], evaluation: str | None = None) -> int:
     """The median seed by :func:`seed_ranking`: the run a study ships, typical of its configuration
     rather than its luckiest seed. With an even count it is the better of the two middle ones."""
@@ -382,15 +388,9 @@ def _study_runs(study_dir: Path) -> tuple[list[dict[str, str]], list[str]]:
 
 def _typed(row: dict[str, str]) -> dict[str, Any]:
     """An episode row read back from CSV with the types :func:`evaluate_policy` gives it."""
-    out: dict[str, Any] = dict(row)
-    for key in ("seed", "episode", "success", "fell"):
-        out[key] = int(row[key])
-    for key in EPISODE_FIELDS:
-        if key not in out or key in ("protocol", "config", "variant", "evaluation", "reference", "seed", "episode",
-                                     "success", "fell"):
-            continue
-        out[key] = float(row[key])
-    return out
+    text, whole = ("protocol", "config", "variant", "evaluation", "reference"), ("seed", "episode", "success", "fell")
+    return {key: row[key] if key in text else int(row[key]) if key in whole else float(row[key])
+            for key in EPISODE_FIELDS}
 
 
 #: Bumped when what an evaluation writes changes, so that older cached evaluations are not reused.
@@ -468,8 +468,7 @@ def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], 
     dest = Path(dest)
     if dest.exists() and not (dest / "policy.json").is_file():
         raise ValueError(f"ship: {dest} exists and is not a policy folder (no policy.json); not replacing it")
-    evaluation = evaluation or (HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in mine)
-                                else PAPER_EVALUATION)
+    evaluation = evaluation or ranking_evaluation(mine)
     ranking = seed_ranking(mine, evaluation)
     seed = median_seed(mine, evaluation)
     run_dir = Path(study_dir) / variant / f"seed_{seed}"
@@ -600,7 +599,7 @@ def main(argv: list[str] | None = None) -> int:
                            if r["config"] not in ("baseline", "shipped")}):
         mine = [r for r in episodes if (r["protocol"], r["config"], r["variant"]) == variant]
         if len({r["seed"] for r in mine}) > 1:
-            ev = HELD_OUT_EVALUATION if any(r["evaluation"] == HELD_OUT_EVALUATION for r in mine) else PAPER_EVALUATION
+            ev = ranking_evaluation(mine)
             ranking = ", ".join(f"{sd} ({sr:.0%}, {rms:.3f} m)" for sd, sr, rms in seed_ranking(mine, ev))
             print(f"[stats] {' '.join(variant)}: median seed {median_seed(mine, ev)} on {ev}; seeds best first "
                   f"(success, median RMS): {ranking}")

@@ -31,6 +31,8 @@ from ..statistics import interval_estimate, probability_of_improvement, read_epi
 __all__ = ["claims_table", "write_claims", "main"]
 
 RL = ("DDPG", "DDPG-EH", "PPO", "PPO-EH")
+#: A study's variant names (train/studies/paper_protocol.yaml) for the RL variants of the claims.
+STUDY_NAMES = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
 MPC_PAPER, MPC_PREVIEW, LQR = "MPC (paper)", "MPC (preview)", "LQR"
 
 
@@ -260,10 +262,11 @@ def first_success_from_summary(summary: Sequence[dict[str, str]], suffix: str = 
     """first_success rows from an ``ewip study`` summary: per variant (``ddpg`` … ``ppo_eh`` + ``suffix``),
     the median over seeds of the env steps to the first successful evaluation, a run without one counting
     as never (so the median is "none" when fewer than half succeeded)."""
-    names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
+    from ..study import DONE_STATUSES
+
     out = []
-    for key, name in names.items():
-        runs = [r for r in summary if r["variant"] == key + suffix and r.get("status") in ("finished", "stopped")]
+    for key, name in STUDY_NAMES.items():
+        runs = [r for r in summary if r["variant"] == key + suffix and r.get("status") in DONE_STATUSES]
         if not runs:
             continue
         steps = sorted(float(r["first_success_steps"]) if r["first_success_steps"] not in ("", "None") else math.inf
@@ -296,8 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         episodes = read_episodes([args.episodes])
         if args.rl_episodes is not None:
-            names = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PPO-EH"}
-            rl = [{**r, "variant": names.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)
+            rl = [{**r, "variant": STUDY_NAMES.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)
                   if r["config"] == args.rl_config and r["evaluation"] == "paper_trajectory"]
             episodes = [r for r in episodes if r["variant"] not in RL] + [r for r in rl if r["variant"] in RL]
         first = _read_csv(Path(args.first_success))
