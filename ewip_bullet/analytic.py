@@ -63,7 +63,7 @@ _PARAM_NAMES = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")  # 
 
 
 @lru_cache(maxsize=8)
-def _compiled(params: EWIPParams | None) -> dict[str, Callable]:
+def _compiled(params: EWIPParams | None, module: str = "numpy") -> dict[str, Callable]:
     """Numpy functions of q̈, for ``params`` or, with ``None``, for per-robot parameters (cached).
 
     With ``params`` the values are substituted before code generation (constant-folded: the
@@ -71,7 +71,8 @@ def _compiled(params: EWIPParams | None) -> dict[str, Callable]:
     force [N] on the bob centre, world frame) return ``[ẍ, θ̈, l̈, sin θ, cos θ]``;
     ``minv_theta(θ, l)`` and ``minv_l(θ, l)`` return the columns M(q)⁻¹ e_θ and M(q)⁻¹ e_l.
     With ``None`` every function takes the nine model parameters (``model._param_values``'
-    order) as extra trailing arguments, scalars or (N,) arrays.
+    order) as extra trailing arguments, scalars or (N,) arrays. ``module="jax"`` generates the
+    same expressions for ``jax.numpy`` (the JAX env's dynamics: one sympy source for both).
     """
     eq = model.lagrangian_equations()
     s = eq["symbols"]
@@ -96,7 +97,7 @@ def _compiled(params: EWIPParams | None) -> dict[str, Callable]:
         return [sol[order.index(i)] for i in range(3)]
 
     def fn(fargs: tuple, exprs: list) -> Callable:
-        return sp.lambdify((*fargs, *syms), exprs, "numpy", cse=True)
+        return sp.lambdify((*fargs, *syms), exprs, module, cse=True)
 
     trig = [sp.sin(th), sp.cos(th)]  # returned too: the step reuses them
     return {
@@ -106,6 +107,55 @@ def _compiled(params: EWIPParams | None) -> dict[str, Callable]:
         "minv_theta": fn((th, l), solve(sp.Matrix([0, 1, 0]))),
         "minv_l": fn((th, l), solve(sp.Matrix([0, 0, 1]))),
     }
+
+
+def substep(xp, fns: dict[str, Callable], pv: tuple, c: dict, q: tuple, tau, f_in, force, dt: float,
+            lazy_stops: bool = False) -> tuple:
+    """One physics step of rolling robots: the one definition of the integration, for numpy
+    (:class:`AnalyticSim`) and ``jax.numpy`` (the JAX env).
+
+    ``q = (x, θ, l, ẋ, θ̇, l̇)`` (arrays), ``fns`` from :func:`_compiled`, ``pv`` the per-robot model
+    parameters (``()`` when constant-folded), ``c`` the constants (``radius``, ``mu``, ``l_lo``, ``l_hi``,
+    ``g_total``, ``m_p``, ``c_r``, ``friction_acc``), ``force`` ``None`` or ``(F_x, F_z)`` on the bob for
+    this step. With ``lazy_stops`` (numpy) a joint stop is resolved only where one is hit. Returns the new
+    ``q`` and whether the contact forces this step needed are outside the no-slip model (``invalid``).
+    """
+    x, th, l, xd, thd, ld = q
+    if force is None:
+        fz = 0.0
+        xdd, thdd, ldd, sin, cos = fns["accel"](th, l, thd, ld, tau, f_in, *pv)
+    else:
+        fx, fz = force
+        xdd, thdd, ldd, sin, cos = fns["accel_push"](th, l, thd, ld, tau, f_in, fx, fz, *pv)
+    m_p = c["m_p"]
+    # Normal force (the vertical momentum rate plus weight), velocity terms at this state.
+    lever = c["c_r"] + m_p * l
+    normal = c["g_total"] - fz - thd * (lever * thd * cos + (2.0 * m_p) * ld * sin)
+    # Semi-implicit Euler: velocities first ...
+    vel = [xd + dt * xdd, thd + dt * thdd, ld + dt * ldd]
+    acc = [xdd, thdd, ldd]
+    # ... then the joint stops, where the new rate would carry l or θ past its limit: an inelastic
+    # impulse λ eⱼ (Bullet's joint-limit constraint) moves q̇ by M⁻¹ eⱼ λ so that the joint lands
+    # exactly on the limit; the accelerations get its share, for the contact-force check.
+    for j, lo, hi, column in ((2, c["l_lo"], c["l_hi"], "minv_l"), (1, -_THETA_LIMIT, _THETA_LIMIT, "minv_theta")):
+        nxt = (l, th)[j == 1] + dt * vel[j]
+        gap = xp.clip(nxt, lo, hi) - nxt
+        if lazy_stops and not gap.any():
+            continue
+        col = fns[column](th, l, *pv)
+        lam = gap / (dt * col[j])
+        for i in range(3):
+            dv = col[i] * lam
+            vel[i] = vel[i] + dv
+            acc[i] = acc[i] + dv / dt
+    xd, thd, ld = vel
+    xdd, thdd, ldd = acc
+    # ... check the contact forces the accelerations actually taken need ...
+    normal = normal + m_p * ldd * cos - lever * thdd * sin
+    friction = tau / c["radius"] - c["friction_acc"] * xdd  # the wheel's spin equation, I_w φ̈ = τ − R_w F_x
+    invalid = (xp.abs(friction) > c["mu"] * normal) | (normal <= 0.0)
+    # ... and positions with the new velocities.
+    return (x + dt * xd, th + dt * thd, l + dt * ld, xd, thd, ld), invalid
 
 
 def _rows(value: float | np.ndarray, idx: np.ndarray) -> float | np.ndarray:
@@ -318,67 +368,31 @@ class AnalyticSim:
         if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
             raise ValueError(f"n_substeps must be an integer ≥ 1, got {n_substeps!r}")
         tau, f_in = self.clip_action(tau, f_in)
-        dt, pv = self.physics_dt, self._pv  # pv: () or the per-robot parameter arrays
-        x, th, l, xd, thd, ld = self._x, self._th, self._l, self._xd, self._thd, self._ld
-        # Floats while all robots share their parameters, (N,) arrays once they differ.
-        l_lo, l_hi, mu, g_total, m_p, c_r = self._l_lo, self._l_hi, self._mu, self._g_total, self._m_p, self._c_r
-        # Friction from the wheel's spin equation, I_w φ̈ = τ − R_w F_x (exact in the model, pushes included).
-        friction_tau, friction_acc = tau / self._radius, self._friction_acc
+        dt = self.physics_dt
+        c = self.constants()
+        fns = {"accel": self._accel, "accel_push": self._accel_push, "minv_theta": self._minv_theta,
+               "minv_l": self._minv_l}
+        q = (self._x, self._th, self._l, self._xd, self._thd, self._ld)
         invalid = self.model_invalid
         for k in range(int(n_substeps)):
+            force = None
             if self._pushed and k == 0:
-                fx, fz = self._push / dt  # the impulse as a force over this one step, like EWIPSim
-                xdd, thdd, ldd, sin, cos = self._accel_push(th, l, thd, ld, tau, f_in, fx, fz, *pv)
+                force = tuple(self._push / dt)  # the impulse as a force over this one step, like EWIPSim
                 self._push[:] = 0.0
                 self._pushed = False
-            else:
-                fz = 0.0
-                xdd, thdd, ldd, sin, cos = self._accel(th, l, thd, ld, tau, f_in, *pv)
-            # Normal force (the vertical momentum rate plus weight), velocity terms at this state.
-            lever = c_r + m_p * l
-            normal = g_total - fz - thd * (lever * thd * cos + (2.0 * m_p) * ld * sin)
-            # Semi-implicit Euler: velocities first ...
-            xd += dt * xdd
-            thd += dt * thdd
-            ld += dt * ldd
-            # ... then the joint stops, where the new rate would carry l or θ past its limit ...
-            acc = (xdd, thdd, ldd)
-            nxt = l + dt * ld
-            gap = np.clip(nxt, l_lo, l_hi) - nxt
-            if gap.any():
-                self._stop(gap, self._minv_l, 2, acc)
-            nxt = th + dt * thd
-            gap = np.clip(nxt, -_THETA_LIMIT, _THETA_LIMIT) - nxt
-            if gap.any():
-                self._stop(gap, self._minv_theta, 1, acc)
-            # ... check the contact forces the accelerations actually taken need ...
-            normal += m_p * ldd * cos - lever * thdd * sin
-            friction = friction_tau - friction_acc * xdd
-            invalid |= (np.abs(friction) > mu * normal) | (normal <= 0.0)
-            # ... and positions with the new velocities.
-            x += dt * xd
-            th += dt * thd
-            l += dt * ld
+            q, bad = substep(np, fns, self._pv, c, q, tau, f_in, force, dt, lazy_stops=True)
+            invalid |= bad
+        x, th, l, xd, thd, ld = q
         # A stop lands on the limit up to rounding: keep the state exactly inside.
-        np.clip(l, l_lo, l_hi, out=l)
-        np.clip(th, -_THETA_LIMIT, _THETA_LIMIT, out=th)
+        self._x[:], self._xd[:], self._thd[:], self._ld[:] = x, xd, thd, ld
+        np.clip(l, self._l_lo, self._l_hi, out=self._l)
+        np.clip(th, -_THETA_LIMIT, _THETA_LIMIT, out=self._th)
         self.time += n_substeps * dt
 
-    def _stop(self, gap: np.ndarray, column: Callable, j: int, acc: tuple[np.ndarray, ...]) -> None:
-        """Inelastic stop of joint j (1: θ, 2: l) where its next position would miss the limit by ``gap``.
-
-        Works on the already updated velocities, as Bullet's joint-limit constraint: the
-        impulse λ eⱼ changes q̇ by M⁻¹ eⱼ λ, with λ such that the joint lands exactly on
-        the limit at the end of this step (λ = 0 where ``gap`` is 0). The accelerations
-        ``acc`` get the impulse's share (Δq̇ / dt) in place, for the contact-force check.
-        """
-        dt = self.physics_dt
-        col = column(self._th, self._l, *self._pv)  # M⁻¹ eⱼ
-        lam = gap / (dt * col[j])
-        for v, a, c in zip((self._xd, self._thd, self._ld), acc, col):
-            dv = c * lam
-            v += dv
-            a += dv / dt
+    def constants(self) -> dict[str, float | np.ndarray]:
+        """The per-robot constants :func:`substep` uses (floats while the robots share their parameters)."""
+        return {"radius": self._radius, "mu": self._mu, "l_lo": self._l_lo, "l_hi": self._l_hi,
+                "g_total": self._g_total, "m_p": self._m_p, "c_r": self._c_r, "friction_acc": self._friction_acc}
 
     def apply_impulse_to_bob(self, impulse_x, impulse_z=0.0) -> None:
         """Apply an external impulse [N·s] ((N,) or a scalar for all) to each bob over the next physics step.

@@ -55,6 +55,27 @@ SUCCESS_TOLERANCE = 0.10
 SETTLE_BAND = 0.05
 
 
+def array_namespace(*arrays: Any):
+    """``jax.numpy`` when any of ``arrays`` is a JAX array, else ``numpy``: the definitions below are
+    written once over this namespace, so the jitted JAX env runs the very code the numpy envs run."""
+    for a in arrays:
+        if type(a).__module__.startswith("jax"):
+            import jax.numpy as jnp
+
+            return jnp
+    return np
+
+
+def fell(state, max_abs_theta: float = FALL_ANGLE):
+    """Whether each state has fallen: |θ| > ``max_abs_theta`` (eq. 29)."""
+    return array_namespace(state).abs(state[..., 2]) > max_abs_theta
+
+
+def out_of_bounds(state, max_abs_x: float = MAX_ABS_X):
+    """Whether each state has left the track: |x| > ``max_abs_x`` (eq. 29)."""
+    return array_namespace(state).abs(state[..., 0]) > max_abs_x
+
+
 def rest_state(params: EWIPParams = EWIPParams(), l: float | None = None) -> np.ndarray:
     """Upright at rest on the ground at x = 0 with link length ``l`` (default: the nominal one)."""
     s = np.zeros(STATE_DIM)
@@ -112,19 +133,25 @@ class StartDistribution:
         The draws are made in a fixed order (x, θ, θ̇, then l when it varies), so a seed gives the
         same start wherever this is used."""
         shape = () if n is None else (n,)
-        s = np.broadcast_to(rest_state(params), shape + (STATE_DIM,)).copy()
         u = rng.uniform(-1.0, 1.0, size=shape + (3,))
+        u_l = rng.uniform(-1.0, 1.0, size=shape) if self.l > 0 else np.zeros(shape)
+        p = params
+        return self.from_uniform(u, u_l, p.wheel_radius, p.link_length_nominal, p.link_length_min, p.link_length_max)
+
+    def from_uniform(self, u, u_l, wheel_radius, l_nominal, l_min, l_max):
+        """The start state for uniform draws ``u`` ``(..., 3)`` (x, θ, θ̇) and ``u_l`` ``(...)`` (l), each in
+        [-1, 1], on a robot of wheel radius ``wheel_radius`` and link range (per robot: scalars or arrays).
+
+        The one definition of the start: :meth:`sample` (numpy) and the JAX env (its own draws) call it."""
+        xp = array_namespace(u, u_l, wheel_radius)
         if self.x_range is None:
-            s[..., 0] = self.x * u[..., 0]
+            x = self.x * u[..., 0]
         else:
-            s[..., 0] = self.x_range[0] + (self.x_range[1] - self.x_range[0]) * 0.5 * (u[..., 0] + 1.0)
-        s[..., 3] = s[..., 0] / params.wheel_radius
-        s[..., 2] = self.theta * u[..., 1]
-        s[..., 7] = self.theta_dot * u[..., 2]
-        if self.l > 0:
-            dl = self.l * rng.uniform(-1.0, 1.0, size=shape)
-            s[..., 4] = np.clip(params.link_length_nominal + dl, params.link_length_min, params.link_length_max)
-        return s
+            x = self.x_range[0] + (self.x_range[1] - self.x_range[0]) * 0.5 * (u[..., 0] + 1.0)
+        l = xp.clip(l_nominal + self.l * u_l, l_min, l_max) if self.l > 0 else l_nominal + 0.0 * x
+        zero = 0.0 * x
+        return xp.stack([x, wheel_radius + zero, self.theta * u[..., 1], x / wheel_radius, l + zero,
+                         zero, zero, self.theta_dot * u[..., 2], zero, zero], axis=-1)
 
 
 #: The env's own start noise (``reset_noise_scale=1``).
@@ -212,17 +239,39 @@ class Observation:
             return ref_x[idx]
         return np.take_along_axis(ref_x, idx, axis=-1)
 
-    def _fill_front(self, out: np.ndarray, state: np.ndarray, reference: np.ndarray) -> None:
-        out[..., :STATE_DIM] = state
-        if self.relative:
-            out[..., 0] = state[..., 0] - reference[..., 0]
-            out[..., 3] = 0.0
+    def _front(self, state, reference):
+        """The first 10 entries: the state, or with ``relative`` x − x_ref and φ = 0."""
+        if not self.relative:
+            return state
+        xp = array_namespace(state, reference)
+        zero = 0.0 * state[..., :1]
+        return xp.concatenate([state[..., :1] - reference[..., :1], state[..., 1:3], zero, state[..., 4:]], axis=-1)
 
-    def _fill_preview(self, out: np.ndarray, state: np.ndarray, ahead) -> None:
-        if self.preview:
-            if ahead is None:
-                raise ValueError("Observation: this observation has a reference preview; pass ahead=")
-            out[..., self._eh_end:] = np.asarray(ahead, dtype=float) - state[..., :1]
+    def _preview_part(self, state, ahead):
+        if not self.preview:
+            return state[..., :0]
+        if ahead is None:
+            raise ValueError("Observation: this observation has a reference preview; pass ahead=")
+        return ahead - state[..., :1]
+
+    def initial(self, state, reference, ahead=None):
+        """The first observation of an episode, a new array (numpy or JAX, as the inputs): the
+        history filled with the current error. The pure form of :meth:`reset`."""
+        xp = array_namespace(state, reference, ahead)
+        e = reference - state[..., :2]
+        history = xp.concatenate([e] * self.error_history, axis=-1) if self.error_history else state[..., :0]
+        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead)], axis=-1)
+
+    def advance(self, previous, state, reference, ahead=None):
+        """The next observation after ``previous``, a new array: the history aged by one control step,
+        most recent first. The pure form of :meth:`step`."""
+        xp = array_namespace(previous, state, reference, ahead)
+        if self.error_history:
+            e = reference - state[..., :2]
+            history = xp.concatenate([e, previous[..., STATE_DIM:self._eh_end - 2]], axis=-1)
+        else:
+            history = state[..., :0]
+        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead)], axis=-1)
 
     def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
               ahead: np.ndarray | None = None) -> np.ndarray:
@@ -234,12 +283,7 @@ class Observation:
         shape = state.shape[:-1] + (self.dim,)
         if self._buf is None or self._buf.shape != shape:
             self._buf, mask = np.zeros(shape), None
-        fresh = np.empty(shape)
-        self._fill_front(fresh, state, reference)
-        e = reference - state[..., :2]
-        fresh[..., STATE_DIM:self._eh_end:2] = e[..., :1]
-        fresh[..., STATE_DIM + 1:self._eh_end:2] = e[..., 1:2]
-        self._fill_preview(fresh, state, ahead)
+        fresh = self.initial(state, reference, None if ahead is None else np.asarray(ahead, dtype=float))
         if mask is None:
             self._buf[...] = fresh
         else:
@@ -256,15 +300,10 @@ class Observation:
     def step(self, state: np.ndarray, reference: np.ndarray, ahead: np.ndarray | None = None) -> np.ndarray:
         if self._buf is None:
             raise RuntimeError("Observation.step before reset")
-        buf = self._buf
-        self._fill_front(buf, state, reference)
-        if self.error_history:
-            end = self._eh_end
-            buf[..., STATE_DIM + 2:end] = buf[..., STATE_DIM:end - 2]  # age by one step (numpy handles the overlap)
-            buf[..., STATE_DIM] = reference[..., 0] - state[..., 0]
-            buf[..., STATE_DIM + 1] = reference[..., 1] - state[..., 1]
-        self._fill_preview(buf, state, ahead)
-        return buf
+        ahead = None if ahead is None else np.asarray(ahead, dtype=float)
+        self._buf[...] = self.advance(self._buf, np.asarray(state, dtype=float), np.asarray(reference, dtype=float),
+                                      ahead)
+        return self._buf
 
 
 #: The reward terms reported in ``info`` (each also ``cost_<term>``).
@@ -353,13 +392,14 @@ class Reward:
             ``cost_saturated``, ``reward_alive``, ``reward_precision`` and ``reward_penalty``, so that
             ``reward == reward_alive − cost_saturated + reward_precision + reward_penalty``.
         """
+        xp = array_namespace(state, action, reference)
         th, thd = state[..., 2], state[..., 7]
         e_x = reference[..., 0] - state[..., 0]
         e_z = reference[..., 1] - state[..., 1]
         if self.kind == "default":
-            act = np.abs(action[..., 0]) + np.abs(action[..., 1])
-            ex, ez = np.abs(e_x), np.abs(e_z)
-            vel = np.abs(state[..., 5] - ref_velocity[..., 0]) + np.abs(state[..., 6] - ref_velocity[..., 1])
+            act = xp.abs(action[..., 0]) + xp.abs(action[..., 1])
+            ex, ez = xp.abs(e_x), xp.abs(e_z)
+            vel = xp.abs(state[..., 5] - ref_velocity[..., 0]) + xp.abs(state[..., 6] - ref_velocity[..., 1])
         else:
             act = action[..., 0] + action[..., 1]
             ex, ez = e_x, e_z
@@ -374,18 +414,18 @@ class Reward:
         }
         if self.action_rate_weight > 0:
             da = action if prev_action is None else action - prev_action
-            terms["cost_action_rate"] = self.action_rate_weight * (np.abs(da[..., 0]) + np.abs(da[..., 1]))
+            terms["cost_action_rate"] = self.action_rate_weight * (xp.abs(da[..., 0]) + xp.abs(da[..., 1]))
         else:
             terms["cost_action_rate"] = 0.0 * th
         if self.x_precision_weight > 0:
-            precision = self.x_precision_weight * np.exp(-(e_x / self.x_precision_scale) ** 2)
+            precision = self.x_precision_weight * xp.exp(-(e_x / self.x_precision_scale) ** 2)
         else:
             precision = 0.0 * th
         cost = sum(terms.values())
         bonus = self.alive_bonus
-        cost_sat = bonus * np.tanh(cost / bonus) if self.saturated else cost
-        penalty = np.where(did_fall, -self.fall_penalty, np.where(out, -self.out_of_bounds_penalty, 0.0))
-        if np.ndim(penalty) == 0:
+        cost_sat = bonus * xp.tanh(cost / bonus) if self.saturated else cost
+        penalty = xp.where(did_fall, -self.fall_penalty, xp.where(out, -self.out_of_bounds_penalty, 0.0))
+        if xp is np and np.ndim(penalty) == 0:
             penalty = float(penalty)
         terms.update(cost_total=cost, cost_saturated=cost_sat, reward_alive=bonus, reward_precision=precision,
                      reward_penalty=penalty)
@@ -395,3 +435,30 @@ class Reward:
     def physics_error_penalty(self) -> float:
         """The reward of a step whose physics stopped being finite."""
         return -max(self.fall_penalty, self.out_of_bounds_penalty)
+
+
+def step_outcome(reward_fn: Reward, state, prev_state, action, prev_action, reference, ref_velocity,
+                 model_invalid, broken, max_abs_theta: float = FALL_ANGLE, max_abs_x: float = MAX_ABS_X):
+    """The reward, its terms and the termination of a batch of steps: the validity rules, once.
+
+    ``state`` is the state after the step (the last finite one where ``broken``), ``model_invalid``
+    whether the no-slip model stopped holding during it, ``broken`` whether the physics stopped being
+    finite. A step terminates on a fall, out of bounds, an invalid model or broken physics. An invalid
+    model (not also a fall or out of bounds) costs the fall penalty, so no policy learns physics that
+    PyBullet does not have; broken physics gets :attr:`Reward.physics_error_penalty` and no cost terms.
+    Returns ``(reward, terminated, terms, invalid)`` with ``invalid = model_invalid & ~broken``.
+    """
+    xp = array_namespace(state, action)
+    did_fall = fell(state, max_abs_theta)
+    out = out_of_bounds(state, max_abs_x)
+    invalid = model_invalid & ~broken
+    reward, terms = reward_fn(state, prev_state, action, reference, ref_velocity, did_fall, out,
+                              prev_action=prev_action)
+    penalty = xp.where(invalid & ~did_fall & ~out, -reward_fn.fall_penalty, terms["reward_penalty"])
+    reward = reward - terms["reward_penalty"] + penalty
+    error_penalty = reward_fn.physics_error_penalty
+    reward = xp.where(broken, error_penalty, reward)
+    zero = 0.0 * reward
+    terms = {k: xp.where(broken, zero, v + zero) for k, v in terms.items()}  # scalars broadcast per robot
+    terms["reward_penalty"] = xp.where(broken, error_penalty, penalty)
+    return reward, did_fall | out | invalid | broken, terms, invalid

@@ -305,16 +305,10 @@ class EWIPVectorEnv(VectorEnv):
         broken = ~np.isfinite(state).all(axis=1)
         if broken.any():
             state[broken] = prev[broken]  # keep the last finite state, as EWIPEnv keeps its last observation
-        did_fall = np.abs(state[:, 2]) > self.max_abs_theta
-        out = np.abs(state[:, 0]) > self.max_abs_x
-        invalid = np.asarray(self.sim.model_invalid, dtype=bool) & ~broken
-        reward, info = self.reward_fn(state, prev, a, ref, ref_vel, did_fall, out, prev_action=self._prev_action)
+        reward, terminated, info, invalid = task.step_outcome(
+            self.reward_fn, state, prev, a, self._prev_action, ref, ref_vel,
+            np.asarray(self.sim.model_invalid, dtype=bool), broken, self.max_abs_theta, self.max_abs_x)
         self._prev_action = a
-        penalty = np.where(invalid & ~did_fall & ~out, -self.reward_fn.fall_penalty, info["reward_penalty"])
-        reward = reward - info["reward_penalty"] + penalty
-        info["reward_penalty"] = penalty
-        reward = np.where(broken, self.reward_fn.physics_error_penalty, reward)
-        terminated = did_fall | out | invalid | broken
         truncated = ~terminated & (self._k >= self._max_steps)
         self._state = state
         ahead = self._ahead()
@@ -332,10 +326,7 @@ class EWIPVectorEnv(VectorEnv):
         info = {key: np.full(self.num_envs, value) if np.ndim(value) == 0 else np.asarray(value)
                 for key, value in info.items()}
         terms = [k for k in info if k.startswith("cost_") or k in ("reward_alive", "reward_precision")]
-        if broken.any():  # as EWIPEnv._physics_error: no cost terms, the penalty, NaN errors
-            for key in terms:
-                info[key] = np.where(broken, 0.0, info[key])
-            info["reward_penalty"] = np.where(broken, self.reward_fn.physics_error_penalty, info["reward_penalty"])
+        if broken.any():  # as EWIPEnv._physics_error: NaN errors (step_outcome zeroed the cost terms)
             for key in ("tracking_error_x", "tracking_error_z"):
                 info[key] = np.where(broken, np.nan, info[key])
         done = terminated | truncated
