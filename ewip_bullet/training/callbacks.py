@@ -109,6 +109,33 @@ class EpisodeLogger(BaseCallback):
         self.flush()
 
 
+def evaluate_paper(env, act: Callable[[np.ndarray], np.ndarray], eval_episodes: int = 1) -> dict[str, Any]:
+    """The training evaluation on the paper trajectory: ``eval_episodes`` deterministic episodes of
+    ``act`` (raw observation → action), the first from rest and the others from the env's start noise
+    (seeds 1, 2, …). Both learners' runs use it. Returns ``return``, ``length``, ``fell``,
+    ``final_error_x``, ``tracking_rms_x`` (means) and ``success`` (every episode succeeded)."""
+    u = env.unwrapped
+    episodes = []
+    for k in range(eval_episodes):
+        u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
+        obs, _ = env.reset(seed=k)
+        total, n, sq, fell = 0.0, 0, 0.0, False
+        while True:
+            obs, r, term, trunc, info = env.step(act(obs))
+            total += float(r)
+            n += 1
+            e = float(info.get("tracking_error_x", math.nan))
+            sq += e * e
+            if term or trunc:
+                fell = bool(term)
+                break
+        err = final_x_error(info["state"][0], u.trajectory)
+        episodes.append((total, n, math.sqrt(sq / max(n, 1)), fell, err, is_success(fell, err)))
+    total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
+    return {"return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
+            "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}
+
+
 class PaperEval(BaseCallback):
     """Every ``eval_freq`` steps, run the deterministic policy once on the paper
     trajectory (no reset noise) and log the result; keep the best models.
@@ -154,29 +181,14 @@ class PaperEval(BaseCallback):
     def _run(self, env, VecNormalize) -> dict[str, Any]:
         venv = self.model.get_env()
         norm = venv if isinstance(venv, VecNormalize) else None
-        u = env.unwrapped
-        episodes = []
-        for k in range(self.eval_episodes):
-            u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
-            obs, _ = env.reset(seed=k)
-            total, n, sq, fell = 0.0, 0, 0.0, False
-            while True:
-                o = norm.normalize_obs(obs[None]) if norm is not None else obs[None]
-                action, _ = self.model.predict(o, deterministic=True)
-                obs, r, term, trunc, info = env.step(action[0])
-                total += float(r)
-                n += 1
-                e = float(info.get("tracking_error_x", math.nan))
-                sq += e * e
-                if term or trunc:
-                    fell = bool(term)
-                    break
-            err = final_x_error(info["state"][0], u.trajectory)
-            episodes.append((total, n, math.sqrt(sq / max(n, 1)), fell, err, is_success(fell, err)))
-        total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
-        return {"timesteps": self.num_timesteps, "episodes": self.state.episodes, "wall_s": round(self.state.wall_s, 2),
-                "return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
-                "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}
+
+        def act(obs):
+            o = norm.normalize_obs(obs[None]) if norm is not None else obs[None]
+            return self.model.predict(o, deterministic=True)[0][0]
+
+        res = evaluate_paper(env, act, self.eval_episodes)
+        return {"timesteps": self.num_timesteps, "episodes": self.state.episodes,
+                "wall_s": round(self.state.wall_s, 2), **res}
 
     def _success_key(self, res: dict[str, Any]) -> tuple[bool, float]:
         """Order of successful evaluations for ``best_success``: ending within half the goal

@@ -126,4 +126,5 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     except (FileNotFoundError, json.JSONDecodeError, KeyError):
         return None
     path = ckdir / name
-    return path if (path / "model.zip").exists() and (path / "state.json").exists() else None
+    model = (path / "model.zip").exists() or (path / "learner.npz").exists()  # SB3's or the jax learner's
+    return path if model and (path / "state.json").exists() else None

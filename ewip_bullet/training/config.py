@@ -54,6 +54,8 @@ RUN_KEYS: dict[str, Any] = {
     "eval_episodes": 1,            # evaluation episodes on the paper trajectory: the first from rest, the
                                    # others from the env's start noise (seeds 1, 2, ...); success = all succeed
     "torch_threads": 1,            # torch intra-op threads (1: the machine has 2 cores for everything)
+    "learner": "sb3",              # "sb3" (Stable-Baselines3, torch) or "jax": the jitted learner on the JAX env
+                                   # (ewip_bullet.training.fast; backend analytic; ddpg, td3, sac or ppo)
 }
 
 #: DDPG takes separate actor and critic learning rates instead of SB3's single one.
@@ -64,6 +66,9 @@ _RESERVED = {"self", "policy", "env", "tensorboard_log", "verbose", "seed", "dev
              "_init_setup_model", "action_noise", "kwargs"}
 
 ALGORITHMS = ("ddpg", "ppo")
+#: What ``learner: jax`` trains.
+JAX_ALGORITHMS = ("ddpg", "td3", "sac", "ppo")
+LEARNERS = ("sb3", "jax")
 
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "silu", "gelu")
 
@@ -119,6 +124,7 @@ class TrainConfig:
     wrappers: list[dict[str, Any]] = field(default_factory=list)
     backend: str = "pybullet"
     eval_episodes: int = 1
+    learner: str = "sb3"
     hyperparams: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
@@ -144,16 +150,26 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         raise ConfigError(f"{source}: a config has exactly one top-level key, the algorithm "
                           f"({' or '.join(ALGORITHMS)}); got {list(data) if isinstance(data, dict) else data!r}")
     (algo, body), = data.items()
-    if algo not in ALGORITHMS:
-        raise ConfigError(f"{source}: unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
     if not isinstance(body, dict):
         raise ConfigError(f"{source}: {algo}: expected a mapping of settings, got {body!r}")
+    learner = body.get("learner", "sb3")
+    if learner not in LEARNERS:
+        raise ConfigError(f"{source}: {algo}: learner must be one of {LEARNERS}, got {learner!r}")
+    known = JAX_ALGORITHMS if learner == "jax" else ALGORITHMS
+    if algo not in known:
+        raise ConfigError(f"{source}: unknown algorithm {algo!r} for learner {learner}; choose from {', '.join(known)}")
 
-    allowed_hp = hyperparameter_keys(algo)
-    extra = DDPG_KEYS if algo == "ddpg" else {}
+    if learner == "jax":
+        from .fast.settings import hyperparameter_keys as jax_keys
+
+        allowed_hp, extra = jax_keys(algo), {}
+    else:
+        allowed_hp = hyperparameter_keys(algo)
+        extra = DDPG_KEYS if algo == "ddpg" else {}
     unknown = [k for k in body if k not in RUN_KEYS and k not in allowed_hp and k not in extra]
     if unknown:
-        raise ConfigError(f"{source}: unknown key(s) for {algo}: {', '.join(map(repr, unknown))}")
+        raise ConfigError(f"{source}: unknown key(s) for {algo}{' (learner jax)' if learner == 'jax' else ''}: "
+                          f"{', '.join(map(repr, unknown))}")
 
     run = {k: copy.deepcopy(v) for k, v in RUN_KEYS.items()}
     hp: dict[str, Any] = {}
@@ -205,8 +221,16 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         need(isinstance(norm, dict), f"normalize must be a bool or a mapping, got {norm!r}")
         bad = set(norm) - {"norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"}
         need(not bad, f"unknown normalize key(s): {', '.join(sorted(bad))}")
-    if algo == "ppo":
-        need(run["noise_type"] is None, "noise_type is for DDPG (PPO explores with its own Gaussian policy)")
+    if algo in ("ppo", "sac"):
+        need(run["noise_type"] is None, f"noise_type is for DDPG/TD3 ({algo.upper()} explores with its own policy)")
+    if learner == "jax":
+        need(run["backend"] == "analytic", "learner: jax trains on the JAX env of the analytic model: set "
+                                           "backend: analytic (evaluations still run in PyBullet)")
+        from ..envs import ENV_IDS
+        from .fast.settings import build_settings
+
+        need(run["env_id"] in ENV_IDS, f"learner: jax runs the E-WIP envs {sorted(ENV_IDS)}, not {run['env_id']!r}")
+        build_settings(algo, hp, norm, run["noise_type"], run["noise_std"], f"{source}: {algo}", ConfigError)
 
     # Values that YAML cannot express directly.
     for k in ("buffer_size", "learning_starts", "batch_size", "n_steps", "n_epochs", "gradient_steps"):
@@ -226,7 +250,7 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         noise_type=run["noise_type"], noise_std=float(run["noise_std"]), eval_freq=run["eval_freq"],
         checkpoint_freq=run["checkpoint_freq"], stop_on_success=run["stop_on_success"],
         torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], wrappers=run["wrappers"],
-        backend=run["backend"], eval_episodes=run["eval_episodes"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
+        backend=run["backend"], eval_episodes=run["eval_episodes"], learner=learner, hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
     )
 
 

@@ -302,31 +302,14 @@ def _load_json(path: Path) -> dict[str, Any]:
         return {}
 
 
-def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
-          total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
-          max_minutes: float | None = None, verbose: int = 1,
-          stop_on_success: bool | None = None, init_from: str | Path | None = None) -> dict[str, Any]:
-    """Train one variant; returns the run summary. See the module docstring for the outputs."""
-    import torch
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    cfg = load_config(config_path)
-    if n_envs is not None:
-        cfg.n_envs = int(n_envs)
-    if total_timesteps is not None:
-        cfg.n_timesteps = int(total_timesteps)
-    if stop_on_success is not None:
-        cfg.stop_on_success = bool(stop_on_success)
-    out = Path(out)
+def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, resume: bool):
+    """Start or resume the run folder ``out`` (either learner): find the checkpoint to resume, trim the
+    logs written after it, write ``run.json`` (status ``running``) and ``config.yaml``. Returns
+    ``(meta, state, ckpt, done_steps, segment, env_info)``."""
     ckpt = latest_checkpoint(out) if resume else None
     if not resume and (out / "run.json").exists():
         raise FileExistsError(f"{out} already holds a run; use --resume to continue it or choose another --out")
-    fresh_folder = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.torch_threads)
-
     meta = _load_json(out / "run.json") if ckpt is not None else {}
     if ckpt is not None:
         st = _load_json(ckpt / "state.json")
@@ -349,9 +332,9 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     env_info = _env_info(cfg.env_id, cfg.env_kwargs)
     variant = Path(config_path).stem
     meta.update({
-        "variant": meta.get("variant", variant), "algo": cfg.algo, "config_path": str(config_path),
-        "config": cfg.to_dict(), "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs, "env": env_info,
-        "seed": int(seed), "n_envs": cfg.n_envs, "n_timesteps": cfg.n_timesteps,
+        "variant": meta.get("variant", variant), "algo": cfg.algo, "learner": cfg.learner,
+        "config_path": str(config_path), "config": cfg.to_dict(), "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs,
+        "env": env_info, "seed": int(seed), "n_envs": cfg.n_envs, "n_timesteps": cfg.n_timesteps,
         "git_commit": meta.get("git_commit", git_commit(config_path)), "python": sys.version.split()[0],
         "started": meta.get("started", _now()), "status": "running",
     })
@@ -360,6 +343,53 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     meta.update({"num_timesteps": done_steps, "episodes": state.episodes, "wall_s": state.wall_s})
     write_json_atomic(out / "run.json", meta)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    return meta, state, ckpt, done_steps, segment, env_info
+
+
+def close_run(out: Path, meta: dict[str, Any], state: RunState, num_timesteps: int, status: str) -> None:
+    """Write the run's final ``run.json`` (either learner)."""
+    meta.update({"num_timesteps": int(num_timesteps), "episodes": state.episodes, "wall_s": state.wall_s,
+                 "ended": _now(), "status": status, "first_success": state.first_success,
+                 "best_eval": state.best_eval, "best_success": state.best_success})
+    meta["segments"][-1].update({"ended": _now(), "to_steps": int(num_timesteps)})
+    write_json_atomic(out / "run.json", meta)
+
+
+def report(summary: dict[str, Any], status: str) -> None:
+    print(f"[train] {status}: {summary['env_steps']} steps, {summary['episodes']} episodes, "
+          f"{summary['wall_clock_min']} min; mean max reward {summary['mean_max_reward']:.2f}; "
+          f"first success: {summary['first_success']}", flush=True)
+
+
+def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
+          total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
+          max_minutes: float | None = None, verbose: int = 1,
+          stop_on_success: bool | None = None, init_from: str | Path | None = None) -> dict[str, Any]:
+    """Train one variant; returns the run summary. See the module docstring for the outputs.
+
+    A config with ``learner: jax`` trains with the jitted learner (:mod:`ewip_bullet.training.fast`)
+    into the same run folder layout."""
+    cfg = load_config(config_path)
+    if n_envs is not None:
+        cfg.n_envs = int(n_envs)
+    if total_timesteps is not None:
+        cfg.n_timesteps = int(total_timesteps)
+    if stop_on_success is not None:
+        cfg.stop_on_success = bool(stop_on_success)
+    out = Path(out)
+    if cfg.learner == "jax":
+        from .fast.trainer import train_fast
+
+        return train_fast(cfg, config_path, seed, out, resume=resume, max_minutes=max_minutes, verbose=verbose,
+                          init_from=init_from)
+    import torch
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    fresh_folder = not out.exists()
+    meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)
+    torch.set_num_threads(cfg.torch_threads)
 
     # Seeds: env k of segment s gets seed + k + 1000 s, so a resumed run does not replay
     # the first segment's episodes; the model (torch, numpy, action noise) gets ``seed``.
@@ -424,6 +454,10 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     except KeyboardInterrupt:
         status = "interrupted"
         print("[train] interrupted: saving a checkpoint", flush=True)
+    except Exception as err:  # the record must not say finished: a study would skip the run as done
+        status = "failed"
+        meta["error"] = f"{type(err).__name__}: {err}"
+        raise
     finally:
         episode_logger.flush()
         if getattr(checkpointer, "model", None) is not None:  # learn() ran (a resume at the end does not)
@@ -431,17 +465,11 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         from .checkpoint import save_model_dir
 
         save_model_dir(model, out / "final_model")
-        meta.update({"num_timesteps": int(model.num_timesteps), "episodes": state.episodes, "wall_s": state.wall_s,
-                     "ended": _now(), "status": status, "first_success": state.first_success,
-                     "best_eval": state.best_eval, "best_success": state.best_success})
-        meta["segments"][-1].update({"ended": _now(), "to_steps": int(model.num_timesteps)})
-        write_json_atomic(out / "run.json", meta)
+        close_run(out, meta, state, model.num_timesteps, status)
         venv.close()
         if previous_handler is not None:
             signal.signal(signal.SIGTERM, previous_handler)
     summary = write_summary(out)
     if verbose:
-        print(f"[train] {status}: {summary['env_steps']} steps, {summary['episodes']} episodes, "
-              f"{summary['wall_clock_min']} min; mean max reward {summary['mean_max_reward']:.2f}; "
-              f"first success: {summary['first_success']}", flush=True)
+        report(summary, status)
     return summary
