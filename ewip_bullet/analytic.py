@@ -138,8 +138,10 @@ def substep(xp, fns: dict[str, Callable], pv: tuple, c: dict, q: tuple, tau, f_i
     # impulse λ eⱼ (Bullet's joint-limit constraint) moves q̇ by M⁻¹ eⱼ λ so that the joint lands
     # exactly on the limit; the accelerations get its share, for the contact-force check.
     for j, lo, hi, column in ((2, c["l_lo"], c["l_hi"], "minv_l"), (1, -_THETA_LIMIT, _THETA_LIMIT, "minv_theta")):
-        nxt = (l, th)[j == 1] + dt * vel[j]
-        gap = xp.clip(nxt, lo, hi) - nxt
+        pos, step = (l, th)[j == 1], dt * vel[j]
+        nxt = pos + step
+        # (limit − pos) − step, not clip(nxt) − nxt: exact where pos sits on the limit, also in float32.
+        gap = xp.where(nxt > hi, (hi - pos) - step, xp.where(nxt < lo, (lo - pos) - step, 0.0 * pos))
         if lazy_stops and not gap.any():
             continue
         col = fns[column](th, l, *pv)

@@ -265,8 +265,12 @@ class JaxEWIPEnv:
         dt = self.physics_dt
         # The push: an impulse over the first physics step of its control step.
         push = jnp.where(s.k == s.push_k, s.push_impulse, 0.0)
-        force = (push / dt, 0.0 * push)
-        q, invalid = substep(jnp, self._fns, pv, c, tuple(s.q.T), tau, f_in, force, dt)
+        q0 = tuple(s.q.T)
+        # As AnalyticSim: the model with the bob force for the whole batch only on a step with a push.
+        q, invalid = jax.lax.cond(
+            jnp.any(push != 0.0),
+            lambda: substep(jnp, self._fns, pv, c, q0, tau, f_in, (push / dt, 0.0 * push), dt),
+            lambda: substep(jnp, self._fns, pv, c, q0, tau, f_in, None, dt))
 
         def body(_, carry):
             q, invalid = carry

@@ -45,7 +45,8 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
     if which not in CHOICES:
         raise ValueError(f"which must be one of {CHOICES}, got {which!r}")
     order = [which] + ([c for c in CHOICES if c != which] if fallback else [])
-    chosen = next((c for c in order if (run_dir / c / "model.zip").exists()), None)
+    chosen = next((c for c in order if (run_dir / c / "model.zip").exists()
+                   or (run_dir / c / "policy.json").exists()), None)
     if chosen is None:
         raise FileNotFoundError(f"{run_dir} has no {' / '.join(order)} model")
     run = json.loads((run_dir / "run.json").read_text())
@@ -68,6 +69,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "error_history": env.get("error_history", 0),
         "observation_dim": env.get("observation_dim"),
         "normalize": (run_dir / chosen / "vecnormalize.pkl").exists(),
+        "learner": run.get("learner", "sb3"),
         "model": chosen,
         "seed": run["seed"],
         "steps": evaluation["timesteps"] if evaluation else run.get("num_timesteps"),
@@ -80,7 +82,24 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "commit": run.get("git_commit"),
         "config": run.get("config"),
     }
+    if (run_dir / chosen / "policy.json").exists():  # the jax learner saves data-only folders
+        return copy_policy_folder(run_dir / chosen, dest, meta)
     return convert_sb3(run_dir / chosen, dest, meta)
+
+
+def copy_policy_folder(src: str | Path, dest: str | Path, meta: dict[str, Any]) -> Path:
+    """Write ``dest`` from the data-only folder ``src`` (a jax-learner model) with ``meta`` as its provenance:
+    the actor and normalisation are read back and written again, so ``policy.json`` describes them."""
+    from safetensors.torch import load_file
+
+    from ..controllers.policy import META_FILE, WEIGHTS_FILE
+
+    src = Path(src)
+    data = json.loads((src / META_FILE).read_text())
+    spec = ActorSpec.from_dict(data["actor"])
+    norm = Normalization.from_dict(data.get("normalization"), spec.layers[0])
+    meta = {**meta, "normalize": norm is not None}
+    return save_policy(dest, spec, load_file(str(src / WEIGHTS_FILE)), norm, meta)
 
 
 def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any]) -> Path:
