@@ -38,6 +38,21 @@ from .settings import build_settings, make_learner
 MODEL_DIRS = ("best_model", "first_success", "best_success", "final_model")
 
 
+def use_compilation_cache() -> None:
+    """Keep XLA's compiled programs on disk (``EWIP_JAX_CACHE``, default ``~/.cache/ewip_bullet/jax``;
+    ``off`` disables it): a resumed run, a study's next seed and the tests then skip most of the compile."""
+    import jax
+
+    where = os.environ.get("EWIP_JAX_CACHE", str(Path.home() / ".cache" / "ewip_bullet" / "jax"))
+    if where.lower() in ("off", "0", ""):
+        return
+    try:
+        jax.config.update("jax_compilation_cache_dir", where)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except (AttributeError, ValueError):  # pragma: no cover - an older jax without the option
+        pass
+
+
 def make_jax_env(cfg: TrainConfig, bank_seed: int = 0):
     """The training env of a config: :class:`~ewip_bullet.envs.jax_env.JaxEWIPEnv` with ``n_envs`` robots."""
     from ...envs import ENV_IDS
@@ -257,13 +272,11 @@ def train_fast(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, 
     from ..trainer import _raise_interrupt, close_run, make_eval_env, open_run, report, write_summary
 
     fresh_folder = not out.exists()
-    try:  # everything a config can get wrong, before the run folder exists
-        env = make_jax_env(cfg)
-        learner = learner_for(cfg, env)
-    except ConfigError:
-        raise
+    use_compilation_cache()
+    env = make_jax_env(cfg)  # everything a config can get wrong fails here, before the run folder exists
+    learner = learner_for(cfg, env)
     meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)
-    template = learner.init(jax.random.key(int(seed)))
+    template = jax.jit(learner.init)(jax.random.key(int(seed)))  # jitted: eager init compiles op by op
     if ckpt is not None:
         st = load_learner_checkpoint(ckpt, template)
     else:
