@@ -45,6 +45,7 @@ class OffPolicySettings:
     target_policy_noise: float = 0.0   # TD3: 0.2
     target_noise_clip: float = 0.5
     noise_std: float = 0.1             # DDPG/TD3 exploration
+    noise_type: str = "normal"         # or "ornstein-uhlenbeck" (SB3's: θ 0.15, dt 0.01, reset per episode)
     net_arch: tuple[int, ...] = (400, 300)
     ent_coef_init: float = 1.0         # SAC ('auto_1.0')
     log_std_init: float = 0.0          # SAC: the initial bias of the log-std head
@@ -88,6 +89,7 @@ class OffPolicyState(NamedTuple):
     key: Any
     steps: Any
     updates: Any
+    ou: Any               # (N, 2) Ornstein-Uhlenbeck noise state (zeros with Gaussian noise)
 
 
 class OffPolicy:
@@ -133,7 +135,7 @@ class OffPolicy:
         return _distinct(OffPolicyState(actor, critics, copy(actor), copy(critics), log_alpha, self.tx_actor.init(actor),
                               self.tx_critic.init(critics), self.tx_alpha.init(log_alpha),
                               RunningStats.create((dim,)), RunningStats.create(()), jnp.zeros(n), buf, env_state, obs,
-                              tracker, keys[2], jnp.asarray(0, jnp.int32), jnp.asarray(0, jnp.int32)))
+                              tracker, keys[2], jnp.asarray(0, jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((n, 2))))
 
     # ---------------------------------------------------------------- networks
     def _norm(self, stats, obs):
@@ -244,11 +246,18 @@ class OffPolicy:
         key, k_act, k_rand, k_upd = jax.random.split(st.key, 4)
         obs_stats = st.obs_stats.update(st.obs) if s.norm_obs else st.obs_stats
         obs_n = self._norm(obs_stats, st.obs)
+        ou = st.ou
         if s.algo == "sac":
             action, _ = self._sac_sample(st.actor, obs_n, k_act)
         else:
             mean = jnp.tanh(mlp_apply(st.actor, obs_n, "relu"))
-            action = jnp.clip(mean + s.noise_std * jax.random.normal(k_act, mean.shape), -1.0, 1.0)
+            white = jax.random.normal(k_act, mean.shape)
+            if s.noise_type == "ornstein-uhlenbeck":
+                ou = st.ou + 0.15 * (0.0 - st.ou) * 1e-2 + s.noise_std * jnp.sqrt(1e-2) * white
+                action = jnp.clip(mean + ou, -1.0, 1.0)
+            else:
+                ou = st.ou
+                action = jnp.clip(mean + s.noise_std * white, -1.0, 1.0)
         warmup = st.steps < s.learning_starts
         action = jnp.where(warmup, jax.random.uniform(k_rand, action.shape, minval=-1.0, maxval=1.0), action)
         env_state, obs, reward, terminated, truncated, info = env.step(st.env, action)
@@ -265,7 +274,7 @@ class OffPolicy:
                         put(b.next_obs, info["final_obs"]), put(b.terminated, terminated),
                         jnp.minimum(b.size + env.num_envs, self.capacity), (b.ptr + env.num_envs) % self.capacity)
         st = st._replace(obs_stats=obs_stats, ret_stats=ret_stats, ret=ret, buffer=buffer, env=env_state, obs=obs,
-                         tracker=tracker, key=key, steps=st.steps + env.num_envs)
+                         tracker=tracker, key=key, steps=st.steps + env.num_envs, ou=ou * ~done[:, None])
 
         def learn(st):
             return jax.lax.fori_loop(0, s.gradient_steps, lambda i, x: self._update(x, jax.random.fold_in(k_upd, i)), st)

@@ -17,7 +17,7 @@ algorithm             keys (SB3's meaning)
 ====================  =====================================================================
 
 and the run keys ``normalize`` (norm_obs, norm_reward, clip_obs, clip_reward, epsilon; its gamma is
-the learner's), ``noise_type`` (``normal`` or null) and ``noise_std`` for DDPG/TD3.
+the learner's), ``noise_type`` (``normal``, ``ornstein-uhlenbeck`` or null) and ``noise_std`` for DDPG/TD3.
 """
 
 from __future__ import annotations
@@ -184,9 +184,10 @@ def build_settings(algo: str, hp: dict[str, Any], normalize: dict[str, Any] | No
         if noise_type is not None:
             c.fail("noise_type", "SAC explores with its own policy; leave noise_type null")
     else:
-        if noise_type not in (None, "normal"):
-            c.fail("noise_type", f"the jax learner's {algo} takes normal (or null) noise, got {noise_type!r}")
+        if noise_type not in (None, "normal", "ornstein-uhlenbeck"):
+            c.fail("noise_type", f"the jax learner's {algo} takes normal, ornstein-uhlenbeck or null, got {noise_type!r}")
         out["noise_std"] = 0.0 if noise_type is None else c.number("noise_std", noise_std, 0)
+        out["noise_type"] = noise_type or "normal"
     return OffPolicySettings(**out)
 
 
