@@ -109,6 +109,8 @@ def test_train_resume_export_init_from(tmp_path, algo):
     meta = json.loads((run / "run.json").read_text())
     assert meta["num_timesteps"] >= 1024 and [s["from_steps"] for s in meta["segments"]][1] >= 512
     assert len((run / "episodes.csv").read_text().splitlines()) - 1 == meta["episodes"]
+    if algo != "ppo":
+        return  # export and init-from are the learner's, not the algorithm's: once is enough
 
     # ewip train export writes the shipped format with the run's provenance.
     dest = tmp_path / "policy"

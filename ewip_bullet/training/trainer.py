@@ -32,9 +32,9 @@ import numpy as np
 import yaml
 
 from ..task import SUCCESS_TOLERANCE
-from .callbacks import (Checkpointer, EpisodeLogger, PaperEval, RunState, WallClockLimit, truncate_csv,
-                        write_json_atomic)
 from .checkpoint import latest_checkpoint, load_replay_buffer
+from .runlog import truncate_csv
+from .runstate import RunState, write_json_atomic
 from .config import ConfigError, TrainConfig, algorithm_class, build_policy_kwargs, load_config
 
 #: Episodes averaged for the "mean max reward" column (MATLAB RL Toolbox's default
@@ -384,6 +384,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
                           init_from=init_from)
     import torch
     from stable_baselines3.common.logger import configure
+
+    from .callbacks import Checkpointer, EpisodeLogger, PaperEval, WallClockLimit
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from ...task import SUCCESS_TOLERANCE
 from ...controllers.policy import ActorSpec, Normalization, load_policy, save_policy
-from ..callbacks import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
+from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
 from ..checkpoint import _fsync_dir
 from ..config import ConfigError, TrainConfig
 from ..runstate import RunState, write_json_atomic
