@@ -223,13 +223,16 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         need(not bad, f"unknown normalize key(s): {', '.join(sorted(bad))}")
     if algo in ("ppo", "sac"):
         need(run["noise_type"] is None, f"noise_type is for DDPG/TD3 ({algo.upper()} explores with its own policy)")
+    from ..envs import ENV_IDS
+
+    need(run["env_id"] in ENV_IDS, f"env_id must be an E-WIP env, one of {sorted(ENV_IDS)}; got {run['env_id']!r}")
+    if learner == "sb3":
+        check_sb3_values(algo, hp, f"{source}: {algo}")
     if learner == "jax":
         need(run["backend"] == "analytic", "learner: jax trains on the JAX env of the analytic model: set "
                                            "backend: analytic (evaluations still run in PyBullet)")
-        from ..envs import ENV_IDS
         from .fast.settings import build_settings
 
-        need(run["env_id"] in ENV_IDS, f"learner: jax runs the E-WIP envs {sorted(ENV_IDS)}, not {run['env_id']!r}")
         build_settings(algo, hp, norm, run["noise_type"], run["noise_std"], f"{source}: {algo}", ConfigError)
 
     # Values that YAML cannot express directly.
@@ -252,6 +255,57 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], wrappers=run["wrappers"],
         backend=run["backend"], eval_episodes=run["eval_episodes"], learner=learner, hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
     )
+
+
+def check_sb3_values(algo: str, hp: dict[str, Any], where: str) -> None:
+    """Check the types and ranges of the SB3 settings a config gives (before any run folder exists), so
+    that a value SB3 would only reject mid-training (``gamma: "high"``) is refused with the key's name."""
+    from .fast.settings import _Checker
+
+    c = _Checker(where, ConfigError)
+    for k in ("gamma", "gae_lambda"):
+        if k in hp:
+            c.number(k, hp[k], 0, 1)
+    if "tau" in hp:
+        c.number("tau", hp["tau"], 0, 1, lo_open=True)
+    for k in ("learning_rate", "learning_rate_actor", "learning_rate_critic"):  # 0: a frozen network (tests)
+        if k in hp:
+            c.number(k, hp[k], 0)
+    for k in ("clip_range", "max_grad_norm"):
+        if k in hp:
+            c.number(k, hp[k], 0, lo_open=True)
+    for k in ("vf_coef", "ent_coef", "target_policy_noise", "target_noise_clip"):
+        if k in hp:
+            c.number(k, hp[k], 0)
+    for k in ("n_steps", "batch_size", "n_epochs", "buffer_size", "policy_delay"):
+        if k in hp:
+            c.integer(k, hp[k], 1)
+    if "learning_starts" in hp:
+        c.integer("learning_starts", hp["learning_starts"], 0)
+    for k in ("gradient_steps", "sde_sample_freq"):  # -1: SB3's "as many as env steps" / "only at rollout start"
+        if k in hp and hp[k] != -1:
+            c.integer(k, hp[k], 1)
+    for k in ("use_sde", "normalize_advantage", "optimize_memory_usage"):
+        if k in hp:
+            c.boolean(k, hp[k])
+    tf = hp.get("train_freq", 1)
+    ok = (isinstance(tf, int) and not isinstance(tf, bool) and tf >= 1) or (
+        isinstance(tf, (list, tuple)) and len(tf) == 2 and isinstance(tf[0], int) and not isinstance(tf[0], bool)
+        and tf[0] >= 1 and tf[1] in ("step", "episode"))
+    if not ok:
+        c.fail("train_freq", f"must be a positive integer or [n, step|episode], got {tf!r}")
+    pk = hp.get("policy_kwargs") or {}
+    if isinstance(pk, dict):
+        arch = pk.get("net_arch")
+        if isinstance(arch, dict):
+            for part, v in arch.items():
+                if part not in ("pi", "vf", "qf"):
+                    c.fail("policy_kwargs.net_arch", f"takes pi, vf (and qf), got {part!r}")
+                c.arch(f"policy_kwargs.net_arch.{part}", v)
+        elif arch is not None:
+            c.arch("policy_kwargs.net_arch", arch)
+        if "log_std_init" in pk:
+            c.number("policy_kwargs.log_std_init", pk["log_std_init"], -20, 2)
 
 
 def build_policy_kwargs(policy_kwargs: dict[str, Any] | None) -> dict[str, Any] | None:

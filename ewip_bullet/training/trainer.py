@@ -417,7 +417,12 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         if "policy_kwargs" in hp:
             hp["policy_kwargs"] = build_policy_kwargs(hp["policy_kwargs"])
         extra = {"action_noise": _action_noise(cfg, venv.action_space.shape[0])} if cfg.algo == "ddpg" else {}
-        model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
+        try:
+            model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
+        except (TypeError, ValueError, AssertionError) as err:  # SB3's own checks of the settings
+            if fresh_folder:  # no half-made run folder: a corrected rerun must not need --resume
+                shutil.rmtree(out, ignore_errors=True)
+            raise ConfigError(f"{config_path}: {cfg.algo}: Stable-Baselines3 refused the settings: {err}") from None
         if init_from is not None:
             try:
                 source = init_from_policy(model, venv, init_from, cfg.env_kwargs, env_info.get("control_dt"))

@@ -100,7 +100,7 @@ def build_settings(algo: str, hp: dict[str, Any], normalize: dict[str, Any] | No
         out["gamma"] = c.number("gamma", hp["gamma"], 0, 1)
     for k in ("learning_rate", "learning_rate_actor", "learning_rate_critic"):
         if k in hp:
-            out[k] = c.number(k, hp[k], 0, lo_open=True)
+            out[k] = c.number(k, hp[k], 0)
     if "batch_size" in hp:
         out["batch_size"] = c.integer("batch_size", hp["batch_size"])
 

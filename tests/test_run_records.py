@@ -1,0 +1,56 @@
+"""A run's record tells the truth: settings are checked for types and values before a run folder exists,
+and a run that raises is recorded as failed (a study then resumes it instead of skipping it)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ewip_bullet.study import DONE_STATUSES
+from ewip_bullet.training.config import ConfigError, parse_config
+from ewip_bullet.training.trainer import train
+
+
+def _ppo(**over) -> dict:
+    body = {"env_id": "EWIP-v0", "env_kwargs": {"control_dt": 0.05}, "n_timesteps": 64, "n_steps": 32,
+            "batch_size": 32, "n_epochs": 1, "eval_freq": 10_000, "checkpoint_freq": 10_000,
+            "policy_kwargs": {"net_arch": [8]}}
+    body.update(over)
+    return {"ppo": body}
+
+
+@pytest.mark.parametrize("over, key", [({"gamma": "high"}, "gamma"), ({"gamma": 1.5}, "gamma"),
+                                       ({"learning_rate": -1e-3}, "learning_rate"), ({"n_steps": 2.5}, "n_steps"),
+                                       ({"use_sde": "yes"}, "use_sde"), ({"env_id": "CartPole-v1"}, "E-WIP"),
+                                       ({"policy_kwargs": {"net_arch": [64, -1]}}, "net_arch"),
+                                       ({"clip_range": 0}, "clip_range")])
+def test_sb3_settings_are_checked_for_types_and_values(over, key):
+    with pytest.raises(ConfigError, match=key):
+        parse_config(_ppo(**over))
+
+
+def test_a_run_that_raises_is_recorded_failed(tmp_path, monkeypatch):
+    from ewip_bullet.training import callbacks
+
+    def boom(self):
+        raise RuntimeError("the learner blew up")
+
+    monkeypatch.setattr(callbacks.EpisodeLogger, "_on_step", boom)
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(yaml.safe_dump(_ppo()))
+    with pytest.raises(RuntimeError, match="blew up"):
+        train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0)
+    meta = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert meta["status"] == "failed" and meta["status"] not in DONE_STATUSES
+    assert "the learner blew up" in meta["error"]
+
+
+def test_settings_sb3_refuses_leave_no_run_folder(tmp_path):
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(yaml.safe_dump(_ppo(batch_size=1)))  # SB3: "batch_size must be greater than 1"
+    with pytest.raises(ConfigError, match="Stable-Baselines3 refused"):
+        train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0)
+    assert not Path(tmp_path / "run").exists()
