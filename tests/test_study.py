@@ -128,7 +128,18 @@ def test_plan_refuses_a_folder_of_another_config(tmp_path: Path) -> None:
     assert plan_action(run) == "resume"
 
 
-def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
+def _study_cli(*args: str) -> tuple[int, str]:
+    """``ewip study`` in a fresh process, as a user runs it: Ray forks its workers, which must not
+    happen in a process where another test has started JAX's threads (a deadlock JAX warns of)."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "ewip_bullet.cli", "study", *args], capture_output=True, text=True,
+                         timeout=900)
+    return res.returncode, res.stdout + res.stderr
+
+
+def test_smoke_study_end_to_end(tmp_path: Path) -> None:
     """The smoke study plus a broken variant on a local Ray (2 CPUs): the broken run fails alone and
     the study exits 1; a rerun skips the finished run and resumes the one marked killed."""
     spec = yaml.safe_load((STUDIES / "smoke.yaml").read_text())
@@ -137,7 +148,8 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
     spec["variants"]["broken"] = {"config": str(CONFIGS / "ddpg_eh.yaml"),  # an env kwarg the env refuses
                                   "overrides": {"ddpg": {"n_timesteps": 10, "env_kwargs": {"no_such_kwarg": 1}}}}
     out = tmp_path / "study"
-    assert main([str(_study(tmp_path, spec)), "--out", str(out), "--max-concurrent", "2"]) == 1
+    rc, output = _study_cli(str(_study(tmp_path, spec)), "--out", str(out), "--max-concurrent", "2")
+    assert rc == 1, output
     rows = _rows(out / "summary.csv")
     assert set(rows) == {("ppo", 0), ("ddpg_eh", 0), ("broken", 0)}
     for key, steps in ((("ppo", 0), 256), (("ddpg_eh", 0), 300)):
@@ -149,14 +161,15 @@ def test_smoke_study_end_to_end(tmp_path: Path, capsys) -> None:
     assert broken["status"] == "failed" and "no_such_kwarg" in Path(broken["log"]).read_text()
     record = json.loads((out / "study.json").read_text())
     assert record["n_failed"] == 1 and record["ray_address"] and record["started"] <= record["ended"]
-    assert "3/3" in capsys.readouterr().out
+    assert "3/3" in output
 
     # Simulate a kill of the PPO run: run.json says running, its checkpoints are there.
     meta_path = out / "ppo" / "seed_0" / "run.json"
     meta = json.loads(meta_path.read_text())
     meta["status"] = "running"
     meta_path.write_text(json.dumps(meta))
-    assert main([str(STUDIES / "smoke.yaml"), "--out", str(out), "--max-concurrent", "2"]) == 0
+    rc, output = _study_cli(str(STUDIES / "smoke.yaml"), "--out", str(out), "--max-concurrent", "2")
+    assert rc == 0, output
     rows = _rows(out / "summary.csv")
     assert set(rows) == {("ppo", 0), ("ddpg_eh", 0)}
     assert (rows[("ppo", 0)]["action"], rows[("ppo", 0)]["status"]) == ("resume", "finished")
