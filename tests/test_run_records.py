@@ -54,3 +54,13 @@ def test_settings_sb3_refuses_leave_no_run_folder(tmp_path):
     with pytest.raises(ConfigError, match="Stable-Baselines3 refused"):
         train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0)
     assert not Path(tmp_path / "run").exists()
+
+
+def test_a_run_outside_the_checkout_records_the_codes_commit(tmp_path):
+    """A study's runs may live outside the repository: the commit recorded is the one of the code."""
+    from ewip_bullet.training import trainer
+
+    package = Path(trainer.__file__).resolve().parent
+    assert trainer.code_commit(tmp_path / "cfg.yaml") == trainer.git_commit(package)
+    if (package.parent / ".git").exists():
+        assert trainer.code_commit(tmp_path / "cfg.yaml") != "unknown"

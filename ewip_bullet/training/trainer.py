@@ -192,6 +192,13 @@ def git_commit(where: str | Path = ".") -> str:
         return "unknown"
 
 
+def code_commit(config_path: str | Path) -> str:
+    """The commit of the code that trains: the checkout holding this package (an editable install or a
+    worktree), else the one holding the config. A study's run folders may live outside any checkout."""
+    here = git_commit(Path(__file__).resolve().parent)
+    return here if here != "unknown" else git_commit(config_path)
+
+
 def _raise_interrupt(signum, frame):  # pragma: no cover - exercised by `kill`
     raise KeyboardInterrupt
 
@@ -335,11 +342,11 @@ def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, re
         "variant": meta.get("variant", variant), "algo": cfg.algo, "learner": cfg.learner,
         "config_path": str(config_path), "config": cfg.to_dict(), "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs,
         "env": env_info, "seed": int(seed), "n_envs": cfg.n_envs, "n_timesteps": cfg.n_timesteps,
-        "git_commit": meta.get("git_commit", git_commit(config_path)), "python": sys.version.split()[0],
+        "git_commit": meta.get("git_commit", code_commit(config_path)), "python": sys.version.split()[0],
         "started": meta.get("started", _now()), "status": "running",
     })
     meta.setdefault("segments", []).append({"started": _now(), "from_steps": done_steps,
-                                            "git_commit": git_commit(config_path)})
+                                            "git_commit": code_commit(config_path)})
     meta.update({"num_timesteps": done_steps, "episodes": state.episodes, "wall_s": state.wall_s})
     write_json_atomic(out / "run.json", meta)
     (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
