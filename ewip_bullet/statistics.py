@@ -21,6 +21,7 @@ import csv
 import hashlib
 import json
 import math
+import os
 import sys
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -114,6 +115,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, higher_is_better: b
 
 def read_episodes(paths: Iterable[str | Path]) -> list[dict[str, str]]:
     rows: list[dict[str, str]] = []
+    seen: dict[tuple, str] = {}  # across the tables: an episode read twice would count twice
     for path in paths:
         path = Path(path)
         if not path.is_file():
@@ -123,12 +125,48 @@ def read_episodes(paths: Iterable[str | Path]) -> list[dict[str, str]]:
             missing = set(EPISODE_FIELDS) - set(reader.fieldnames or ()) - set(OPTIONAL_FIELDS)
             if missing:
                 raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
-            for r in reader:
+            before = len(rows)
+            for line, r in enumerate(reader, start=2):
                 for key, default in OPTIONAL_FIELDS.items():
                     if r.get(key) in (None, ""):
                         r[key] = default if default is not None else _evaluation_of(r["reference"])
+                _check_episode_row(r, f"{path}, line {line}")
+                key = tuple(r[k] for k in ("protocol", "config", "variant", "seed", "evaluation", "reference", "episode"))
+                if key in seen:
+                    raise ValueError(f"{path}, line {line}: the same episode as {seen[key]} "
+                                     f"(protocol, config, variant, seed, evaluation, reference, episode = {key})")
+                seen[key] = f"{path}, line {line}"
                 rows.append(r)
+            if len(rows) == before:
+                raise ValueError(f"{path}: no episodes (a header only)")
     return rows
+
+
+def _check_episode_row(r: dict[str, str], where: str) -> None:
+    """An episode row's values as data: 0/1 flags, finite non-negative errors and energies, an integer seed."""
+    def num(key: str, allow_nan: bool = False) -> float:
+        try:
+            v = float(r[key])
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: {key} must be a number, got {r[key]!r}") from None
+        if math.isnan(v) and allow_nan:
+            return v
+        if not math.isfinite(v) or v < 0:
+            raise ValueError(f"{where}: {key} must be finite and >= 0, got {r[key]!r}")
+        return v
+
+    for key in ("success", "fell"):
+        if r[key] not in ("0", "1"):
+            raise ValueError(f"{where}: {key} must be 0 or 1, got {r[key]!r}")
+    for key in ("rms_x_error", "final_x_error", "energy", "smoothness"):
+        num(key)
+    for key in ("max_abs_theta_final_hold", "abs_theta_last_second", "max_x_dot", "settle_time"):
+        num(key, allow_nan=True)  # nan: not defined for that episode (it fell, or never settled)
+    if r["seed"] != "all":
+        try:
+            int(r["seed"])
+        except ValueError:
+            raise ValueError(f"{where}: seed must be an integer, got {r['seed']!r}") from None
 
 
 def _evaluation_of(reference: str) -> str:
@@ -154,12 +192,16 @@ def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[d
 
 
 def write_table(rows: Sequence[dict[str, Any]], path: Path, fields: Sequence[str]) -> None:
+    """Write a CSV through a temporary file and a rename: a crash leaves the old table whole."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(fields))
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items() if k in fields})
+    os.replace(tmp, path)
 
 
 def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequence[str] = ("rms_x_error",
@@ -546,7 +588,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--targets", default=None, metavar="CSV",
                    help="also write the tracking targets of every tracking-protocol variant (all seeds and its "
                         "median seed; needs LQR and MPC (preview) held-out episodes) to this CSV")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing output files (--out, --figure, --targets, the --evaluate episode table)")
     args = p.parse_args(argv)
+    outputs = [args.out, args.figure] + ([args.targets] if args.targets else []) + (
+        [args.episodes[0]] if (args.evaluate or args.evaluate_config) and args.episodes else [])
+    existing = [o for o in outputs if Path(o).exists()]
+    if existing and not args.force:
+        print(f"ewip stats: would replace {', '.join(existing)}; pass --force to regenerate them "
+              "(the defaults are the committed docs/data files)", file=sys.stderr)
+        return 2
     if args.starts < 1 or args.held_out < 0 or args.reps < 100 or args.scenario_starts < 1:
         p.error("--starts and --scenario-starts must be >= 1, --held-out >= 0 and --reps >= 100")
     if (args.evaluate or args.evaluate_config) and (len(args.episodes) != 1 or (args.evaluate and args.evaluate_config)):

@@ -136,12 +136,14 @@ def parse_seeds(value: Any, where: str) -> list[int]:
 
 
 def _load_yaml(path: Path, what: str) -> Any:
+    from ._validate import load_yaml
+
     try:
-        return yaml.safe_load(path.read_text())
+        return load_yaml(path.read_text(), f"{what} {path}")
     except FileNotFoundError:
         raise StudyError(f"{what} not found: {path}") from None
-    except yaml.YAMLError as e:
-        raise StudyError(f"{what} {path} is not valid YAML: {e}") from None
+    except ValueError as e:
+        raise StudyError(str(e)) from None
 
 
 def _display_path(path: Path) -> str:

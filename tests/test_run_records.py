@@ -64,3 +64,68 @@ def test_a_run_outside_the_checkout_records_the_codes_commit(tmp_path):
     assert trainer.code_commit(tmp_path / "cfg.yaml") == trainer.git_commit(package)
     if (package.parent / ".git").exists():
         assert trainer.code_commit(tmp_path / "cfg.yaml") != "unknown"
+
+
+# --------------------------------------------------------------------------- inputs as data, no overwrites
+
+def _md5(path: Path) -> str:
+    import hashlib
+
+    return hashlib.md5(Path(path).read_bytes()).hexdigest()
+
+
+def test_yaml_with_a_key_given_twice_is_refused(tmp_path):
+    from ewip_bullet.training.config import load_config
+
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("ppo:\n  env_id: EWIP-v0\n  n_timesteps: 64\n  gamma: 0.9\n  gamma: 0.99\n")
+    with pytest.raises(ConfigError, match="'gamma' appears twice"):
+        load_config(cfg)
+
+
+@pytest.mark.parametrize("column, value, match", [("success", "5", "success must be 0 or 1"),
+                                                  ("rms_x_error", "-0.2", "rms_x_error must be finite"),
+                                                  ("energy", "nan", "energy must be finite")])
+def test_episode_tables_are_checked_as_data(tmp_path, column, value, match):
+    from ewip_bullet.statistics import main
+
+    src = Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv"
+    lines = src.read_text().splitlines()
+    header = lines[0].split(",")
+    row = lines[1].split(",")
+    row[header.index(column)] = value
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([lines[0], ",".join(row)] + lines[2:]) + "\n")
+    out = tmp_path / "stats.csv"
+    assert main([str(bad), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
+    assert not out.exists()
+    dup = tmp_path / "dup.csv"
+    dup.write_text("\n".join(lines + [lines[1]]) + "\n")
+    assert main([str(dup), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
+    header_only = tmp_path / "empty.csv"
+    header_only.write_text(lines[0] + "\n")
+    assert main([str(header_only), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
+
+
+def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
+    from ewip_bullet.statistics import main as stats
+    from ewip_bullet.training.export import main as export
+
+    root = Path(__file__).resolve().parents[1]
+    out, fig = tmp_path / "stats.csv", tmp_path / "f.png"
+    out.write_text("precious\n")
+    before = _md5(out)
+    table = str(root / "docs" / "data" / "paper_baselines_episodes.csv")
+    assert stats([table, "--out", str(out), "--figure", str(fig), "--reps", "100"]) == 2
+    assert _md5(out) == before and "--force" in capsys.readouterr().err
+    assert stats([table, "--out", str(out), "--figure", str(fig), "--reps", "100", "--force"]) == 0
+    assert _md5(out) != before
+
+    dest = tmp_path / "ppo_eh"
+    import shutil
+
+    shutil.copytree(root / "policies" / "ppo_eh", dest)
+    sums = {p.name: _md5(p) for p in dest.iterdir()}
+    assert export([str(root / "policies" / "ddpg_eh"), str(dest)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert {p.name: _md5(p) for p in dest.iterdir()} == sums

@@ -42,17 +42,13 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from .. import task
-from ..analytic import _PARAM_NAMES, _THETA_LIMIT, _compiled, substep  # noqa: F401
+from ..analytic import _THETA_LIMIT, _compiled, substep
 from ..model import _param_values
 from ..params import EWIPParams
-from ..task import STATE_DIM, Observation, Reward
+from ..task import Observation, Reward
 from ..trajectory import PAPER_TRAJECTORY, Trajectory, paper_trajectory
 
 __all__ = ["JaxEWIPEnv", "EnvState"]
-
-#: Waypoints kept per reference (a family reference has 2 + 2·segments).
-_CONSTANTS = ("radius", "mu", "l_lo", "l_hi", "g_total", "m_p", "c_r", "friction_acc", "tau_max", "f_in_max")
-
 
 class EnvState(NamedTuple):
     """The batch's state (a pytree; every leaf has N rows)."""

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Union
 
-import yaml
 
 from .._validate import require_known_keys
 from ..envs.wrappers import check_wrapper_specs
@@ -177,10 +176,9 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"evaluation config not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path}: not valid YAML ({err})") from err
+    from .._validate import load_yaml
+
+    data = load_yaml(path.read_text(), str(path))
     require_known_keys(data, (f.name for f in fields(EvalConfig)), str(path))
     if not isinstance(data.get("controllers"), list) or not data["controllers"]:
         raise ValueError(f"{path}: 'controllers' must list at least one controller")

@@ -6,19 +6,15 @@ All step counts are total env steps (``model.num_timesteps``), whatever ``n_envs
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ..task import SUCCESS_TOLERANCE
-from .runlog import (EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper,  # noqa: F401
-                     truncate_csv)
-from .runstate import RunState, write_json_atomic  # noqa: F401  (re-exported for the trainer)
+from .runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
+from .runstate import RunState
 
 class EpisodeLogger(BaseCallback):
     """Per-episode CSV (``episodes.csv``) and TensorBoard means of return, length,

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from ..envs.wrappers import check_wrapper_specs
 
@@ -137,10 +136,14 @@ class TrainConfig:
 def load_config(path: str | Path) -> TrainConfig:
     """Read and check a YAML config file."""
     path = Path(path)
+    from .._validate import load_yaml
+
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text(), str(path))
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     return parse_config(data, source=str(path))
 
 

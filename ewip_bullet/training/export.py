@@ -176,7 +176,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dest", help="e.g. policies/ddpg_eh")
     p.add_argument("--which", choices=CHOICES, default="best_success")
     p.add_argument("--fallback", action="store_true", help="try the other models when --which is missing")
+    p.add_argument("--force", action="store_true", help="replace DEST if it already holds files (e.g. a shipped policy)")
     args = p.parse_args(argv)
+    dest = Path(args.dest)
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not args.force:
+        print(f"export: {dest} already exists and is not empty (a shipped policy?); pass --force to replace it",
+              file=sys.stderr)
+        return 2
     try:
         out = export_policy(args.run_dir, args.dest, args.which, fallback=args.fallback)
     except (FileNotFoundError, ValueError) as e:

@@ -12,7 +12,7 @@ gSDE (``use_sde``), value clipping (``clip_range_vf``), schedules.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 from .common import RunningStats, mlp_apply, mlp_init, normalize
