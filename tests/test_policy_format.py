@@ -285,9 +285,11 @@ def test_corrupt_policy_json_is_named(ddpg_eh):
 
 
 def test_corrupt_weights_are_named(ddpg_eh):
+    good = (ddpg_eh / "actor.safetensors").read_bytes()
     (ddpg_eh / "actor.safetensors").write_bytes(b"\x00" * 64)
     with pytest.raises(ValueError, match=r"actor\.safetensors"):
         load_policy(ddpg_eh)
+    (ddpg_eh / "actor.safetensors").write_bytes(good)
     (ddpg_eh / "policy.onnx").write_bytes(b"\x00" * 64)
     with pytest.raises(ValueError, match=r"policy\.onnx"):
         load_policy(ddpg_eh, backend="onnx")
@@ -303,11 +305,51 @@ def test_observation_size_mismatch_is_named(ddpg_eh):
 
 def test_weights_or_onnx_of_another_policy_are_named(ddpg_eh):
     shutil.copy(_shipped("ddpg") / "actor.safetensors", ddpg_eh)  # 10 inputs, policy.json says 22
+    with pytest.raises(ValueError, match=r"actor\.safetensors: its SHA-256 differs"):
+        load_policy(ddpg_eh)
+    meta = json.loads((ddpg_eh / "policy.json").read_text())
+    del meta["files"]  # a folder from before the hashes: the shapes still catch it
+    (ddpg_eh / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=r"actor\.safetensors: does not match"):
         load_policy(ddpg_eh)
     shutil.copy(_shipped("ddpg") / "policy.onnx", ddpg_eh)
     with pytest.raises(ValueError, match=r"policy\.onnx: observation-size mismatch"):
         load_policy(ddpg_eh, backend="onnx")
+
+
+def test_an_onnx_graph_of_another_policy_with_the_same_inputs_is_refused(tmp_path):
+    """The ONNX graph a robot would run must be the evaluated actor's: the hashes tie them together."""
+    folder = tmp_path / "ppo_eh"
+    shutil.copytree(_shipped("ppo_eh"), folder)
+    shutil.copy(_shipped("ddpg_eh") / "policy.onnx", folder)  # also 22 observations in
+    with pytest.raises(ValueError, match=r"policy\.onnx: its SHA-256 differs"):
+        load_policy(folder, backend="onnx")
+    with pytest.raises(ValueError, match=r"policy\.onnx: its SHA-256 differs"):
+        load_policy(folder)  # the folder as a whole, whatever the backend
+
+
+def test_links_out_of_the_folder_and_non_finite_weights_are_refused(tmp_path):
+    import safetensors.torch
+    import torch
+
+    folder = tmp_path / "ddpg_eh"
+    shutil.copytree(_shipped("ddpg_eh"), folder)
+    outside = tmp_path / "elsewhere.onnx"
+    shutil.move(folder / "policy.onnx", outside)
+    (folder / "policy.onnx").symlink_to(outside)
+    with pytest.raises(ValueError, match="link leading out of the policy folder"):
+        load_policy(folder)
+    (folder / "policy.onnx").unlink()
+    shutil.move(outside, folder / "policy.onnx")
+    tensors = safetensors.torch.load_file(str(folder / "actor.safetensors"))
+    tensors["0.weight"][0, 0] = float("nan")
+    safetensors.torch.save_file(tensors, str(folder / "actor.safetensors"))
+    meta = json.loads((folder / "policy.json").read_text())
+    del meta["files"]
+    (folder / "policy.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="non-finite weights"):
+        load_policy(folder)
+    assert torch.isnan(tensors["0.weight"][0, 0])
 
 
 def test_an_old_policy_json_is_not_taken_for_the_new_format(ddpg_eh):

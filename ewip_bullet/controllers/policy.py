@@ -154,7 +154,8 @@ class Normalization:
         if mean.shape != (dim,) or var.shape != (dim,):
             raise ValueError(f"observation-size mismatch: 'normalization' has {mean.shape} mean and {var.shape} var, "
                              f"the observation has {dim} values")
-        if not (np.all(np.isfinite(mean)) and np.all(var >= 0) and clip_obs > 0 and eps >= 0):
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0) and clip_obs > 0
+                and np.isfinite(clip_obs) and eps >= 0):
             raise ValueError("'normalization' must hold finite means, non-negative variances, clip_obs > 0")
         return cls(mean, var, clip_obs, eps)
 
@@ -361,6 +362,7 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
                          f"error_history {meta.get('error_history', 0)} implies {dim}")
     if spec.layers[-1] != 2:
         raise ValueError(f"{meta_path}: the actor outputs {spec.layers[-1]} values, the robot takes 2")
+    _check_folder(folder, meta, meta_path)
 
     if backend == "onnx":
         onnx_path = folder / ONNX_FILE
@@ -370,6 +372,35 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     else:
         policy = TorchPolicy(_load_weights(folder / WEIGHTS_FILE, spec), norm)
     return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend)
+
+
+def file_sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path) -> None:
+    """The folder as a whole: no file that is a link out of it, and (where ``policy.json`` records them,
+    as every folder written by :func:`save_policy` does) each file's SHA-256 as recorded, so an actor
+    and an ONNX graph from different policies cannot be mixed."""
+    root = folder.resolve()
+    for name in (META_FILE, WEIGHTS_FILE, ONNX_FILE):
+        f = folder / name
+        if f.is_symlink() and root not in f.resolve().parents:
+            raise ValueError(f"{f}: a link leading out of the policy folder ({f.resolve()}); refusing it")
+    files = meta.get("files")
+    if files is None:
+        return  # a folder written before the hashes were recorded
+    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+        raise ValueError(f"{meta_path}: 'files' must map file names to SHA-256 hex digests")
+    for name, digest in files.items():
+        f = folder / name
+        if name not in (WEIGHTS_FILE, ONNX_FILE):
+            raise ValueError(f"{meta_path}: 'files' names {name!r}, which is not part of a policy folder")
+        if f.is_file() and file_sha256(f) != digest:
+            raise ValueError(f"{f}: its SHA-256 differs from the one {META_FILE} records: the file is not the one "
+                             "this policy was saved with (from another policy, or changed since)")
 
 
 def _load_weights(weights_path: Path, spec: ActorSpec):
@@ -382,6 +413,9 @@ def _load_weights(weights_path: Path, spec: ActorSpec):
         tensors = load_file(str(weights_path), device="cpu")
     except (SafetensorError, OSError, ValueError) as err:
         raise ValueError(f"{weights_path}: not a readable safetensors file: {err}") from None
+    bad = [k for k, v in tensors.items() if not bool(v.isfinite().all())]
+    if bad:
+        raise ValueError(f"{weights_path}: non-finite weights in {bad}")
     net = build_actor(spec)
     try:
         net.load_state_dict(tensors, strict=True)
@@ -439,7 +473,7 @@ def save_policy(dest: str | Path, spec: ActorSpec, state_dict: dict[str, Any], n
     full = dict(meta)
     full.update(format_version=FORMAT_VERSION, observation_dim=spec.layers[0], normalize=normalization is not None,
                 actor=spec.to_dict(), normalization=None if normalization is None else normalization.to_dict(),
-                onnx=ONNX_FILE)
+                onnx=ONNX_FILE, files={name: file_sha256(dest / name) for name in (WEIGHTS_FILE, ONNX_FILE)})
     tmp = dest / (META_FILE + ".tmp")
     tmp.write_text(json.dumps(full, indent=2) + "\n")
     tmp.replace(dest / META_FILE)
