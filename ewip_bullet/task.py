@@ -76,6 +76,22 @@ def out_of_bounds(state, max_abs_x: float = MAX_ABS_X):
     return array_namespace(state).abs(state[..., 0]) > max_abs_x
 
 
+#: Speeds no actuator of the robot could produce (|ẋ|, |ż|, |l̇| in m/s; |θ̇|, |φ̇| in rad/s): a state beyond
+#: them has blown up (e.g. a start inside the ground flung out by the contact solver), and ends the episode.
+MAX_SPEED = {"linear": 50.0, "angular": 500.0}
+
+
+def diverged(state):
+    """Whether each state has blown up: a non-finite value, or a speed beyond :data:`MAX_SPEED`. Every
+    backend ends the episode there with ``info["physics_error"]``."""
+    xp = array_namespace(state)
+    finite = xp.isfinite(state).all(axis=-1)
+    linear = xp.maximum(xp.maximum(xp.abs(state[..., 5]), xp.abs(state[..., 6])), xp.abs(state[..., 9]))
+    angular = xp.maximum(xp.abs(state[..., 7]), xp.abs(state[..., 8]))
+    # Written so that NaN compares as "diverged" too.
+    return ~(finite & (linear <= MAX_SPEED["linear"]) & (angular <= MAX_SPEED["angular"]))
+
+
 def rest_state(params: EWIPParams = EWIPParams(), l: float | None = None) -> np.ndarray:
     """Upright at rest on the ground at x = 0 with link length ``l`` (default: the nominal one)."""
     s = np.zeros(STATE_DIM)

@@ -129,3 +129,57 @@ def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
     assert export([str(root / "policies" / "ddpg_eh"), str(dest)]) == 2
     assert "already exists" in capsys.readouterr().err
     assert {p.name: _md5(p) for p in dest.iterdir()} == sums
+
+
+# --------------------------------------------------------------------------- impossible states, blow-ups
+
+def test_reset_refuses_states_the_robot_cannot_be_in():
+    import numpy as np
+
+    from ewip_bullet.envs import EWIPEnv
+    from ewip_bullet.task import rest_state
+
+    env = EWIPEnv()
+    try:
+        s = rest_state()
+        s[1] -= 5.0  # the wheel 5 m under the ground
+        with pytest.raises(ValueError, match="below the ground"):
+            env.reset(options={"state": s})
+        s = rest_state()
+        s[5] = 400.0
+        with pytest.raises(ValueError, match="speeds beyond"):
+            env.reset(options={"state": s})
+        s = rest_state()
+        s[1] += 0.05  # airborne is a state the robot can be in (a jump)
+        env.reset(options={"state": s})
+        assert np.isfinite(env.step(np.zeros(2, np.float32))[0]).all()
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "analytic"])
+def test_a_blow_up_ends_the_episode_with_physics_error(backend):
+    import numpy as np
+
+    from ewip_bullet.envs import EWIPEnv
+
+    env = EWIPEnv(backend=backend, control_dt=0.01)
+    try:
+        env.reset(seed=0)
+        env.unwrapped.sim.apply_impulse_to_bob(5000.0)  # far beyond anything the motors could do
+        _, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        assert terminated and not truncated and info["physics_error"] and reward == -100.0
+    finally:
+        env.close()
+
+
+def test_the_vector_env_flags_a_blow_up_per_robot():
+    import numpy as np
+
+    from ewip_bullet.envs.vector import EWIPVectorEnv
+
+    env = EWIPVectorEnv(3, control_dt=0.01, autoreset_mode="same_step")
+    env.reset(seed=0)
+    env.sim.apply_impulse_to_bob(np.array([0.0, 5000.0, 0.0]))
+    _, _, terminated, _, info = env.step(np.zeros((3, 2)))
+    assert info["physics_error"].tolist() == [False, True, False] and terminated.tolist() == [False, True, False]

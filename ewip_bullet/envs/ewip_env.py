@@ -106,12 +106,14 @@ at x = 0 with the nominal link length (:func:`ewip_bullet.task.rest_state`), plu
 perturbations θ ± 0.02 rad, θ̇ ± 0.05 rad/s, x ± 0.01 m (φ = x / R_w, rolled there), each
 amplitude times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-state
 ``s`` instead (shape (10,), finite, within the joint limits: |θ| ≤ π/2 and l in
-[link_length_min, link_length_max]; ``ValueError`` otherwise).
+[link_length_min, link_length_max], the wheel not below the ground (z ≥ wheel_radius − 1 mm) and
+speeds within :data:`ewip_bullet.task.MAX_SPEED`; ``ValueError`` otherwise).
 
 ## Episode End
 
 - **Termination**: |θ| > ``max_abs_theta`` (π/4, a fall) or |x| > ``max_abs_x`` (4 m,
-  out of bounds), with the penalty above; or a non-finite simulation state, which
+  out of bounds), with the penalty above; or a blown-up simulation state (non-finite, or a speed
+  beyond :data:`ewip_bullet.task.MAX_SPEED`: 50 m/s, 500 rad/s), which
   sets ``info["physics_error"] = True``, gives the reward ``−max(fall_penalty,
   out_of_bounds_penalty)``, returns the last finite observation and never raises.
   The next ``reset`` rebuilds the simulation.
@@ -406,6 +408,12 @@ class EWIPEnv(gym.Env):
         if not np.all(np.isfinite(s)):
             raise ValueError(f"options['state'] must be finite, got {s}")
         p = self.params
+        if s[1] < p.wheel_radius - 1e-3:
+            raise ValueError(f"options['state']: z={s[1]!r} puts the wheel below the ground (its centre rests at "
+                             f"z = wheel_radius = {p.wheel_radius} m)")
+        if task.diverged(s):
+            raise ValueError(f"options['state']: speeds beyond what the robot can reach (|linear| <= "
+                             f"{task.MAX_SPEED['linear']} m/s, |angular| <= {task.MAX_SPEED['angular']} rad/s): {s[5:]}")
         if abs(s[2]) > math.pi / 2:
             raise ValueError(f"options['state']: theta={s[2]!r} is outside the joint limits [-pi/2, pi/2]")
         if not p.link_length_min <= s[4] <= p.link_length_max:
@@ -448,7 +456,7 @@ class EWIPEnv(gym.Env):
         ref = self._ref[k]
         t = self._k * self.control_dt
 
-        if not np.isfinite(state).all():  # NaN or inf anywhere
+        if task.diverged(state):  # NaN, inf, or speeds no actuator could produce
             return self._physics_error(state, t, ref, tau, f_in)
         self._state = state
 

@@ -277,7 +277,7 @@ class JaxEWIPEnv:
         x, th, l, xd, thd, ld = q
         q = (x, jnp.clip(th, -_THETA_LIMIT, _THETA_LIMIT), jnp.clip(l, c["l_lo"], c["l_hi"]), xd, thd, ld)
         state = self._state10(q, s.phi_offset, c["radius"])
-        broken = ~jnp.isfinite(state).all(axis=1)
+        broken = task.diverged(state)
         state = jnp.where(broken[:, None], s.state, state)
         k = s.k + 1
         reference, ref_vel = self._reference_at(s.ref, k)

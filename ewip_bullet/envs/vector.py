@@ -302,7 +302,7 @@ class EWIPVectorEnv(VectorEnv):
         k = np.minimum(self._k, self._max_steps)
         ref, ref_vel = self._ref[self._rows, k], self._ref_vel[self._rows, k]
 
-        broken = ~np.isfinite(state).all(axis=1)
+        broken = task.diverged(state)
         if broken.any():
             state[broken] = prev[broken]  # keep the last finite state, as EWIPEnv keeps its last observation
         reward, terminated, info, invalid = task.step_outcome(
