@@ -183,3 +183,39 @@ def test_the_vector_env_flags_a_blow_up_per_robot():
     env.sim.apply_impulse_to_bob(np.array([0.0, 5000.0, 0.0]))
     _, _, terminated, _, info = env.step(np.zeros((3, 2)))
     assert info["physics_error"].tolist() == [False, True, False] and terminated.tolist() == [False, True, False]
+
+
+# --------------------------------------------------------------------------- resume
+
+def _trained_run(tmp_path, **over):
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(yaml.safe_dump(_ppo(n_timesteps=128, checkpoint_freq=32, **over)))
+    out = tmp_path / "run"
+    train(cfg, seed=0, out=out, progress_bar=False, verbose=0)
+    return cfg, out
+
+
+def test_resume_with_another_config_is_refused_before_anything_changes(tmp_path):
+    cfg, out = _trained_run(tmp_path)
+    before = {p.name: _md5(p) for p in out.iterdir() if p.is_file()}
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump(_ppo(n_timesteps=128, checkpoint_freq=32, gamma=0.9)))
+    with pytest.raises(ConfigError, match="another config"):
+        train(other, seed=0, out=out, resume=True, total_timesteps=256, progress_bar=False, verbose=0)
+    assert {p.name: _md5(p) for p in out.iterdir() if p.is_file()} == before
+
+
+def test_resume_falls_back_past_a_truncated_checkpoint(tmp_path, capsys):
+    from ewip_bullet.training.checkpoint import latest_checkpoint
+
+    cfg, out = _trained_run(tmp_path)
+    steps = sorted(p.name for p in (out / "checkpoints").glob("step_*"))
+    assert len(steps) == 2
+    newest = out / "checkpoints" / steps[-1] / "model.zip"
+    newest.write_bytes(newest.read_bytes()[: len(newest.read_bytes()) // 2])  # cut short
+    assert latest_checkpoint(out).name == steps[0]
+    assert "falling back" in capsys.readouterr().out
+    summary = train(cfg, seed=0, out=out, resume=True, total_timesteps=192, progress_bar=False, verbose=0)
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "finished" and summary["env_steps"] >= 192
+    assert meta["segments"][-1]["from_steps"] == int(steps[0][len("step_"):])

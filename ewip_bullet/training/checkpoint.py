@@ -101,7 +101,7 @@ def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
     if getattr(model, "replay_buffer", None) is not None:
         save_replay_buffer(model.replay_buffer, tmp / "replay_buffer.npz")
     write_json_atomic(tmp / "state.json", {"num_timesteps": int(model.num_timesteps), **state.to_dict(),
-                                           **(extra or {})})
+                                           **(extra or {}), "files": manifest(tmp)})
     _fsync_dir(tmp)
     if final.exists():
         shutil.rmtree(final)
@@ -118,13 +118,60 @@ def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
     return final
 
 
+def manifest(folder: Path) -> dict[str, dict[str, Any]]:
+    """Size and SHA-256 of each file in a checkpoint folder (recorded in its ``state.json``)."""
+    import hashlib
+
+    return {p.name: {"bytes": p.stat().st_size, "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+            for p in sorted(Path(folder).iterdir()) if p.is_file() and p.name != "state.json"}
+
+
+def _intact(path: Path) -> bool:
+    """Whether a checkpoint folder's files read back whole (a disk filling up or a copy cut short can
+    leave a renamed folder with a truncated file): against the manifest its ``state.json`` records, or,
+    for older checkpoints, by reading the archives."""
+    import zipfile
+
+    try:
+        state = json.loads((path / "state.json").read_text())
+        state["num_timesteps"]
+        if "files" in state:
+            return manifest(path) == state["files"]
+        if (path / "model.zip").exists():
+            with zipfile.ZipFile(path / "model.zip") as z:
+                if z.testzip() is not None:
+                    return False
+        elif (path / "learner.npz").exists():
+            with np.load(path / "learner.npz") as data:
+                for k in data.files:
+                    data[k]
+        else:
+            return False
+        if (path / "replay_buffer.npz").exists():
+            with zipfile.ZipFile(path / "replay_buffer.npz") as z:
+                if z.testzip() is not None:
+                    return False
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return False
+    return True
+
+
 def latest_checkpoint(run_dir: Path) -> Path | None:
-    """The newest complete checkpoint of a run, or None."""
+    """The newest intact checkpoint of a run, or None. When the newest is damaged, the one before it is
+    used, and it says so."""
     ckdir = Path(run_dir) / "checkpoints"
     try:
         name = json.loads((ckdir / "latest.json").read_text())["checkpoint"]
     except (FileNotFoundError, json.JSONDecodeError, KeyError):
-        return None
-    path = ckdir / name
-    model = (path / "model.zip").exists() or (path / "learner.npz").exists()  # SB3's or the jax learner's
-    return path if model and (path / "state.json").exists() else None
+        name = None
+    candidates = sorted((p for p in ckdir.glob("step_*") if p.is_dir() and not p.name.endswith(".tmp")),
+                        reverse=True) if ckdir.is_dir() else []
+    if name is not None:  # latest.json's first, then the others newest first
+        candidates = sorted(candidates, key=lambda p: p.name != name)
+    for path in candidates:
+        if _intact(path):
+            if path.name != name and name is not None:
+                print(f"[resume] checkpoint {name} is damaged or missing: falling back to {path.name}", flush=True)
+            return path
+        print(f"[resume] checkpoint {path.name} is damaged: skipping it", flush=True)
+    return None

@@ -313,9 +313,14 @@ def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, re
     """Start or resume the run folder ``out`` (either learner): find the checkpoint to resume, trim the
     logs written after it, write ``run.json`` (status ``running``) and ``config.yaml``. Returns
     ``(meta, state, ckpt, done_steps, segment, env_info)``."""
-    ckpt = latest_checkpoint(out) if resume else None
     if not resume and (out / "run.json").exists():
         raise FileExistsError(f"{out} already holds a run; use --resume to continue it or choose another --out")
+    if resume and (out / "run.json").exists():
+        before = _load_json(out / "run.json").get("config")
+        if before is not None and before != cfg.to_dict():  # checked before anything in the folder changes
+            raise ConfigError(f"--resume {out}: the run was trained from another config than {config_path} "
+                              f"(compare {out / 'config.yaml'}); resume it with that one or choose another --out")
+    ckpt = latest_checkpoint(out) if resume else None
     out.mkdir(parents=True, exist_ok=True)
     meta = _load_json(out / "run.json") if ckpt is not None else {}
     if ckpt is not None:

@@ -28,7 +28,7 @@ import numpy as np
 from ...task import SUCCESS_TOLERANCE
 from ...controllers.policy import ActorSpec, Normalization, load_policy, save_policy
 from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
-from ..checkpoint import _fsync_dir
+from ..checkpoint import _fsync_dir, manifest
 from ..config import ConfigError, TrainConfig
 from ..runstate import RunState, write_json_atomic
 from .common import actor_state_dict, layers_from_state_dict
@@ -136,7 +136,7 @@ def save_learner_checkpoint(run_dir: Path, st, state: RunState, keep: int = 2) -
                        for i, a in enumerate(leaves)})
         f.flush()
         os.fsync(f.fileno())
-    write_json_atomic(tmp / "state.json", {"num_timesteps": steps, **state.to_dict()})
+    write_json_atomic(tmp / "state.json", {"num_timesteps": steps, **state.to_dict(), "files": manifest(tmp)})
     _fsync_dir(tmp)
     if final.exists():
         shutil.rmtree(final)
