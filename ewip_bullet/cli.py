@@ -7,6 +7,7 @@ remaining argument list. Modules are imported only when their command runs.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 COMMANDS = {
@@ -32,7 +33,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip: unknown command {name!r}; choose from {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     module, function, _ = COMMANDS[name]
-    result = getattr(importlib.import_module(module), function)(rest)
+    try:
+        result = getattr(importlib.import_module(module), function)(rest)
+    except KeyboardInterrupt:
+        print(f"ewip {name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # one line naming what failed; the traceback on request
+        if os.environ.get("EWIP_DEBUG", "") == "1":
+            raise
+        print(f"ewip {name}: {type(err).__name__}: {err} (EWIP_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
     return int(result or 0)
 
 

@@ -64,7 +64,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip eval: {err}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # before any rollout: a folder that cannot be written fails now, in one line
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".ewip_write_check"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        print(f"ewip eval: cannot write the results folder {out}: {err.strerror or err}", file=sys.stderr)
+        return 2
     params = EWIPParams()
     start = time.perf_counter()
 

@@ -219,3 +219,15 @@ def test_resume_falls_back_past_a_truncated_checkpoint(tmp_path, capsys):
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "finished" and summary["env_steps"] >= 192
     assert meta["segments"][-1]["from_steps"] == int(steps[0][len("step_"):])
+
+
+def test_cli_errors_are_one_line_before_any_work():
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-m", "ewip_bullet.cli", "eval", "--out", "/proc/forbidden/results"],
+                         capture_output=True, text=True, cwd=root, timeout=300)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "cannot write the results folder /proc/forbidden/results" in res.stderr
+    assert "rollout" not in res.stdout  # refused before the first rollout
