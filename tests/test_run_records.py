@@ -231,3 +231,17 @@ def test_cli_errors_are_one_line_before_any_work():
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "cannot write the results folder /proc/forbidden/results" in res.stderr
     assert "rollout" not in res.stdout  # refused before the first rollout
+
+
+def test_claims_refuse_to_overwrite_without_force(tmp_path, capsys):
+    from ewip_bullet.evaluation import claims
+
+    out = tmp_path / "claims.md"
+    out.write_text("precious\n")
+    before = _md5(out)
+    root = Path(__file__).resolve().parents[1]
+    args = ["--episodes", str(root / "docs/data/shipped_episodes.csv"), "--similarity",
+            str(root / "docs/data/torque_map_similarity.csv"), "--first-success", str(root / "docs/data/first_success.csv"),
+            "--out", str(out), "--reps", "100"]
+    assert claims.main(args) == 2 and "--force" in capsys.readouterr().err and _md5(out) == before
+    assert claims.main(args + ["--force"]) == 0 and _md5(out) != before

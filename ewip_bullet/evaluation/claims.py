@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import math
 import sys
 from pathlib import Path
@@ -246,15 +247,20 @@ def claims_table(ev: Evidence) -> list[dict[str, str]]:
 
 
 def write_claims(rows: Sequence[dict[str, str]], out: Path, basis: str) -> str:
+    """Write ``out``'s .csv and .md, each through a temporary file and a rename (a crash leaves the old whole)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
+    tmp = out.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["claim", "numbers", "verdict"])
         w.writeheader()
         w.writerows(rows)
+    os.replace(tmp, out.with_suffix(".csv"))
     lines = [f"Basis: {basis}. RL numbers: IQM [95 % CI].", "", "| claim | numbers | verdict |", "|---|---|---|"]
     lines += [f"| {r['claim']} | {r['numbers']} | {r['verdict']} |" for r in rows]
     text = "\n".join(lines) + "\n"
-    out.with_suffix(".md").write_text(text)
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out.with_suffix(".md"))
     return text
 
 
@@ -295,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                         "(its first_success_steps per run, summarised over seeds)")
     p.add_argument("--out", default="docs/data/claims.md")
     p.add_argument("--reps", type=int, default=2000)
+    p.add_argument("--force", action="store_true", help="replace existing outputs (the default is the committed table)")
     args = p.parse_args(argv)
     try:
         episodes = read_episodes([args.episodes])
@@ -309,6 +316,10 @@ def main(argv: list[str] | None = None) -> int:
         rows = claims_table(ev)
     except (FileNotFoundError, ValueError, KeyError) as err:
         print(f"ewip claims: {err}", file=sys.stderr)
+        return 2
+    existing = [str(q) for q in (Path(args.out).with_suffix(".csv"), Path(args.out).with_suffix(".md")) if q.exists()]
+    if existing and not args.force:
+        print(f"ewip claims: would replace {', '.join(existing)}; pass --force to regenerate them", file=sys.stderr)
         return 2
     print(write_claims(rows, Path(args.out), _basis(ev, (*RL, MPC_PAPER))))
     return 0
