@@ -158,6 +158,8 @@ def _check_episode_row(r: dict[str, str], where: str) -> None:
     for key in ("success", "fell"):
         if r[key] not in ("0", "1"):
             raise ValueError(f"{where}: {key} must be 0 or 1, got {r[key]!r}")
+    if r["success"] == "1" and r["fell"] == "1":
+        raise ValueError(f"{where}: success 1 with fell 1: an episode that fell is no success")
     for key in ("rms_x_error", "final_x_error", "energy", "smoothness"):
         num(key)
     for key in ("max_abs_theta_final_hold", "abs_theta_last_second", "max_x_dot", "settle_time"):
@@ -593,6 +595,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     outputs = [args.out, args.figure] + ([args.targets] if args.targets else []) + (
         [args.episodes[0]] if (args.evaluate or args.evaluate_config) and args.episodes else [])
+    if not (args.evaluate or args.evaluate_config):  # the inputs first: a bad table is the error to name
+        try:
+            read_episodes(args.episodes)
+        except (FileNotFoundError, ValueError) as err:
+            print(f"ewip stats: {err}", file=sys.stderr)
+            return 2
     existing = [o for o in outputs if Path(o).exists()]
     if existing and not args.force:
         print(f"ewip stats: would replace {', '.join(existing)}; pass --force to regenerate them "

@@ -245,3 +245,51 @@ def test_claims_refuse_to_overwrite_without_force(tmp_path, capsys):
             "--out", str(out), "--reps", "100"]
     assert claims.main(args) == 2 and "--force" in capsys.readouterr().err and _md5(out) == before
     assert claims.main(args + ["--force"]) == 0 and _md5(out) != before
+
+
+def test_the_remaining_probes(tmp_path):
+    """What the first probe sweep still let through: env_kwargs the env refuses leave no run folder; a PPO
+    batch larger than its rollout; success with a fall; observation_dim against the actor; an airborne start
+    on the analytic backend (whose wheel rolls on the ground)."""
+    import json as _json
+    import shutil
+
+    import numpy as np
+
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.envs import EWIPEnv
+    from ewip_bullet.statistics import read_episodes
+    from ewip_bullet.task import rest_state
+
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(yaml.safe_dump(_ppo(env_kwargs={"control_dt": -0.05})))
+    with pytest.raises(ConfigError, match="control_dt"):
+        train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0)
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(ConfigError, match="larger than a rollout"):
+        parse_config(_ppo(batch_size=64))  # n_steps 32 x 1 env
+
+    root = Path(__file__).resolve().parents[1]
+    lines = (root / "docs/data/paper_baselines_episodes.csv").read_text().splitlines()
+    header, row = lines[0].split(","), lines[1].split(",")
+    row[header.index("success")], row[header.index("fell")] = "1", "1"
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([lines[0], ",".join(row)]) + "\n")
+    with pytest.raises(ValueError, match="fell is no success"):
+        read_episodes([bad])
+
+    folder = tmp_path / "p"
+    shutil.copytree(root / "policies" / "ppo_eh", folder)
+    meta = _json.loads((folder / "policy.json").read_text())
+    meta["observation_dim"] = 10
+    (folder / "policy.json").write_text(_json.dumps(meta))
+    with pytest.raises(ValueError, match="observation_dim"):
+        load_policy(folder)
+
+    env = EWIPEnv(backend="analytic")
+    s = rest_state()
+    s[1] += 2.0
+    with pytest.raises(ValueError, match="rolls on the ground"):
+        env.reset(options={"state": s})
+    env.close()
+    assert np.isfinite(s).all()

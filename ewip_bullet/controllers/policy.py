@@ -362,6 +362,9 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
                          f"error_history {meta.get('error_history', 0)} implies {dim}")
     if spec.layers[-1] != 2:
         raise ValueError(f"{meta_path}: the actor outputs {spec.layers[-1]} values, the robot takes 2")
+    if "observation_dim" in meta and meta["observation_dim"] != spec.layers[0]:
+        raise ValueError(f"{meta_path}: observation_dim {meta['observation_dim']!r} disagrees with the actor's "
+                         f"{spec.layers[0]} inputs")
     _check_folder(folder, meta, meta_path)
 
     if backend == "onnx":

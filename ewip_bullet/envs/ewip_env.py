@@ -408,6 +408,9 @@ class EWIPEnv(gym.Env):
         if not np.all(np.isfinite(s)):
             raise ValueError(f"options['state'] must be finite, got {s}")
         p = self.params
+        if self.backend == "analytic" and abs(s[1] - p.wheel_radius) > 1e-3:
+            raise ValueError(f"options['state']: z={s[1]!r}: the analytic model's wheel rolls on the ground "
+                             f"(z = wheel_radius = {p.wheel_radius} m); an airborne start needs backend='pybullet'")
         if s[1] < p.wheel_radius - 1e-3:
             raise ValueError(f"options['state']: z={s[1]!r} puts the wheel below the ground (its centre rests at "
                              f"z = wheel_radius = {p.wheel_radius} m)")

@@ -231,6 +231,10 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
     need(run["env_id"] in ENV_IDS, f"env_id must be an E-WIP env, one of {sorted(ENV_IDS)}; got {run['env_id']!r}")
     if learner == "sb3":
         check_sb3_values(algo, hp, f"{source}: {algo}")
+    if algo == "ppo":
+        rollout = int(hp.get("n_steps", 2048)) * int(run["n_envs"]) if isinstance(run["n_envs"], int) else None
+        need(rollout is None or int(hp.get("batch_size", 64)) <= rollout,
+             f"batch_size {hp.get('batch_size', 64)} is larger than a rollout (n_steps x n_envs = {rollout})")
     if learner == "jax":
         need(run["backend"] == "analytic", "learner: jax trains on the JAX env of the analytic model: set "
                                            "backend: analytic (evaluations still run in PyBullet)")

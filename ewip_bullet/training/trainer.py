@@ -320,6 +320,10 @@ def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, re
         if before is not None and before != cfg.to_dict():  # checked before anything in the folder changes
             raise ConfigError(f"--resume {out}: the run was trained from another config than {config_path} "
                               f"(compare {out / 'config.yaml'}); resume it with that one or choose another --out")
+    try:  # the env's own checks of env_kwargs, before the run folder exists
+        env_info = _env_info(cfg.env_id, cfg.env_kwargs)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{config_path}: {cfg.algo}: env_kwargs: {err}") from None
     ckpt = latest_checkpoint(out) if resume else None
     out.mkdir(parents=True, exist_ok=True)
     meta = _load_json(out / "run.json") if ckpt is not None else {}
@@ -341,7 +345,6 @@ def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, re
         state, done_steps, segment = RunState(), 0, 1
         meta = {}
 
-    env_info = _env_info(cfg.env_id, cfg.env_kwargs)
     variant = Path(config_path).stem
     meta.update({
         "variant": meta.get("variant", variant), "algo": cfg.algo, "learner": cfg.learner,
