@@ -46,7 +46,7 @@ def test_export_matches_the_learners_forward_pass(tmp_path, algo):
     assert np.abs(want).max() > 0.1 and np.abs(want).max() <= 1.0
     for backend in ("torch", "onnx"):
         got = load_policy(tmp_path / "p", backend=backend).policy(obs)
-        assert np.abs(got - want).max() <= 1e-5, backend
+        assert np.abs(got - want).max() <= 1e-5, (backend, np.abs(got - want).max())
 
 
 def _config(algo: str, **over) -> dict:

@@ -61,7 +61,7 @@ def _draws(env: JaxEWIPEnv, s) -> dict:
 
 
 def _compare(n: int, steps: int, tol: float, disturbances=None, action_scale: float = 0.6, sync: bool = True,
-             stop_tol: float | None = None, **kwargs) -> dict:
+             stop_tol: float | None = None, rtol: float = 0.0, **kwargs) -> dict:
     env = JaxEWIPEnv(n, disturbances=disturbances, bank_size=64, **kwargs)
     ref = Replayed(n, autoreset_mode="same_step", disturbances=disturbances, **kwargs)
     s, obs = env.reset(jax.random.key(3))
@@ -81,11 +81,13 @@ def _compare(n: int, steps: int, tol: float, disturbances=None, action_scale: fl
         np.testing.assert_array_equal(np.asarray(term), term_np, err_msg=f"terminated, step {t}")
         np.testing.assert_array_equal(np.asarray(trunc), trunc_np, err_msg=f"truncated, step {t}")
         done = term_np | trunc_np
-        diffs = [np.abs(np.asarray(obs) - obs_np).max(), np.abs(np.asarray(r) - r_np).max()]
+        # |a − b| beyond rtol·|b|: float32 holds φ (~20 rad after 2 m) to ~2e-6, x to ~2e-7 (rtol 0 in float64).
+        rel = lambda a, b: np.abs(np.asarray(a, float) - b) - rtol * np.abs(b)  # noqa: E731
+        diffs = [rel(obs, obs_np).max(), rel(r, r_np).max()]
         for key in ("cost_total", "reward_penalty", "tracking_error_x"):
-            diffs.append(np.nanmax(np.abs(np.asarray(info[key]) - info_np[key])))
+            diffs.append(np.nanmax(rel(info[key], info_np[key])))
         if done.any():
-            diffs.append(np.abs(np.asarray(info["final_obs"])[done] - info_np["final_obs"][done]).max())
+            diffs.append(rel(np.asarray(info["final_obs"])[done], info_np["final_obs"][done]).max())
         if stop_tol is not None:
             # float32 at a joint stop: the stop's impulse sets a rate from a position gap, so the rates
             # there carry the position's resolution over physics_dt (~3e-8 m / 1e-3 s): compared apart.
@@ -94,7 +96,7 @@ def _compare(n: int, steps: int, tol: float, disturbances=None, action_scale: fl
             hi = np.array([p.link_length_max for p in ref.sim.robot_params])
             at_stop = (np.abs(st_np[:, 4] - lo) < 1e-6) | (np.abs(st_np[:, 4] - hi) < 1e-6) | (
                 np.abs(np.abs(st_np[:, 2]) - np.pi / 2) < 1e-6)
-            d_obs = np.abs(np.asarray(obs) - obs_np).max(axis=1)
+            d_obs = rel(obs, obs_np).max(axis=1)
             stop_worst = max(stop_worst, float(d_obs[at_stop].max(initial=0.0)))
             assert stop_worst <= stop_tol, (t, stop_worst)
             diffs[0] = float(d_obs[~at_stop].max(initial=0.0))
@@ -126,7 +128,7 @@ def test_parity_float64_with_disturbances_and_options():
 
 def test_parity_float32_within_1e5():
     res = _compare(8, 300, 1e-5, disturbances=DISTURBANCES, action_scale=0.15, control_dt=0.05, error_history=6,
-                   reward="paper", stop_tol=3e-4)
+                   reward="paper", stop_tol=3e-4, rtol=1e-6)
     assert res["ended"] >= 8
 
 
