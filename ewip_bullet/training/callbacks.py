@@ -13,7 +13,7 @@ from typing import Any, Callable
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ..task import SUCCESS_TOLERANCE
-from .runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
+from .runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper, success_key
 from .runstate import RunState
 
 class EpisodeLogger(BaseCallback):
@@ -126,9 +126,7 @@ class PaperEval(BaseCallback):
                 "wall_s": round(self.state.wall_s, 2), **res}
 
     def _success_key(self, res: dict[str, Any]) -> tuple[bool, float]:
-        """Order of successful evaluations for ``best_success``: ending within half the goal
-        tolerance first (a margin against a marginal pass), then the lowest RMS x error."""
-        return (abs(res["final_error_x"]) >= 0.5 * self.goal_tol, res["tracking_rms_x"])
+        return success_key(res)
 
     def _save(self, name: str) -> None:
         from .checkpoint import save_model_dir

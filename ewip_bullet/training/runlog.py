@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..task import final_x_error, is_success
+from ..task import SUCCESS_TOLERANCE, final_x_error, is_success
 
 #: Reward terms the env reports in ``info`` each step; episode sums are logged.
 REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
@@ -52,6 +52,12 @@ def truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
 
 
 _append_rows = append_rows
+
+
+def success_key(res: dict[str, Any]) -> tuple[bool, float]:
+    """The order of successful evaluations for ``best_success`` (both learners): ending within half the goal
+    tolerance first (a margin against a marginal pass), then the lowest RMS x error."""
+    return (abs(res["final_error_x"]) >= 0.5 * SUCCESS_TOLERANCE, res["tracking_rms_x"])
 
 
 def evaluate_paper(env, act: Callable[[np.ndarray], np.ndarray], eval_episodes: int = 1) -> dict[str, Any]:

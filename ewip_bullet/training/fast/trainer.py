@@ -25,9 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from ...task import SUCCESS_TOLERANCE
 from ...controllers.policy import ActorSpec, Normalization, load_policy, save_policy
-from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper
+from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper, success_key
 from ..checkpoint import _fsync_dir, manifest
 from ..config import ConfigError, TrainConfig
 from ..runstate import RunState, write_json_atomic
@@ -364,7 +363,6 @@ def _evaluate(out: Path, learner, st, state: RunState, policy_meta: dict[str, An
         env.close()
     res = {"timesteps": steps, "episodes": state.episodes, "wall_s": round(state.wall_s, 2), **res}
     _append_rows(out / "evaluations.csv", EVAL_FIELDS, [res])
-    key = lambda r: (abs(r["final_error_x"]) >= 0.5 * SUCCESS_TOLERANCE, r["tracking_rms_x"])  # noqa: E731  (PaperEval's)
     if state.best_eval is None or res["return"] > state.best_eval["return"]:
         state.best_eval = res
         _copy_model(candidate, out / "best_model")
@@ -372,7 +370,7 @@ def _evaluate(out: Path, learner, st, state: RunState, policy_meta: dict[str, An
         if state.first_success is None:
             state.first_success = res
             _copy_model(candidate, out / "first_success")
-        if state.best_success is None or key(res) < key(state.best_success):
+        if state.best_success is None or success_key(res) < success_key(state.best_success):
             state.best_success = res
             _copy_model(candidate, out / "best_success")
     if verbose:
