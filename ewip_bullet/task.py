@@ -85,6 +85,10 @@ def diverged(state):
     """Whether each state has blown up: a non-finite value, or a speed beyond :data:`MAX_SPEED`. Every
     backend ends the episode there with ``info["physics_error"]``."""
     xp = array_namespace(state)
+    if xp is np and np.ndim(state) == 1:  # one robot on every PyBullet step: the same test on floats, 6x cheaper
+        v = state.tolist()
+        return not (all(map(math.isfinite, v)) and max(abs(v[5]), abs(v[6]), abs(v[9])) <= MAX_SPEED["linear"]
+                    and max(abs(v[7]), abs(v[8])) <= MAX_SPEED["angular"])
     finite = xp.isfinite(state).all(axis=-1)
     linear = xp.maximum(xp.maximum(xp.abs(state[..., 5]), xp.abs(state[..., 6])), xp.abs(state[..., 9]))
     angular = xp.maximum(xp.abs(state[..., 7]), xp.abs(state[..., 8]))

@@ -293,3 +293,17 @@ def test_the_remaining_probes(tmp_path):
         env.reset(options={"state": s})
     env.close()
     assert np.isfinite(s).all()
+
+
+def test_diverged_one_robot_is_the_batch_definition():
+    import numpy as np
+
+    from ewip_bullet import task
+
+    rng = np.random.default_rng(0)
+    states = rng.standard_normal((400, 10)) * rng.choice([1.0, 30.0, 300.0], size=(400, 10))
+    states[::37, 3] = np.nan
+    states[::41, 7] = np.inf
+    batch = task.diverged(states)
+    assert batch.any() and not batch.all()
+    assert [bool(task.diverged(s)) for s in states] == batch.tolist()

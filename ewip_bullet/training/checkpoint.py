@@ -18,7 +18,7 @@ import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -88,26 +88,26 @@ def load_replay_buffer(buffer, path: Path) -> None:
         buffer.full = bool(data["full"])
 
 
-def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
-                    extra: dict[str, Any] | None = None) -> Path:
-    """Write a complete checkpoint atomically; returns its folder."""
+def write_checkpoint(run_dir: Path, steps: int, state: RunState, write_files: Callable[[Path], None],
+                     keep: int = 2, extra: dict[str, Any] | None = None) -> Path:
+    """Write ``checkpoints/step_<steps>/`` atomically, for either learner: ``write_files(folder)`` writes the
+    model's files, then ``state.json`` (counters, best evaluations, the files' manifest) is added, the
+    folder renamed into place, ``latest.json`` replaced, and all but the ``keep`` newest removed."""
     ckdir = Path(run_dir) / "checkpoints"
     ckdir.mkdir(parents=True, exist_ok=True)
-    name = f"step_{model.num_timesteps:010d}"
+    name = f"step_{int(steps):010d}"
     final, tmp = ckdir / name, ckdir / (name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    _write_model_files(model, tmp)
-    if getattr(model, "replay_buffer", None) is not None:
-        save_replay_buffer(model.replay_buffer, tmp / "replay_buffer.npz")
-    write_json_atomic(tmp / "state.json", {"num_timesteps": int(model.num_timesteps), **state.to_dict(),
-                                           **(extra or {}), "files": manifest(tmp)})
+    write_files(tmp)
+    write_json_atomic(tmp / "state.json", {"num_timesteps": int(steps), **state.to_dict(), **(extra or {}),
+                                           "files": manifest(tmp)})
     _fsync_dir(tmp)
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
     _fsync_dir(ckdir)
-    write_json_atomic(ckdir / "latest.json", {"checkpoint": name, "num_timesteps": int(model.num_timesteps)})
+    write_json_atomic(ckdir / "latest.json", {"checkpoint": name, "num_timesteps": int(steps)})
     _fsync_dir(ckdir)
     complete = sorted(p for p in ckdir.glob("step_*") if p.is_dir() and not p.name.endswith(".tmp"))
     for p in complete[:-keep]:
@@ -116,6 +116,17 @@ def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
     for p in ckdir.glob("step_*.tmp"):
         shutil.rmtree(p, ignore_errors=True)
     return final
+
+
+def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
+                    extra: dict[str, Any] | None = None) -> Path:
+    """Write a complete SB3 checkpoint atomically (:func:`write_checkpoint`); returns its folder."""
+    def files(folder: Path) -> None:
+        _write_model_files(model, folder)
+        if getattr(model, "replay_buffer", None) is not None:
+            save_replay_buffer(model.replay_buffer, folder / "replay_buffer.npz")
+
+    return write_checkpoint(run_dir, model.num_timesteps, state, files, keep, extra)
 
 
 def manifest(folder: Path) -> dict[str, dict[str, Any]]:

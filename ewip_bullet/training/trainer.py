@@ -15,6 +15,7 @@ Run folder layout::
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import functools
@@ -112,30 +113,23 @@ def _live_actor_linears(model) -> list:
 _OBSERVATION_OPTIONS = ("relative_observation", "reference_preview")
 
 
-def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any] | None = None,
-                     control_dt: float | None = None) -> dict[str, Any]:
-    """Start ``model`` from a trained actor: a data-only policy folder, or a run folder (exported
-    first: the project's own run, so its SB3 files are trusted). The actor's weights are copied
-    (the critic starts fresh) and, with ``VecNormalize``, its observation statistics. Returns the
-    source's metadata. The architectures must match."""
+@contextlib.contextmanager
+def init_source(source: str | Path, env_kwargs: dict[str, Any] | None, control_dt: float | None):
+    """``--init-from``'s source as a loaded controller (either learner): a data-only policy folder, or a run
+    folder (its best_success, else final_model, else best_model, exported first: the project's own run).
+    Checks what must match whatever the learner: the control period and the observation options."""
     import tempfile
 
-    import torch
-    from stable_baselines3.common.vec_env import VecNormalize
-
     from ..controllers.policy import load_policy
-    from .export import export_policy, sb3_actor
+    from .export import export_policy
 
     source = Path(source)
-    tmp = None
-    if (source / "run.json").exists():
-        tmp = tempfile.TemporaryDirectory(prefix="ewip_init_")
-        choice = next((w for w in ("best_success", "final_model", "best_model") if (source / w).exists()), None)
-        if choice is None:
-            raise ConfigError(f"--init-from {source}: the run has no best_success, final_model or best_model")
-        export_policy(source, Path(tmp.name) / "policy", which=choice)
-        source = Path(tmp.name) / "policy"
-    try:
+    with tempfile.TemporaryDirectory(prefix="ewip_init_") as tmp:
+        if (source / "run.json").exists():
+            choice = next((w for w in ("best_success", "final_model", "best_model") if (source / w).exists()), None)
+            if choice is None:
+                raise ConfigError(f"--init-from {source}: the run has no best_success, final_model or best_model")
+            source = export_policy(source, Path(tmp) / "policy", which=choice)
         try:
             ctrl = load_policy(source)
         except (OSError, ValueError) as err:
@@ -149,6 +143,20 @@ def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any]
             if mine.get(key) != theirs.get(key):
                 raise ConfigError(f"--init-from {source}: env option {key} is {theirs.get(key)!r} there, "
                                   f"{mine.get(key)!r} in the config: the observations would mean different things")
+        yield source, ctrl
+
+
+def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any] | None = None,
+                     control_dt: float | None = None) -> dict[str, Any]:
+    """Start ``model`` from a trained actor (:func:`init_source`): the actor's weights are copied (the
+    critic starts fresh) and, with ``VecNormalize``, its observation statistics. Returns the source's
+    metadata. The architectures must match."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .export import sb3_actor
+
+    with init_source(source, env_kwargs, control_dt) as (source, ctrl):
         normalizes = isinstance(venv, VecNormalize) and venv.norm_obs
         if normalizes != (ctrl.normalization is not None):
             raise ConfigError(f"--init-from {source}: the policy was trained "
@@ -172,9 +180,6 @@ def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any]
             venv.obs_rms.var = np.array(norm.var, dtype=np.float64)
             venv.obs_rms.count = 1e6  # the source's statistics, not washed out by the first batches
         return dict(ctrl.meta)
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
 
 
 def git_commit(where: str | Path = ".") -> str:

@@ -27,9 +27,9 @@ import numpy as np
 
 from ...controllers.policy import ActorSpec, Normalization, load_policy, save_policy
 from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper, success_key
-from ..checkpoint import _fsync_dir, manifest
+from ..checkpoint import write_checkpoint
 from ..config import ConfigError, TrainConfig
-from ..runstate import RunState, write_json_atomic
+from ..runstate import RunState
 from .common import actor_state_dict, layers_from_state_dict
 from .ppo import LOG_TERMS
 from .settings import build_settings, make_learner
@@ -119,33 +119,18 @@ def _copy_model(src: Path, dest: Path) -> None:
 # ----------------------------------------------------------------------------- checkpoints
 
 def save_learner_checkpoint(run_dir: Path, st, state: RunState, keep: int = 2) -> Path:
-    """``checkpoints/step_<N>/learner.npz`` + ``state.json``, written atomically (as the SB3 path's)."""
+    """``checkpoints/step_<N>/learner.npz`` + ``state.json``, written as the SB3 path's (:func:`write_checkpoint`)."""
     import jax
 
-    steps = int(st.steps)
-    ckdir = Path(run_dir) / "checkpoints"
-    ckdir.mkdir(parents=True, exist_ok=True)
-    name = f"step_{steps:010d}"
-    final, tmp = ckdir / name, ckdir / (name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    leaves = jax.tree.leaves(st)
-    with open(tmp / "learner.npz", "wb") as f:
-        np.savez(f, **{f"leaf_{i:04d}": np.asarray(jax.random.key_data(a) if _is_key(a) else a)
-                       for i, a in enumerate(leaves)})
-        f.flush()
-        os.fsync(f.fileno())
-    write_json_atomic(tmp / "state.json", {"num_timesteps": steps, **state.to_dict(), "files": manifest(tmp)})
-    _fsync_dir(tmp)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    write_json_atomic(ckdir / "latest.json", {"checkpoint": name, "num_timesteps": steps})
-    _fsync_dir(ckdir)
-    complete = sorted(p for p in ckdir.glob("step_*") if p.is_dir() and not p.name.endswith(".tmp"))
-    for p in complete[:-keep]:
-        shutil.rmtree(p, ignore_errors=True)
-    return final
+    def files(folder: Path) -> None:
+        leaves = jax.tree.leaves(st)
+        with open(folder / "learner.npz", "wb") as f:
+            np.savez(f, **{f"leaf_{i:04d}": np.asarray(jax.random.key_data(a) if _is_key(a) else a)
+                           for i, a in enumerate(leaves)})
+            f.flush()
+            os.fsync(f.fileno())
+
+    return write_checkpoint(run_dir, int(st.steps), state, files, keep)
 
 
 def _is_key(a) -> bool:
@@ -181,37 +166,14 @@ def load_learner_checkpoint(path: Path, template):
 # ----------------------------------------------------------------------------- init-from
 
 def init_actor_from(learner, st, source: Path, cfg: TrainConfig, control_dt: float | None):
-    """Start the actor (and the observation statistics) from a policy folder or a run folder, with the
-    SB3 path's checks (control period, observation options, normalisation, layer sizes)."""
-    import tempfile
-
+    """Start the actor (and the observation statistics) from a policy folder or a run folder
+    (:func:`~ewip_bullet.training.trainer.init_source`'s checks, then normalisation and layer sizes)."""
     import jax.numpy as jnp
 
-    from ..export import export_policy
-    from ..trainer import _OBSERVATION_OPTIONS
+    from ..trainer import init_source
 
-    source = Path(source)
-    tmp = None
-    try:
-        if (source / "run.json").exists():
-            tmp = tempfile.TemporaryDirectory(prefix="ewip_init_")
-            choice = next((w for w in ("best_success", "final_model", "best_model") if (source / w).exists()), None)
-            if choice is None:
-                raise ConfigError(f"--init-from {source}: the run has no best_success, final_model or best_model")
-            source = export_policy(source, Path(tmp.name) / "policy", which=choice)
-        try:
-            ctrl = load_policy(source)
-        except (OSError, ValueError) as err:
-            raise ConfigError(f"--init-from {source}: {err}") from None
+    with init_source(source, cfg.env_kwargs, control_dt) as (source, ctrl):
         meta = ctrl.meta
-        if control_dt is not None and abs(float(meta["control_dt"]) - float(control_dt)) > 1e-12:
-            raise ConfigError(f"--init-from {source}: the policy acts every {meta['control_dt']} s, the config "
-                              f"every {control_dt} s")
-        mine, theirs = dict(cfg.env_kwargs or {}), dict(meta.get("env_kwargs") or {})
-        for key in _OBSERVATION_OPTIONS:
-            if mine.get(key) != theirs.get(key):
-                raise ConfigError(f"--init-from {source}: env option {key} is {theirs.get(key)!r} there, "
-                                  f"{mine.get(key)!r} in the config: the observations would mean different things")
         if learner.s.norm_obs != (ctrl.normalization is not None):
             raise ConfigError(f"--init-from {source}: the policy was trained "
                               f"{'with' if ctrl.normalization is not None else 'without'} observation normalisation, "
@@ -237,9 +199,6 @@ def init_actor_from(learner, st, source: Path, cfg: TrainConfig, control_dt: flo
                                                              var=jnp.asarray(n.var, st.obs_stats.var.dtype),
                                                              count=jnp.asarray(1e6, st.obs_stats.count.dtype)))
         return st, dict(meta)
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
 
 
 # ----------------------------------------------------------------------------- the run
