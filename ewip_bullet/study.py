@@ -215,6 +215,37 @@ def load_study(path: str | Path, out: str | Path) -> Study:
     return study
 
 
+def select_runs(study: Study, only: list[str]) -> list[int]:
+    """Indices of the runs that ``only`` names, in its order: ``VARIANT`` or ``VARIANT:SEEDS``, where SEEDS
+    is a comma list of seeds and ranges (``ppo:0,3-5``). Lets a study be finished in another order, or on
+    another machine, without editing its file."""
+    index = {(r.variant, r.seed): i for i, r in enumerate(study.runs)}
+    variants = {r.variant for r in study.runs}
+    chosen: list[int] = []
+    for item in only:
+        name, _, seeds_text = item.partition(":")
+        if name not in variants:
+            raise StudyError(f"--only {item!r}: no variant {name!r} in {study.path} "
+                             f"(its variants: {', '.join(sorted(variants))})")
+        if seeds_text:
+            seeds: list[int] = []
+            for part in seeds_text.split(","):
+                lo, dash, hi = part.partition("-")
+                try:
+                    seeds += list(range(int(lo), int(hi) + 1)) if dash else [int(lo)]
+                except ValueError:
+                    raise StudyError(f"--only {item!r}: seeds are a comma list of ints and ranges "
+                                     f"like 0,3-5, got {seeds_text!r}") from None
+        else:
+            seeds = [r.seed for r in study.runs if r.variant == name]
+        for s in seeds:
+            if (name, s) not in index:
+                raise StudyError(f"--only {item!r}: {study.path} has no seed {s} for {name!r}")
+            if index[name, s] not in chosen:
+                chosen.append(index[name, s])
+    return chosen
+
+
 def read_json(path: Path) -> dict[str, Any]:
     try:
         return json.loads(Path(path).read_text())
@@ -357,16 +388,20 @@ def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str) -> 
     return ray.get_runtime_context().gcs_address
 
 
-def run_study(study: Study, out: Path, address: str | None = None, max_concurrent: int | None = None) -> int:
-    """Run the study's pending runs on Ray; write summary.csv and study.json; 1 if any run failed."""
+def run_study(study: Study, out: Path, address: str | None = None, max_concurrent: int | None = None,
+              only: list[int] | None = None) -> int:
+    """Run the study's pending runs on Ray (those of ``only``, in its order, when given: see
+    ``select_runs``); write summary.csv and study.json; 1 if any run failed."""
     import ray
 
     out.mkdir(parents=True, exist_ok=True)
     started, t0 = _now(), time.monotonic()
-    todo = [i for i, r in enumerate(study.runs) if r.action != "skip"]   # indices into study.runs
-    skipped = len(study.runs) - len(todo)
-    print(f"[study] {study.name}: {len(study.runs)} runs, {skipped} finished already, {len(todo)} to run",
-          flush=True)
+    order = list(range(len(study.runs))) if only is None else only
+    todo = [i for i in order if study.runs[i].action != "skip"]   # indices into study.runs
+    skipped = sum(study.runs[i].action == "skip" for i in order)
+    left_out = len(study.runs) - len(order)
+    print(f"[study] {study.name}: {len(study.runs)} runs, {skipped} finished already, {len(todo)} to run"
+          + (f", {left_out} not selected by --only" if left_out else ""), flush=True)
     results: dict[int, dict[str, Any]] = {}
     ray_address = ""
     if todo:
@@ -400,7 +435,7 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
 
     rows = [summary_row(r, results.get(i)) for i, r in enumerate(study.runs)]
     write_summary_csv(out / "summary.csv", rows)
-    failed = [row for row in rows if row["status"] not in DONE_STATUSES]
+    failed = [rows[i] for i in order if rows[i]["status"] not in DONE_STATUSES]
     record = {"name": study.name, "study_file": _display_path(study.path), "study": study.spec,
               "out": str(out), "ray_address": ray_address or None, "requested_address": address,
               "max_concurrent": max_concurrent, "started": started, "ended": _now(),
@@ -425,9 +460,11 @@ def _report_progress(run: Run, result: dict[str, Any], done: int, total: int, el
         print(result.get("error") or log_tail(run.log_path), file=sys.stderr, flush=True)
 
 
-def print_plan(study: Study) -> None:
-    print(f"[study] {study.name}: {len(study.runs)} runs ({study.num_cpus:g} CPU each)")
-    for r in study.runs:
+def print_plan(study: Study, only: list[int] | None = None) -> None:
+    order = range(len(study.runs)) if only is None else only
+    print(f"[study] {study.name}: {len(study.runs)} runs ({study.num_cpus:g} CPU each)"
+          + (f"; --only selects {len(order)}, in this order" if only is not None else ""))
+    for r in (study.runs[i] for i in order):
         print(f"  {r.action:6s} {r.variant}/seed_{r.seed}  {_display_path(r.config_path)}"
               f"  overrides={json.dumps(r.overrides, sort_keys=True)}  -> {_display_path(r.run_dir)}")
 
@@ -441,19 +478,23 @@ def main(argv: list[str] | None = None) -> int:
                    "default: start a local Ray")
     p.add_argument("--max-concurrent", type=int, default=None,
                    help="at most N runs at once (local Ray: also its CPU count; default: all CPUs)")
+    p.add_argument("--only", action="append", default=None, metavar="VARIANT[:SEEDS]",
+                   help="run only these runs, in this order (repeatable), e.g. --only ppo_eh:8 --only ddpg:0-2")
     p.add_argument("--dry-run", action="store_true", help="check the study and print the plan; run nothing")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.max_concurrent is not None and args.max_concurrent < 1:
         p.error("--max-concurrent must be >= 1")
     try:
         study = load_study(args.study, args.out)
+        only = select_runs(study, args.only) if args.only else None
     except StudyError as e:
         print(f"ewip study: {e}", file=sys.stderr)
         return 2
     if args.dry_run:
-        print_plan(study)
+        print_plan(study, only)
         return 0
-    return run_study(study, Path(args.out).resolve(), address=args.address, max_concurrent=args.max_concurrent)
+    return run_study(study, Path(args.out).resolve(), address=args.address, max_concurrent=args.max_concurrent,
+                     only=only)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ewip_bullet.study import StudyError, load_study, main, parse_seeds, plan_action, train_command
+from ewip_bullet.study import StudyError, load_study, main, parse_seeds, plan_action, select_runs, train_command
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "train" / "studies"
@@ -116,6 +116,24 @@ def test_plan_skips_finished_and_resumes_killed(tmp_path: Path) -> None:
     runs = load_study(path, tmp_path / "out").runs
     assert [r.action for r in runs] == ["skip", "skip", "resume", "resume", "new"]
     assert "--resume" in train_command(runs[2], "python") and "--resume" not in train_command(runs[4], "python")
+
+
+def test_only_selects_runs_in_its_order(tmp_path: Path, capsys) -> None:
+    spec = _ok(seeds=4)
+    spec["variants"]["ddpg"] = {"config": str(CONFIGS / "ddpg.yaml"), "seeds": [0, 5]}
+    path = _study(tmp_path, spec)
+    study = load_study(path, tmp_path / "out")
+    picked = [(study.runs[i].variant, study.runs[i].seed) for i in select_runs(study, ["ddpg:5", "ppo:3,0-1"])]
+    assert picked == [("ddpg", 5), ("ppo", 3), ("ppo", 0), ("ppo", 1)]
+    assert [study.runs[i].seed for i in select_runs(study, ["ddpg", "ddpg:0"])] == [0, 5]   # once each
+    for bad, match in ((["sac"], "no variant 'sac'"), (["ppo:7"], "no seed 7"), (["ppo:a-b"], "comma list")):
+        with pytest.raises(StudyError, match=match):
+            select_runs(study, bad)
+    assert main([str(path), "--out", str(tmp_path / "out"), "--dry-run", "--only", "ddpg:5"]) == 0
+    out = capsys.readouterr().out
+    assert "--only selects 1" in out and "ddpg/seed_5" in out and "ppo/seed_0" not in out
+    assert main([str(path), "--out", str(tmp_path / "out"), "--dry-run", "--only", "nope"]) == 2
+    assert "no variant 'nope'" in capsys.readouterr().err
 
 
 def test_plan_refuses_a_folder_of_another_config(tmp_path: Path) -> None:
