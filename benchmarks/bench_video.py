@@ -5,15 +5,16 @@
     python benchmarks/bench_video.py --full --write   # and write them into benchmarks/RESULTS.md
 
 Measures, at 640×480 with TinyRenderer: the render time per frame in one
-process (shadows off, the default, and on), the throughput of a 2-worker
+process (composited from a cached backdrop and TinyRenderer windows, the default;
+whole frames; shadows on, which renders whole), the throughput of a 2-worker
 :class:`~ewip_bullet.render.RenderPool` and its start-up, the text overlay and
 side-by-side composition per frame, and the H.264 encoding rate of 640×480 and
-of the 6-tile grid. From those it estimates the time to write all videos of the
-paper run: 6 controllers × 10 s × 30 fps = 1800 rendered frames, each encoded in
+of the 7-tile grid. From those it estimates the time to write all videos of the
+paper run: 7 controllers × 10 s × 30 fps = 2100 rendered frames, each encoded in
 its own video, plus the 300-frame side-by-side video built from the same frames
 (nothing is rendered twice). ``--full`` runs
-:func:`~ewip_bullet.video.write_rollout_videos` on six synthetic 10 s rollouts.
-The target is ≤ 3 minutes on a 2-core machine.
+:func:`~ewip_bullet.video.write_rollout_videos` on seven synthetic 10 s rollouts.
+The target: ``ewip eval`` with its videos in ≤ 60 s on a 2-core machine.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from ewip_bullet.video import (
 RESULTS = Path(__file__).with_name("RESULTS.md")
 SECTION = "## Rendering and video"
 P = EWIPParams()
-N_CONTROLLERS, DURATION = 6, 10.0
+N_CONTROLLERS, DURATION = 7, 10.0
 
 
 def synthetic_rollout(duration: float = DURATION, dt: float = 0.01, phase: float = 0.0):
@@ -74,11 +75,11 @@ def cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def bench_serial(n: int, shadow: bool = False, scale: float = 1.0) -> tuple[float, float]:
+def bench_serial(n: int, shadow: bool = False, scale: float = 1.0, composite: bool = True) -> tuple[float, float]:
     """Median wall and CPU ms per 640×480 frame, one process."""
     states, refs = frame_states(n)
     with StateRenderer(P, WIDTH, HEIGHT, camera=CameraConfig(resolution_scale=scale),
-                       light=LightConfig(shadow=shadow)) as r:
+                       light=LightConfig(shadow=shadow), composite=composite) as r:
         r.render_state(states[0], refs[0])  # scene set-up
         times, cpu = [], []
         for s, x in zip(states, refs):
@@ -113,7 +114,7 @@ def bench_encode(frames: np.ndarray, n: int) -> float:
 
 
 def bench_compose(frames: np.ndarray, n: int) -> tuple[float, float]:
-    """ms per frame of the text overlay, and of one 6-tile side-by-side frame."""
+    """ms per frame of the text overlay, and of one 7-tile side-by-side frame."""
     lines = ["MPC", "t =  5.00 s", "x_ref = +1.00 m   x = +0.95 m"]
     t0 = time.perf_counter()
     for k in range(n):
@@ -166,7 +167,9 @@ def main() -> None:
 
     n = args.frames
     serial, serial_cpu = bench_serial(n)
-    print(f"serial render, shadows off: {serial:.1f} ms/frame (CPU {serial_cpu:.1f} ms)")
+    print(f"serial render, composited (default): {serial:.1f} ms/frame (CPU {serial_cpu:.1f} ms)")
+    whole, whole_cpu = bench_serial(max(8, n // 2), composite=False)
+    print(f"serial render, whole frames: {whole:.1f} ms/frame (CPU {whole_cpu:.1f} ms)")
     shadow, shadow_cpu = bench_serial(max(8, n // 4), shadow=True)
     print(f"serial render, shadows on:  {shadow:.1f} ms/frame (CPU {shadow_cpu:.1f} ms)")
     scaled, scaled_cpu = bench_serial(max(8, n // 4), scale=0.75)
@@ -177,7 +180,7 @@ def main() -> None:
     with StateRenderer(P, WIDTH, HEIGHT) as r:
         frames = r.render_many(states, refs)
     overlay_ms, grid_ms = bench_compose(frames, 60)
-    print(f"overlay {overlay_ms:.2f} ms/frame, 6-tile grid {grid_ms:.2f} ms/frame")
+    print(f"overlay {overlay_ms:.2f} ms/frame, 7-tile grid {grid_ms:.2f} ms/frame")
     enc = bench_encode(frames, 300)
     grid = np.stack([side_by_side([frames[(k + i) % 30] for i in range(N_CONTROLLERS)]) for k in range(30)])
     enc_grid = bench_encode(grid, 150)
@@ -223,27 +226,29 @@ def main() -> None:
             "",
             "| measurement | wall | CPU |",
             "|---|---:|---:|",
-            f"| render, 1 process, shadows off (default) | {serial:.1f} ms/frame | {serial_cpu:.1f} ms/frame |",
-            f"| render, 1 process, shadows on | {shadow:.1f} ms/frame | {shadow_cpu:.1f} ms/frame |",
+            f"| render, 1 process, composited: cached backdrop + TinyRenderer windows (default) "
+            f"| {serial:.1f} ms/frame | {serial_cpu:.1f} ms/frame |",
+            f"| render, 1 process, whole frames (`composite=False`) | {whole:.1f} ms/frame | {whole_cpu:.1f} ms/frame |",
+            f"| render, 1 process, shadows on (whole frames) | {shadow:.1f} ms/frame | {shadow_cpu:.1f} ms/frame |",
             f"| render, 1 process, `resolution_scale=0.75` (480×360, upscaled; not the default) "
             f"| {scaled:.1f} ms/frame | {scaled_cpu:.1f} ms/frame |",
             f"| render, {args.workers}-worker pool (throughput) | {pooled:.1f} ms/frame (×{serial / pooled:.2f} vs 1 "
             f"process) | |",
             f"| pool start-up ({args.workers} spawn workers) | {startup:.1f} s | |",
             f"| text overlay | {overlay_ms:.2f} ms/frame | |",
-            f"| side-by-side composition, 6 tiles of {tw}×{th} | {grid_ms:.2f} ms/frame | |",
+            f"| side-by-side composition, 7 tiles of {tw}×{th} | {grid_ms:.2f} ms/frame | |",
             f"| encode {WIDTH}×{HEIGHT} | {enc:.0f} frames/s | |",
             f"| encode {grid_w}×{grid_h} grid | {enc_grid:.0f} frames/s | |",
             "",
-            f"Paper run, estimated from the rows above: {n_frames} rendered frames (6 × 10 s × 30 fps) + "
+            f"Paper run, estimated from the rows above: {n_frames} rendered frames (7 × 10 s × 30 fps) + "
             f"{n_grid} side-by-side frames reusing them: "
             + ", ".join(f"{k} {v:.0f} s" for k, v in est.items())
-            + f" → **{total:.0f} s ({total / 60:.1f} min)** (target ≤ 3 min); with serial rendering "
+            + f" → **{total:.0f} s ({total / 60:.1f} min)**; with serial rendering "
             f"{serial_total:.0f} s.",
         ]
         if full is not None:
             lines.append("")
-            lines.append(f"Measured end to end (`write_rollout_videos`, {args.workers} workers, six synthetic 10 s "
+            lines.append(f"Measured end to end (`write_rollout_videos`, {args.workers} workers, seven synthetic 10 s "
                          f"rollouts, 7 files): **{full:.0f} s ({full / 60:.1f} min)** wall, {full_cpu:.0f} s CPU "
                          f"(the run got ≈ {full_cpu / full:.2f} of the 2 cores; with both cores free it would take "
                          f"about {full_cpu / 2:.0f} s). The pool speeds rendering up only as far as a second core "

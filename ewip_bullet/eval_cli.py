@@ -8,7 +8,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ewip eval", description="Compare every controller on the paper's task.")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml)")
     parser.add_argument("--out", default="results/eval", help="results folder (default: results/eval)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace the results already in --out (they are kept until the new ones are complete)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds of the trajectory")
     parser.add_argument("--no-video", action="store_true", help="skip the MP4 videos")
     parser.add_argument("--no-heatmaps", action="store_true", help="skip Figs. 10–11")
@@ -63,17 +69,54 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    final = Path(args.out)
+    if final.exists() and not final.is_dir():
+        print(f"ewip eval: --out {final} is a file, not a folder", file=sys.stderr)
+        return 2
+    if final.is_dir() and any(final.iterdir()) and not args.force:
+        print(f"ewip eval: {final} holds earlier results; pass --force to replace them, or another --out",
+              file=sys.stderr)
+        return 2
+    # The run writes into a fresh sibling folder that replaces --out only once complete: a failed or
+    # interrupted run leaves the earlier results whole, and a replaced run leaves no stale files behind.
     try:  # before any rollout: a folder that cannot be written fails now, in one line
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".ewip_write_check"
-        probe.write_text("")
-        probe.unlink()
+        final.parent.mkdir(parents=True, exist_ok=True)
+        out = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
     except OSError as err:
-        print(f"ewip eval: cannot write the results folder {out}: {err.strerror or err}", file=sys.stderr)
+        print(f"ewip eval: cannot write the results folder {final}: {err.strerror or err}", file=sys.stderr)
         return 2
     params = EWIPParams()
     start = time.perf_counter()
+    videos = config.video.enabled and not args.no_video
+    try:
+        with contextlib.ExitStack() as stack:
+            pool = None
+            if videos:  # its workers start while the rollouts run
+                from .render import RenderPool
+
+                pool = stack.enter_context(RenderPool(config.video.workers)).start()
+            rc = _run(args, config, controllers, out, params, start, pool)
+        if rc == 0:
+            _replace_folder(out, final)
+            _say(f"done in {time.perf_counter() - start:.0f} s; results in {final}")
+        return rc
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def _replace_folder(new: Path, final: Path) -> None:
+    """Put the complete folder ``new`` at ``final``, removing what was there only after."""
+    old = None
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        final.rename(old)
+    new.rename(final)
+    final.chmod(0o755)  # mkdtemp's folders are private
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _run(args, config, controllers, out: Path, params: EWIPParams, start: float, pool) -> int:
 
     n = len(controllers)
     counter = iter(range(1, n + 1))
@@ -109,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
             if scores:
                 print(ev.write_similarity(scores, out))
 
-    if config.video.enabled and not args.no_video:
+    if pool is not None:
         from .video import write_rollout_videos
 
         v = config.video
@@ -125,8 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         (out / "videos").mkdir(exist_ok=True)
         result = write_rollout_videos(out / "videos", params,
                                       [(log.controller_name, log.t, log.state, log.reference[:, 0]) for log in logs],
-                                      fps=v.fps, width=v.width, height=v.height, workers=v.workers, progress=progress)
-        _say(f"videos ({result.codec}) in {out / 'videos'}")
+                                      fps=v.fps, width=v.width, height=v.height, pool=pool, progress=progress)
+        _say(f"videos ({result.codec}) written")
 
     if args.scenario:
         names = list(config.robustness.scenarios) if "all" in args.scenario else args.scenario
@@ -146,5 +189,4 @@ def main(argv: list[str] | None = None) -> int:
 
     print()
     print(table)
-    _say(f"done in {time.perf_counter() - start:.0f} s; results in {out}")
     return 0

@@ -49,6 +49,8 @@ from typing import Any
 
 import yaml
 
+from .training.runstate import write_json_atomic
+
 #: run.json statuses of a run that needs no more training ("stopped": stop_on_success / time limit).
 DONE_STATUSES = ("finished", "stopped")
 
@@ -350,10 +352,15 @@ def summary_row(run: Run, result: dict[str, Any] | None) -> dict[str, Any]:
 
 
 def write_summary_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    with open(path, "w", newline="") as f:
+    """The summary, through a temporary file and a rename (a crash leaves the old one whole). It is
+    rebuilt from the run folders at each invocation, so every run the study holds is in it."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=SUMMARY_FIELDS)
         w.writeheader()
         w.writerows({k: ("" if v is None else v) for k, v in r.items()} for r in rows)
+    os.replace(tmp, path)
 
 
 def log_tail(path: Path, lines: int = 15) -> str:
@@ -438,12 +445,19 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
     failed = [rows[i] for i in order if rows[i]["status"] not in DONE_STATUSES]
     record = {"name": study.name, "study_file": _display_path(study.path), "study": study.spec,
               "out": str(out), "ray_address": ray_address or None, "requested_address": address,
-              "max_concurrent": max_concurrent, "started": started, "ended": _now(),
+              "max_concurrent": max_concurrent, "only": None if only is None else
+              [f"{study.runs[i].variant}:{study.runs[i].seed}" for i in only], "started": started, "ended": _now(),
               "wall_s": round(time.monotonic() - t0, 1), "n_runs": len(rows), "n_skipped": skipped,
               "n_failed": len(failed), "python": sys.executable,
               "runs": [{k: row[k] for k in ("variant", "seed", "config", "action", "status", "run_dir")}
                        for row in rows]}
-    (out / "study.json").write_text(json.dumps(record, indent=2) + "\n")
+    # Each invocation's record is kept: the earlier ones under "earlier" (newest last).
+    previous = read_json(out / "study.json")
+    earlier = previous.pop("earlier", []) + ([previous] if previous else [])
+    if earlier:
+        record["earlier"] = [{k: e.get(k) for k in ("started", "ended", "wall_s", "n_runs", "n_skipped",
+                                                    "n_failed", "max_concurrent", "only")} for e in earlier]
+    write_json_atomic(out / "study.json", record)
     print(f"[study] done in {_fmt_min(time.monotonic() - t0)}: {len(rows) - len(failed)}/{len(rows)} runs "
           f"complete; {out / 'summary.csv'}", flush=True)
     for row in failed:

@@ -55,15 +55,32 @@ SUCCESS_TOLERANCE = 0.10
 SETTLE_BAND = 0.05
 
 
+_NUMPY_TYPES = frozenset({np.ndarray, float, int, bool, np.float64, np.float32, np.bool_})
+
+
 def array_namespace(*arrays: Any):
     """``jax.numpy`` when any of ``arrays`` is a JAX array, else ``numpy``: the definitions below are
     written once over this namespace, so the jitted JAX env runs the very code the numpy envs run."""
     for a in arrays:
+        if a is None or type(a) in _NUMPY_TYPES:  # the common case, decided without a string test
+            continue
         if type(a).__module__.startswith("jax"):
             import jax.numpy as jnp
 
             return jnp
     return np
+
+
+class _FLOATS:
+    """The few array functions the definitions below use, on Python floats (the one-robot fast paths)."""
+
+    abs = staticmethod(abs)
+    exp = staticmethod(math.exp)
+    tanh = staticmethod(math.tanh)
+
+    @staticmethod
+    def where(condition, a, b):
+        return a if condition else b
 
 
 def fell(state, max_abs_theta: float = FALL_ANGLE):
@@ -413,17 +430,33 @@ class Reward:
             ``reward == reward_alive − cost_saturated + reward_precision + reward_penalty``.
         """
         xp = array_namespace(state, action, reference)
-        th, thd = state[..., 2], state[..., 7]
-        e_x = reference[..., 0] - state[..., 0]
-        e_z = reference[..., 1] - state[..., 1]
+        if xp is np and np.ndim(state) == 1:
+            # One robot (every PyBullet step): the same definition on Python floats, ~6x cheaper than on
+            # 0-d arrays (tested against the batch path).
+            s, a, r, v = state.tolist(), np.asarray(action).tolist(), np.asarray(reference).tolist(), \
+                np.asarray(ref_velocity).tolist()
+            pa = (0.0, 0.0) if prev_action is None else np.asarray(prev_action).tolist()
+            ps = np.asarray(prev_state).tolist() if self.kind == "paper" else s
+            return self._reward(_FLOATS, s[2], s[7], s[5], s[6], r[0] - s[0], r[1] - s[1], a[0], a[1],
+                                a[0] - pa[0], a[1] - pa[1], v[0], v[1], ps[5], ps[6], bool(did_fall), bool(out))
+        da = action if prev_action is None else action - prev_action
+        return self._reward(xp, state[..., 2], state[..., 7], state[..., 5], state[..., 6],
+                            reference[..., 0] - state[..., 0], reference[..., 1] - state[..., 1],
+                            action[..., 0], action[..., 1], da[..., 0], da[..., 1],
+                            ref_velocity[..., 0], ref_velocity[..., 1], prev_state[..., 5], prev_state[..., 6],
+                            did_fall, out)
+
+    def _reward(self, xp, th, thd, x_dot, z_dot, e_x, e_z, a0, a1, da0, da1, x_dot_ref, z_dot_ref,
+                prev_x_dot, prev_z_dot, did_fall, out):
+        """The reward's one definition, on columns (arrays of any batch shape, or floats)."""
         if self.kind == "default":
-            act = xp.abs(action[..., 0]) + xp.abs(action[..., 1])
+            act = xp.abs(a0) + xp.abs(a1)
             ex, ez = xp.abs(e_x), xp.abs(e_z)
-            vel = xp.abs(state[..., 5] - ref_velocity[..., 0]) + xp.abs(state[..., 6] - ref_velocity[..., 1])
+            vel = xp.abs(x_dot - x_dot_ref) + xp.abs(z_dot - z_dot_ref)
         else:
-            act = action[..., 0] + action[..., 1]
+            act = a0 + a1
             ex, ez = e_x, e_z
-            vel = prev_state[..., 5] + prev_state[..., 6]
+            vel = prev_x_dot + prev_z_dot
         terms = {
             "cost_theta": self.theta_weight * th * th,
             "cost_theta_dot": self.theta_dot_weight * thd * thd,
@@ -433,8 +466,7 @@ class Reward:
             "cost_velocity_error": self.velocity_error_weight * vel,
         }
         if self.action_rate_weight > 0:
-            da = action if prev_action is None else action - prev_action
-            terms["cost_action_rate"] = self.action_rate_weight * (xp.abs(da[..., 0]) + xp.abs(da[..., 1]))
+            terms["cost_action_rate"] = self.action_rate_weight * (xp.abs(da0) + xp.abs(da1))
         else:
             terms["cost_action_rate"] = 0.0 * th
         if self.x_precision_weight > 0:

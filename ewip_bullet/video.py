@@ -529,7 +529,7 @@ def write_rollout_videos(out_dir: str | os.PathLike | None, params: EWIPParams, 
                     writers[i].write(overlay_text(frame, _rollout_lines(r, k0 + j)))
             if grid_writer is not None:
                 pending.setdefault(k0, {})[i] = np.stack(
-                    [cv2.resize(f, tile, interpolation=cv2.INTER_AREA) for f in frames])
+                    [cv2.resize(f, tile, interpolation=cv2.INTER_LINEAR) for f in frames])
                 expected = [m for m, q in enumerate(rollouts) if k0 < q.n_frames]
                 if all(m in pending[k0] for m in expected):
                     chunk = pending.pop(k0)

@@ -208,3 +208,35 @@ def test_every_shipped_eval_config_builds_its_controllers(name):
     config = load_eval_config(repo / "eval" / name, policy_root=repo)
     controllers = build_controllers(config, config.trajectory)
     assert [c.name for c in controllers] == [spec.name for spec in config.controllers] and controllers
+
+
+def test_earlier_results_are_replaced_only_with_force_and_only_once_complete(tmp_path, capsys, monkeypatch):
+    config = tmp_path / "lqr.yaml"
+    config.write_text("trajectory: {hold: 0.2, move: 0.4, distance: 0.2}\ncontrollers:\n  - {name: LQR, kind: lqr}\n"
+                      "video: {enabled: false}\nheatmaps: {enabled: false}\n")
+    out = tmp_path / "out"
+    assert eval_main(["--config", str(config), "--out", str(out)]) == 0
+    first = (out / "metrics.csv").read_bytes()
+    (out / "notes.txt").write_text("mine")   # a file of the user's, or of an earlier line-up
+
+    assert eval_main(["--config", str(config), "--out", str(out)]) == 2   # refused, nothing touched
+    assert "--force" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.csv").read_bytes() == first
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the figures broke")
+
+    with monkeypatch.context() as m:   # a run that fails half-way leaves the earlier results whole
+        m.setattr(ev, "plot_paper_figures", broken)
+        with pytest.raises(RuntimeError, match="figures broke"):
+            eval_main(["--config", str(config), "--out", str(out), "--force"])
+    assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.csv").read_bytes() == first
+
+    config.write_text(config.read_text().replace("name: LQR", "name: LQR again"))
+    assert eval_main(["--config", str(config), "--out", str(out), "--force"]) == 0
+    assert not (out / "notes.txt").exists()   # the folder holds this run's files alone
+    assert "LQR again" in (out / "metrics.csv").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lqr.yaml", "out"]   # no temporary folders left
+    (tmp_path / "file").write_text("")
+    assert eval_main(["--config", str(config), "--out", str(tmp_path / "file")]) == 2
+    assert "is a file" in capsys.readouterr().err

@@ -122,6 +122,44 @@ def test_renderer_does_not_change_physics():
         assert a[-1, 2] > 1.0
 
 
+@pytest.mark.parametrize("x, theta, l, ref", [
+    (0.0, 0.0, 0.30, 0.3),       # the backdrop's own camera x: no shift
+    (0.37, 0.4, 0.45, 0.2),      # the marker behind the robot: one window
+    (1.23, -0.6, 0.25, None),    # no marker
+    (2.0, 1.4, 0.50, 2.6),       # lying down, the marker on its own window
+    (-3.71, 0.1, 0.35, -3.3),    # far from the origin, the checker shifted many periods
+])
+def test_composited_frame_is_the_full_render(x, theta, l, ref):
+    """The default frame (backdrop shifted row by row + TinyRenderer windows) against TinyRenderer's whole
+    frame of the same scene: the same picture, up to sub-pixel resampling of the checker's edges."""
+    with EWIPSim(P) as s:
+        state = s.rest_state(l)
+        state[0], state[2] = x, theta
+        s.reset(state)
+        full = Renderer(s, 320, 240, composite=False).render(ref).astype(int)
+        comp = Renderer(s, 320, 240).render(ref).astype(int)
+    diff = np.abs(full - comp).max(axis=2)
+    assert diff.mean() < 1.0 and (diff > 30).mean() < 0.01, (diff.mean(), (diff > 30).mean())
+    # The robot and the marker themselves are TinyRenderer's pixels exactly (the checker's edges aside).
+    red = (full[..., 0] > 150) & (full[..., 1] < 90) & (full[..., 2] < 90)
+    assert red.sum() > 20 and (diff[red] == 0).mean() > 0.97
+
+
+def test_a_scene_with_other_bodies_is_rendered_whole(sim):
+    """A body the backdrop does not hold (a step, an obstacle) is drawn: such frames are rendered whole."""
+    with EWIPSim(P) as s:
+        s.reset(s.rest_state())
+        r = Renderer(s, 160, 120)
+        before = r.render(None)
+        box = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.1, 0.1, 0.1], rgbaColor=[0, 0, 1, 1],
+                                         physicsClientId=s.client_id)
+        pybullet.createMultiBody(0, -1, box, basePosition=[0.5, 0, 0.1], physicsClientId=s.client_id)
+        after = r.render(None)
+        full = Renderer(s, 160, 120, composite=False).render(None)
+    blue = lambda f: (f[..., 2] > 150) & (f[..., 0] < 80) & (f[..., 1] < 80)  # noqa: E731
+    assert blue(before).sum() == 0 and blue(after).sum() > 50 and np.array_equal(after, full)
+
+
 def test_render_states_serial_and_parallel_agree():
     t, s = synthetic_rollout(0.2, dt=0.05)
     refs = PAPER_TRAJECTORY.x_ref(t + 3.0)

@@ -73,3 +73,28 @@ def test_action_rate_and_precision_terms():
         Reward(x_precision_scale=0.0)
     with pytest.raises(ValueError, match="action_rate_weight"):
         Reward(action_rate_weight=-1.0)
+
+
+@pytest.mark.parametrize("options", [{}, {"kind": "paper"}, {"saturate_cost": False},
+                                     {"action_rate_weight": 0.1, "x_precision_weight": 0.5}])
+def test_one_robot_fast_path_is_the_batch_definition(options):
+    """A single robot's reward (Python floats) equals its row of the batch (arrays), term by term."""
+    rng = np.random.default_rng(1)
+    n = 64
+    state, prev, ref, ref_vel = (rng.normal(size=(n, d)) for d in (10, 10, 2, 2))
+    action, prev_action = rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2))
+    did_fall, out = rng.random(n) < 0.2, rng.random(n) < 0.2
+    reward = Reward(**options)
+    batch, batch_terms = reward(state, prev, action, ref, ref_vel, did_fall, out, prev_action=prev_action)
+    for i in range(n):
+        one, terms = reward(state[i], prev[i], action[i], ref[i], ref_vel[i], bool(did_fall[i]), bool(out[i]),
+                            prev_action=prev_action[i])
+        assert isinstance(one, float) and one == pytest.approx(batch[i], rel=1e-12, abs=1e-12)
+        assert set(terms) == set(batch_terms)
+        for k, v in batch_terms.items():
+            assert terms[k] == pytest.approx(np.broadcast_to(v, (n,))[i], rel=1e-12, abs=1e-12), k
+    # No previous action reads as zero in both paths.
+    one, _ = Reward(action_rate_weight=1.0)(state[0], prev[0], action[0], ref[0], ref_vel[0], False, False)
+    rows, _ = Reward(action_rate_weight=1.0)(state[:1], prev[:1], action[:1], ref[:1], ref_vel[:1],
+                                             np.zeros(1, bool), np.zeros(1, bool))
+    assert one == pytest.approx(rows[0])

@@ -35,12 +35,39 @@ was ~90 % of the step's time; the QP, the solver and its settings are the same (
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
 import time
 from typing import Any, Mapping, Sequence
 
-import cvxpy as cp
 import numpy as np
+
+
+def _import_cvxpy():
+    """CVXPY, without the JAX import it does only to find its MPAX solver (1.3 s of start-up, for every
+    ``ewip`` command): where MPAX is not installed, JAX is hidden while CVXPY lists its solvers, and
+    CVXPY finds MPAX missing, as it would anyway."""
+    if "jax" in sys.modules or importlib.util.find_spec("mpax") is not None:
+        import cvxpy
+        return cvxpy
+    sys.modules["jax"] = None  # type: ignore[assignment]  # `import jax` raises ImportError meanwhile
+    try:
+        import cvxpy
+    finally:
+        del sys.modules["jax"]
+    return cvxpy
+
+
+cp = _import_cvxpy()
+
+
+def _installed_solvers() -> list[str]:
+    """CVXPY's installed solvers as it listed them on import (``cp.installed_solvers()`` asks each solver
+    again, and so imports JAX)."""
+    from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS
+
+    return list(INSTALLED_SOLVERS)
 
 from .. import model
 from ..params import EWIPParams
@@ -255,8 +282,9 @@ class MPCController(Controller):
                 raise ValueError(f"{label} must be finite and non-negative, got {v!r}")
         if not (theta_max > 0):
             raise ValueError(f"theta_max must be positive, got {theta_max!r}")
-        if solver not in cp.installed_solvers():
-            raise ValueError(f"solver {solver!r} is not installed; CVXPY has {cp.installed_solvers()}")
+        installed = _installed_solvers()
+        if solver not in installed:
+            raise ValueError(f"solver {solver!r} is not installed; CVXPY has {installed}")
         if backend is None:
             backend = "daqp" if solver == "DAQP" else "cvxpy"
         if backend not in BACKENDS:
