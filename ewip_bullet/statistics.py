@@ -16,7 +16,6 @@ rate itself). Lower is better for every metric except ``success_rate``.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import hashlib
 import json
@@ -30,8 +29,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 __all__ = ["METRICS", "HIGHER_IS_BETTER", "score_matrix", "interval_estimate", "probability_of_improvement",
-           "statistics_table", "seed_ranking", "median_seed", "tracking_targets", "evaluate_study", "ship_median_seed",
-           "main"]
+           "statistics_table", "seed_ranking", "median_seed", "tracking_targets", "evaluate_study", "ship_median_seed"]
 
 #: Metrics aggregated, with the episode-table column each comes from.
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
@@ -557,116 +555,3 @@ def evaluate_controllers(config_path: str | Path, plan: EvalPlan, policy_root: s
         rows += evaluate_policy(lambda traj, c=one: build_controllers(c, traj)[0], plan, spec.name, 0,
                                 trajectory=config.trajectory)
     return rows
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ewip stats", description=(
-        "Statistics over seeds (IQM, 95 % stratified bootstrap CI) from episode tables; with --evaluate, "
-        "first evaluate a study's runs into an episode table."))
-    p.add_argument("episodes", nargs="+", help="episode CSV tables (docs/data/*_episodes.csv)")
-    p.add_argument("--evaluate", metavar="STUDY_DIR", default=None,
-                   help="evaluate this study's runs first and write the (single) episode table given")
-    p.add_argument("--evaluate-config", metavar="EVAL_YAML", default=None,
-                   help="evaluate every controller of an eval config (one seed each) into the episode table given")
-    p.add_argument("--protocol", choices=("paper", "paper_budget", "tracking", "shipped"), default="paper",
-                   help="the rows' protocol label (paper_budget: the paper protocol at the paper's budgets)")
-    p.add_argument("--config", choices=("tuned", "paper", "shipped", "baseline"), default="tuned",
-                   help="the config column: tuned or paper hyperparameters; shipped policies; baseline (MPC, LQR)")
-    p.add_argument("--starts", type=int, default=8, help="evaluation starts per reference")
-    p.add_argument("--held-out", type=int, default=0, help="held-out references (tracking protocol)")
-    p.add_argument("--paper", action="store_true", help="with --held-out: also evaluate on the paper trajectory")
-    p.add_argument("--paper-starts", type=int, default=None, help="starts on the paper trajectory (default --starts)")
-    p.add_argument("--scenarios", nargs="*", default=(), metavar="SCENARIO",
-                   help="also evaluate under these robustness scenarios (push, noise, bob_mass-20%%, ...), on the "
-                        "paper trajectory")
-    p.add_argument("--scenario-starts", type=int, default=4, help="starts per robustness scenario")
-    p.add_argument("--which", choices=("best_success", "final_model"), default="best_success",
-                   help="--evaluate: the model of each run (best_success falls back to final_model)")
-    p.add_argument("--out", default="docs/data/rl_statistics.csv")
-    p.add_argument("--figure", default="docs/img/rl_statistics.png")
-    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
-    p.add_argument("--ship", nargs="*", default=(), metavar="VARIANT=DEST",
-                   help="with --evaluate: copy each VARIANT's median seed to DEST (e.g. ppo_eh=policies/ppo_eh)")
-    p.add_argument("--targets", default=None, metavar="CSV",
-                   help="also write the tracking targets of every tracking-protocol variant (all seeds and its "
-                        "median seed; needs LQR and MPC (preview) held-out episodes) to this CSV")
-    p.add_argument("--force", action="store_true",
-                   help="replace existing output files (--out, --figure, --targets, the --evaluate episode table)")
-    args = p.parse_args(argv)
-    outputs = [args.out, args.figure] + ([args.targets] if args.targets else []) + (
-        [args.episodes[0]] if (args.evaluate or args.evaluate_config) and args.episodes else [])
-    if not (args.evaluate or args.evaluate_config):  # the inputs first: a bad table is the error to name
-        try:
-            read_episodes(args.episodes)
-        except (FileNotFoundError, ValueError) as err:
-            print(f"ewip stats: {err}", file=sys.stderr)
-            return 2
-    existing = [o for o in outputs if Path(o).exists()]
-    if existing and not args.force:
-        print(f"ewip stats: would replace {', '.join(existing)}; pass --force to regenerate them "
-              "(the defaults are the committed docs/data files)", file=sys.stderr)
-        return 2
-    if args.starts < 1 or args.held_out < 0 or args.reps < 100 or args.scenario_starts < 1:
-        p.error("--starts and --scenario-starts must be >= 1, --held-out >= 0 and --reps >= 100")
-    if (args.evaluate or args.evaluate_config) and (len(args.episodes) != 1 or (args.evaluate and args.evaluate_config)):
-        p.error("--evaluate / --evaluate-config write one episode table: give exactly one path, and only one of them")
-    try:
-        if args.scenarios:
-            from .evaluation.robustness import scenario
-
-            for entry in args.scenarios:
-                scenario(entry)  # an unknown name fails here, before any evaluation runs
-        if args.paper_starts is not None and args.paper_starts < 1:
-            raise ValueError("--paper-starts must be >= 1")
-        plan = EvalPlan(args.protocol, args.config, args.starts, args.held_out, paper=args.paper,
-                        paper_starts=args.paper_starts,
-                        scenarios=tuple(args.scenarios), scenario_starts=args.scenario_starts)
-        if args.evaluate is not None:
-            rows = evaluate_study(args.evaluate, plan, which=args.which)
-            write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
-            print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
-            for item in args.ship:
-                variant, sep, dest = item.partition("=")
-                if not sep or not variant or not dest:
-                    raise ValueError(f"--ship takes VARIANT=DEST, got {item!r}")
-                seed = ship_median_seed(args.evaluate, rows, variant, dest, config=args.config, which=args.which)
-                print(f"[stats] shipped {variant} seed {seed} -> {dest}")
-        elif args.ship:
-            raise ValueError("--ship needs --evaluate (the study whose median seeds are shipped)")
-        if args.evaluate_config is not None:
-            rows = evaluate_controllers(args.evaluate_config, plan)
-            write_table(rows, Path(args.episodes[0]), EPISODE_FIELDS)
-            print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
-        episodes = read_episodes(args.episodes)
-        stats = statistics_table(episodes, reps=args.reps)
-        targets = []
-        if args.targets is not None:
-            for variant, config in sorted({(r["variant"], r["config"]) for r in episodes
-                                           if r["protocol"] == "tracking" and r["config"] not in ("baseline", "shipped")}):
-                mine = [r for r in episodes if (r["variant"], r["config"], r["protocol"]) == (variant, config, "tracking")]
-                targets += tracking_targets(episodes, variant, config=config)
-                targets += tracking_targets(episodes, variant, median_seed(mine, HELD_OUT_EVALUATION), config=config)
-    except (FileNotFoundError, ValueError) as err:
-        print(f"ewip stats: {err}", file=sys.stderr)
-        return 2
-    write_table(stats, Path(args.out), STAT_FIELDS)
-    plot_statistics(stats, Path(args.figure))
-    for r in stats:
-        print(f"{r['protocol']:8s} {r['config']:6s} {r['variant']:18s} {r['evaluation']:16s} {r['metric']:14s} "
-              f"n={r['n_seeds']:2d} "
-              f"IQM {r['iqm']:.4g} [{r['ci_low']:.4g}, {r['ci_high']:.4g}]")
-    for variant in sorted({(r["protocol"], r["config"], r["variant"]) for r in episodes
-                           if r["config"] not in ("baseline", "shipped")}):
-        mine = [r for r in episodes if (r["protocol"], r["config"], r["variant"]) == variant]
-        if len({r["seed"] for r in mine}) > 1:
-            ev = ranking_evaluation(mine)
-            ranking = ", ".join(f"{sd} ({sr:.0%}, {rms:.3f} m)" for sd, sr, rms in seed_ranking(mine, ev))
-            print(f"[stats] {' '.join(variant)}: median seed {median_seed(mine, ev)} on {ev}; seeds best first "
-                  f"(success, median RMS): {ranking}")
-    if args.targets is not None:
-        write_table(targets, Path(args.targets), TARGET_FIELDS)
-        for t in targets:
-            print(f"[targets] {t['variant']} seed {t['seed']}: {t['target']} = {t['value']:.4g} {t['goal']}"
-                  + ("" if t["met"] == "" else (" met" if t["met"] else " NOT met")))
-    print(f"[stats] {args.out}, {args.figure}")
-    return 0

@@ -64,7 +64,9 @@ def test_verdicts_follow_the_numbers():
 
 
 def test_missing_inputs_are_clear_errors(tmp_path, capsys):
-    assert cl.main(["--episodes", str(tmp_path / "none.csv")]) == 2
+    from ewip_bullet.cli.claims import main as claims_main
+
+    assert claims_main(["--episodes", str(tmp_path / "none.csv")]) == 2
     assert "none.csv" in capsys.readouterr().err
     with pytest.raises(ValueError, match="no episodes of 'PPO"):
         cl.claims_table(cl.Evidence(_episodes({k: VALUES[k] for k in ("DDPG", "DDPG-EH")}), SIMILARITY, FIRST, 100))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ewip_bullet import evaluation as ev
-from ewip_bullet.eval_cli import main as eval_main
+from ewip_bullet.cli.eval import main as eval_main
 from ewip_bullet.runner import EpisodeLog
 
 POLICY = Path(__file__).resolve().parent.parent / "policies" / "ppo_eh"

@@ -237,7 +237,7 @@ def test_export_converts_an_sb3_folder_into_the_shipped_files(variant, sb3_folde
     import safetensors.torch
     import torch
 
-    from ewip_bullet.training.export import main
+    from ewip_bullet.cli.train import export_main as main
 
     dest = tmp_path / variant
     assert main([str(sb3_folders[variant]), str(dest)]) == 0

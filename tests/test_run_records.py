@@ -87,7 +87,7 @@ def test_yaml_with_a_key_given_twice_is_refused(tmp_path):
                                                   ("rms_x_error", "-0.2", "rms_x_error must be finite"),
                                                   ("energy", "nan", "energy must be finite")])
 def test_episode_tables_are_checked_as_data(tmp_path, column, value, match):
-    from ewip_bullet.statistics import main
+    from ewip_bullet.cli.stats import main
 
     src = Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv"
     lines = src.read_text().splitlines()
@@ -108,8 +108,8 @@ def test_episode_tables_are_checked_as_data(tmp_path, column, value, match):
 
 
 def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
-    from ewip_bullet.statistics import main as stats
-    from ewip_bullet.training.export import main as export
+    from ewip_bullet.cli.stats import main as stats
+    from ewip_bullet.cli.train import export_main as export
 
     root = Path(__file__).resolve().parents[1]
     out, fig = tmp_path / "stats.csv", tmp_path / "f.png"
@@ -234,7 +234,7 @@ def test_cli_errors_are_one_line_before_any_work():
 
 
 def test_claims_refuse_to_overwrite_without_force(tmp_path, capsys):
-    from ewip_bullet.evaluation import claims
+    from ewip_bullet.cli import claims
 
     out = tmp_path / "claims.md"
     out.write_text("precious\n")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ewip_bullet import statistics as st
+from ewip_bullet.cli.stats import main as stats_main
 
 
 def _rows(variant, rms, seeds=5, episodes=4, success=1):
@@ -39,7 +40,7 @@ def test_statistics_table_and_cli(tmp_path, capsys):
     path = tmp_path / "episodes.csv"
     st.write_table(rows, path, st.EPISODE_FIELDS)
     out, fig = tmp_path / "stats.csv", tmp_path / "stats.png"
-    assert st.main([str(path), "--out", str(out), "--figure", str(fig), "--reps", "200"]) == 0
+    assert stats_main([str(path), "--out", str(out), "--figure", str(fig), "--reps", "200"]) == 0
     with open(out) as f:
         stats = list(csv.DictReader(f))
     assert list(stats[0]) == list(st.STAT_FIELDS)
@@ -54,11 +55,11 @@ def test_statistics_table_and_cli(tmp_path, capsys):
 
 
 def test_bad_inputs_are_clear_errors(tmp_path, capsys):
-    assert st.main([str(tmp_path / "none.csv")]) == 2
+    assert stats_main([str(tmp_path / "none.csv")]) == 2
     assert "none.csv" in capsys.readouterr().err
     bad = tmp_path / "bad.csv"
     bad.write_text("variant,seed\nA,0\n")
-    assert st.main([str(bad)]) == 2
+    assert stats_main([str(bad)]) == 2
     assert "missing column" in capsys.readouterr().err
     with pytest.raises(ValueError, match="finite"):
         st.interval_estimate(np.array([[np.nan, 1.0]]))

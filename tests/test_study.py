@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ewip_bullet.study import StudyError, load_study, main, parse_seeds, plan_action, select_runs, train_command
+from ewip_bullet.cli.study import main
+from ewip_bullet.study import StudyError, load_study, parse_seeds, plan_action, select_runs, train_command
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "train" / "studies"

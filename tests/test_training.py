@@ -207,7 +207,7 @@ def test_resume_after_kill_9(tmp_path):
     cfg = _write(tmp_path, _small("ddpg", n_timesteps=100_000, learning_starts=100_000,
                                   checkpoint_freq=300, eval_freq=100_000))
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "ewip_bullet.train_cli", str(cfg), "--seed", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "ewip_bullet.cli", "train", str(cfg), "--seed", "0",
                              "--out", str(out), "--no-progress-bar"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -246,10 +246,18 @@ def test_resume_after_kill_9(tmp_path):
         assert total - 2 <= buf["observations"].shape[0] <= total  # restored, then grown
 
 
-def test_train_is_a_cli_command():
-    from ewip_bullet.cli import COMMANDS
+def test_every_command_parses_in_the_cli_package(capsys):
+    """``ewip --help`` lists every command, and each answers its own --help from ewip_bullet/cli/."""
+    from ewip_bullet.cli import COMMANDS, main
 
-    assert COMMANDS["train"][:2] == ("ewip_bullet.train_cli", "main")
+    assert main(["--help"]) == 0
+    listed = capsys.readouterr().out
+    for name, (module, _, _) in COMMANDS.items():
+        assert name in listed and module.startswith("ewip_bullet.cli.")
+        with pytest.raises(SystemExit) as exc:
+            main([name, "--help"])
+        assert exc.value.code == 0 and f"ewip {name}" in capsys.readouterr().out
+    assert main(["nope"]) == 2 and "unknown command 'nope'" in capsys.readouterr().err
 
 
 def test_exploring_starts_wrapper():

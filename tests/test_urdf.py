@@ -13,7 +13,8 @@ import yourdfpy
 
 from ewip_bullet import EWIPParams
 from ewip_bullet import urdf as _urdf
-from ewip_bullet.urdf import JOINT_NAMES, VIRTUAL_MASS, build_urdf, main
+from ewip_bullet.cli.urdf import main
+from ewip_bullet.urdf import JOINT_NAMES, VIRTUAL_MASS, build_urdf
 
 #: The repository's generated URDF (the generator's default --out is relative to the working directory).
 DEFAULT_URDF_PATH = Path(__file__).resolve().parent.parent / _urdf.DEFAULT_URDF_PATH
@@ -21,7 +22,7 @@ DEFAULT_URDF_PATH = Path(__file__).resolve().parent.parent / _urdf.DEFAULT_URDF_
 
 def test_committed_urdf_is_in_sync_with_the_defaults():
     assert DEFAULT_URDF_PATH.read_text() == build_urdf(EWIPParams()), (
-        "urdf/ewip.urdf is stale: regenerate it with `python -m ewip_bullet.urdf --out urdf/ewip.urdf`"
+        "urdf/ewip.urdf is stale: regenerate it with `ewip urdf --out urdf/ewip.urdf`"
     )
 
 

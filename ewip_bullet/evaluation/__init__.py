@@ -12,11 +12,11 @@ module             job
 
 from .config import (CONTROLLER_KINDS, ControllerSpec, EvalConfig, HeatmapSpec, RobustnessSpec, VideoSpec,
                      build_controllers, load_eval_config)
-from .figures import map_similarity, plot_paper_figures, torque_grid, torque_heatmaps, write_similarity
+from .figures import heatmap_lineup, map_similarity, plot_paper_figures, torque_grid, torque_heatmaps, write_similarity
 from .metrics import METRIC_COLUMNS, compare, metrics, write_metrics
 from .robustness import Scenario, robustness, scenario, scenario_wrappers, write_robustness
 
 __all__ = ["CONTROLLER_KINDS", "ControllerSpec", "EvalConfig", "HeatmapSpec", "RobustnessSpec", "VideoSpec",
-           "build_controllers", "load_eval_config", "map_similarity", "plot_paper_figures", "torque_grid",
+           "build_controllers", "load_eval_config", "heatmap_lineup", "map_similarity", "plot_paper_figures", "torque_grid",
            "torque_heatmaps", "write_similarity", "METRIC_COLUMNS", "compare", "metrics", "write_metrics", "Scenario", "robustness",
            "scenario", "scenario_wrappers", "write_robustness"]

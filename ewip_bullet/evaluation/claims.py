@@ -17,19 +17,17 @@ Verdicts: **reproduced**, **refuted**, **partly**, **inconclusive**.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 import math
-import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
-from ..statistics import interval_estimate, probability_of_improvement, read_episodes, score_matrix
+from ..statistics import interval_estimate, probability_of_improvement, score_matrix
 
-__all__ = ["claims_table", "write_claims", "main"]
+__all__ = ["claims_table", "write_claims", "evidence_basis", "read_csv"]
 
 RL = ("DDPG", "DDPG-EH", "PPO", "PPO-EH")
 #: A study's variant names (train/studies/paper_protocol.yaml) for the RL variants of the claims.
@@ -37,7 +35,7 @@ STUDY_NAMES = {"ddpg": "DDPG", "ddpg_eh": "DDPG-EH", "ppo": "PPO", "ppo_eh": "PP
 MPC_PAPER, MPC_PREVIEW, LQR = "MPC (paper)", "MPC (preview)", "LQR"
 
 
-def _read_csv(path: Path) -> list[dict[str, str]]:
+def read_csv(path: Path) -> list[dict[str, str]]:
     if not path.is_file():
         raise FileNotFoundError(f"not found: {path}")
     with open(path, newline="") as f:
@@ -94,7 +92,7 @@ class Evidence:
         return any(self.n_seeds.get(v, 0) < 2 for v in variants)
 
 
-def _basis(ev: Evidence, variants: Sequence[str]) -> str:
+def evidence_basis(ev: Evidence, variants: Sequence[str]) -> str:
     return ", ".join(f"{v}: {ev.n_seeds.get(v, 0)} seed{'s' if ev.n_seeds.get(v, 0) != 1 else ''} × "
                      f"{ev.n_starts.get(v, 0)} starts" for v in variants)
 
@@ -285,41 +283,3 @@ def first_success_from_summary(summary: Sequence[dict[str, str]], suffix: str = 
                     "note": f"median over {len(runs)} seeds; {ok} of {len(runs)} succeeded within the budget",
                     "successes": str(ok), "seeds": str(len(runs))})
     return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ewip claims", description="The paper's claims table from committed results.")
-    p.add_argument("--episodes", default="docs/data/shipped_episodes.csv")
-    p.add_argument("--rl-episodes", nargs="+", default=None,
-                   help="take the RL variants' episodes from these tables instead (e.g. a multi-seed study's; its "
-                        "variants ddpg, ddpg_eh, ppo, ppo_eh are read as DDPG, DDPG-EH, PPO, PPO-EH)")
-    p.add_argument("--rl-config", default="tuned", choices=("tuned", "paper"),
-                   help="with --rl-episodes: the hyperparameter configuration whose rows are read (default tuned)")
-    p.add_argument("--similarity", default="docs/data/torque_map_similarity.csv")
-    p.add_argument("--first-success", default="docs/data/first_success.csv",
-                   help="the training cost per variant: a first_success.csv, or an 'ewip study' summary.csv "
-                        "(its first_success_steps per run, summarised over seeds)")
-    p.add_argument("--out", default="docs/data/claims.md")
-    p.add_argument("--reps", type=int, default=2000)
-    p.add_argument("--force", action="store_true", help="replace existing outputs (the default is the committed table)")
-    args = p.parse_args(argv)
-    try:
-        episodes = read_episodes([args.episodes])
-        if args.rl_episodes is not None:
-            rl = [{**r, "variant": STUDY_NAMES.get(r["variant"], r["variant"])} for r in read_episodes(args.rl_episodes)
-                  if r["config"] == args.rl_config and r["evaluation"] == "paper_trajectory"]
-            episodes = [r for r in episodes if r["variant"] not in RL] + [r for r in rl if r["variant"] in RL]
-        first = _read_csv(Path(args.first_success))
-        if first and "first_success_steps" in first[0]:
-            first = first_success_from_summary(first, suffix="" if args.rl_config == "tuned" else "_paper")
-        ev = Evidence(episodes, _read_csv(Path(args.similarity)), first, reps=args.reps)
-        rows = claims_table(ev)
-    except (FileNotFoundError, ValueError, KeyError) as err:
-        print(f"ewip claims: {err}", file=sys.stderr)
-        return 2
-    existing = [str(q) for q in (Path(args.out).with_suffix(".csv"), Path(args.out).with_suffix(".md")) if q.exists()]
-    if existing and not args.force:
-        print(f"ewip claims: would replace {', '.join(existing)}; pass --force to regenerate them", file=sys.stderr)
-        return 2
-    print(write_claims(rows, Path(args.out), _basis(ev, (*RL, MPC_PAPER))))
-    return 0

@@ -53,8 +53,8 @@ class VideoSpec:
 
 @dataclass(frozen=True)
 class HeatmapSpec:
-    """Figs. 10–11. ``controllers``: the names to map beside the MPC; empty: DDPG-EH (the paper's "best RL
-    controller") and the best RL controller of the run (lowest RMS error among those that did not fall)."""
+    """Figs. 10–11. ``controllers``: the names to map beside the MPC; empty: the best policy of the run
+    (lowest RMS error among those that did not fall). See :func:`~ewip_bullet.evaluation.heatmap_lineup`."""
 
     enabled: bool = True
     controllers: tuple = ()

@@ -12,7 +12,7 @@ from ..params import EWIPParams
 from ..plotting import pyplot, save_figure
 from ..runner import EpisodeLog
 from ..task import rest_state
-from .config import HeatmapSpec
+from .config import EvalConfig, HeatmapSpec
 
 __all__ = ["plot_paper_figures", "torque_grid", "torque_heatmaps", "map_similarity", "write_similarity"]
 
@@ -135,3 +135,26 @@ def write_similarity(scores: Sequence[dict[str, Any]], out: Path) -> str:
     table = "\n".join(lines)
     (out / "torque_map_similarity.md").write_text(table + "\n")
     return table
+
+
+def heatmap_lineup(config: EvalConfig, controllers: Sequence[Any], rows: Sequence[dict[str, Any]]
+                   ) -> tuple[list[Any], int | None]:
+    """The controllers of Figs. 10–11 and the index of the reference map among them (``None``: none).
+
+    The config's ``heatmaps.controllers`` by name, else the best policy of this run (lowest RMS x error
+    among those that did not fall); beside them the MPC as the paper ran it (``kind: mpc`` with
+    ``preview: false``), else the first MPC, as the reference. Chosen by the config's controller
+    kinds, as the YAML declares them."""
+    specs = list(config.controllers)
+    if config.heatmaps.controllers:
+        chosen = [c for c in controllers if c.name in config.heatmaps.controllers]
+    else:
+        policies = [(r, c) for s, r, c in zip(specs, rows, controllers) if s.kind == "policy" and not r["fell"]]
+        chosen = [min(policies, key=lambda rc: rc[0]["rms_x_error"])[1]] if policies else []
+    mpcs = [(s, c) for s, c in zip(specs, controllers) if s.kind == "mpc"]
+    paper_mpc = [c for s, c in mpcs if s.options.get("preview") is False]
+    reference = paper_mpc[0] if paper_mpc else (mpcs[0][1] if mpcs else None)
+    if reference is None:
+        return chosen, None
+    lineup = [c for c in chosen if c is not reference] + [reference]
+    return lineup, len(lineup) - 1

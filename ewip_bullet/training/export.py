@@ -16,10 +16,8 @@ its evaluation on the paper trajectory and the git commit.
 
 from __future__ import annotations
 
-import argparse
 import json
 import pickle
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -168,29 +166,3 @@ def sb3_actor(model: Any) -> tuple[ActorSpec, dict[str, Any]]:
         state_dict[f"{2 * i}.weight"] = lin.weight.detach().clone()
         state_dict[f"{2 * i}.bias"] = lin.bias.detach().clone()
     return spec, state_dict
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ewip train export", description="Copy a run's model into policies/<variant>/")
-    p.add_argument("run_dir")
-    p.add_argument("dest", help="e.g. policies/ddpg_eh")
-    p.add_argument("--which", choices=CHOICES, default="best_success")
-    p.add_argument("--fallback", action="store_true", help="try the other models when --which is missing")
-    p.add_argument("--force", action="store_true", help="replace DEST if it already holds files (e.g. a shipped policy)")
-    args = p.parse_args(argv)
-    dest = Path(args.dest)
-    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not args.force:
-        print(f"export: {dest} already exists and is not empty (a shipped policy?); pass --force to replace it",
-              file=sys.stderr)
-        return 2
-    try:
-        out = export_policy(args.run_dir, args.dest, args.which, fallback=args.fallback)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"export: {e}", file=sys.stderr)
-        return 2
-    print(f"exported {args.run_dir} -> {out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,13 +1,11 @@
 """Tables for docs/training.md: training runs and the shipped policies on the paper trajectory.
 
-    python -m ewip_bullet.training.report --runs runs/ddpg_eh_tuned_s0 ... [--policies policies]
+    ewip train report --runs runs/ddpg_eh_tuned_s0 ... [--policies policies]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
 from .trainer import write_summary
@@ -45,20 +43,3 @@ def policies_table(root: Path) -> str:
                     f"{meta['wall_clock_s'] / 60:.1f} | {100 * log.rms_x_error:.1f} | "
                     f"{100 * abs(log.state[-1, 0] - 2.0):.1f} | {log.max_abs_theta:.3f} | {log.fell} |")
     return "\n".join(rows)
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ewip_bullet.training.report")
-    p.add_argument("--runs", nargs="*", default=[])
-    p.add_argument("--policies", default=None)
-    args = p.parse_args(argv)
-    if args.runs:
-        print(runs_table([Path(r) for r in args.runs]))
-        print()
-    if args.policies:
-        print(policies_table(Path(args.policies)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

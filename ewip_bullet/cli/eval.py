@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import evaluation as ev
-from .params import EWIPParams
-from .video import slugify
+from .. import evaluation as ev
+from ..params import EWIPParams
+from ..video import slugify
 
 #: Relative to the current directory: ``ewip eval`` runs from a checkout (or pass --config).
 DEFAULT_CONFIG = Path("eval") / "paper.yaml"
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         with contextlib.ExitStack() as stack:
             pool = None
             if videos:  # its workers start while the rollouts run
-                from .render import RenderPool
+                from ..render import RenderPool
 
                 pool = stack.enter_context(RenderPool(config.video.workers)).start()
             rc = _run(args, config, controllers, out, params, start, pool)
@@ -131,29 +131,15 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
     ev.plot_paper_figures(logs, out)
 
     if config.heatmaps.enabled and not args.no_heatmaps:
-        # The paper's Figs. 10-11: the config's controllers, else DDPG-EH (its "best RL controller") and the
-        # best RL controller of this run, each beside the MPC as the paper ran it (no preview) when the line-up
-        # has it.
-        rl = [(r, c) for r, c in zip(rows, controllers) if type(c).__name__ == "PolicyController" and not r["fell"]]
-        mpcs = [c for c in controllers if type(c).__name__ == "MPCController"]
-        mpc = next((c for c in mpcs if not getattr(c, "preview", True)), mpcs[0] if mpcs else None)
-        if config.heatmaps.controllers:
-            chosen = [c for c in controllers if c.name in config.heatmaps.controllers]
-        else:
-            chosen = [c for _, c in rl if c.name == "DDPG-EH"]
-            if rl:
-                best = min(rl, key=lambda rc: rc[0]["rms_x_error"])[1]
-                chosen += [best] if best not in chosen else []
-        pair = chosen + ([mpc] if mpc is not None else [])
+        pair, reference = ev.heatmap_lineup(config, controllers, rows)
         if pair:
             _say(f"figures 10–11: torque maps of {', '.join(c.name for c in pair)}")
-            _, scores = ev.torque_heatmaps(pair, config.heatmaps, out, params,
-                                           reference=len(pair) - 1 if mpc is not None else None)
+            _, scores = ev.torque_heatmaps(pair, config.heatmaps, out, params, reference=reference)
             if scores:
                 print(ev.write_similarity(scores, out))
 
     if pool is not None:
-        from .video import write_rollout_videos
+        from ..video import write_rollout_videos
 
         v = config.video
         total_frames = sum(int(round((log.t[-1] - log.t[0]) * v.fps)) for log in logs)

@@ -3,25 +3,27 @@
     ewip train CONFIG --seed 0 --out runs/NAME [--n-envs N] [--total-timesteps N] [--resume] [--init-from DIR]
                [--max-minutes M] [--[no-]stop-on-success] [--progress-bar | --no-progress-bar]
     ewip train export RUN_DIR policies/VARIANT [--which best_success|first_success|best_model|final_model]
+    ewip train report --runs RUN ... [--policies policies]    # the tables of docs/training.md
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "export":
-        from .training.export import main as export_main
-
         return export_main(argv[1:])
+    if argv and argv[0] == "report":
+        return report_main(argv[1:])
     p = argparse.ArgumentParser(
         prog="ewip train", usage="ewip train CONFIG --out RUN [options]\n       ewip train export RUN DEST [--which ...]",
         description="Train an RL agent (DDPG/PPO) from a YAML config, or export a trained run as a policy folder.",
         epilog="subcommands:\n  export RUN DEST   write a run's model as a data-only policy folder "
-               "(see 'ewip train export --help')",
+               "(see 'ewip train export --help')\n  report            the tables of docs/training.md",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="YAML config, e.g. train/configs/ddpg_eh.yaml")
     p.add_argument("--seed", type=int, default=0)
@@ -50,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.max_minutes is not None and not args.max_minutes > 0:
         p.error(f"--max-minutes must be positive, got {args.max_minutes}")
 
-    from .training.config import ConfigError
-    from .training.trainer import train
+    from ..training.config import ConfigError
+    from ..training.trainer import train
 
     try:
         train(args.config, seed=args.seed, out=args.out, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
@@ -63,5 +65,40 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def export_main(argv: list[str] | None = None) -> int:
+    from ..training.export import CHOICES, export_policy
+
+    p = argparse.ArgumentParser(prog="ewip train export", description="Copy a run's model into policies/<variant>/")
+    p.add_argument("run_dir")
+    p.add_argument("dest", help="e.g. policies/ddpg_eh")
+    p.add_argument("--which", choices=CHOICES, default="best_success")
+    p.add_argument("--fallback", action="store_true", help="try the other models when --which is missing")
+    p.add_argument("--force", action="store_true", help="replace DEST if it already holds files (e.g. a shipped policy)")
+    args = p.parse_args(argv)
+    dest = Path(args.dest)
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not args.force:
+        print(f"export: {dest} already exists and is not empty (a shipped policy?); pass --force to replace it",
+              file=sys.stderr)
+        return 2
+    try:
+        out = export_policy(args.run_dir, args.dest, args.which, fallback=args.fallback)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"export: {e}", file=sys.stderr)
+        return 2
+    print(f"exported {args.run_dir} -> {out}")
+    return 0
+
+
+def report_main(argv: list[str] | None = None) -> int:
+    from ..training.report import policies_table, runs_table
+
+    p = argparse.ArgumentParser(prog="ewip train report", description="The tables of docs/training.md: training runs and the shipped policies")
+    p.add_argument("--runs", nargs="*", default=[])
+    p.add_argument("--policies", default=None)
+    args = p.parse_args(argv)
+    if args.runs:
+        print(runs_table([Path(r) for r in args.runs]))
+        print()
+    if args.policies:
+        print(policies_table(Path(args.policies)))
+    return 0

@@ -11,33 +11,8 @@ import argparse
 import math
 from pathlib import Path
 
-from .runner import EpisodeLog, run_episode
-from .plotting import pyplot, save_figure
-
-
-def plot_log(log: EpisodeLog, path: str | Path, title: str | None = None) -> Path:
-    """PNG of x (reference dashed), ẋ, θ (with the ±π/6 bound) and τ against time."""
-    plt = pyplot()
-
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
-    axes[0].plot(log.t, log.state[:, 0], label="x")
-    axes[0].plot(log.t, log.reference[:, 0], "k--", label="x_ref")
-    axes[0].set_ylabel("x [m]")
-    axes[0].legend(loc="upper left")
-    axes[1].plot(log.t, log.state[:, 5])
-    axes[1].set_ylabel("ẋ [m/s]")
-    axes[2].plot(log.t, log.state[:, 2])
-    for sign in (-1, 1):
-        axes[2].axhline(sign * math.pi / 6, color="r", lw=0.8, ls=":")
-    axes[2].set_ylabel("θ [rad]")
-    axes[3].plot(log.t, log.action[:, 0])
-    axes[3].set_ylabel("τ [N·m]")
-    axes[3].set_xlabel("t [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    fig.suptitle(title or f"{log.controller_name} on the paper trajectory")
-    fig.tight_layout()
-    return save_figure(fig, path)
+from ..plotting import plot_log
+from ..runner import run_episode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="MPC: hold the current reference over the horizon instead of previewing it")
     args = parser.parse_args(argv)
 
-    from .controllers import LQRController, MPCController
+    from ..controllers import LQRController, MPCController
 
     if args.controller == "mpc":
         controller = MPCController(solver=args.solver, preview=not args.no_preview)
