@@ -19,7 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .params import EWIPParams
-from .task import FALL_ANGLE, StartDistribution, is_success, rest_state
+from .task import FALL_ANGLE, StartDistribution, is_success, rest_state, rms_x_error
 from .task import goal as task_goal
 from .trajectory import Trajectory
 
@@ -83,8 +83,8 @@ class EpisodeLog:
 
     @property
     def rms_x_error(self) -> float:
-        """Root-mean-square x tracking error over the episode [m]."""
-        return float(np.sqrt(np.mean(self.x_error**2)))
+        """Root-mean-square x tracking error over the episode [m] (:func:`ewip_bullet.task.rms_x_error`)."""
+        return rms_x_error(self.x_error)
 
     @property
     def max_abs_theta(self) -> float:

@@ -207,6 +207,13 @@ def final_x_error(x_final: float, trajectory: Trajectory, t_end: float | None = 
     return float(abs(float(x_final) - goal(trajectory, t_end)))
 
 
+def rms_x_error(x_errors) -> float:
+    """The RMS x tracking error [m] of an episode: over its every control step, t = 0 included (the
+    runner's log, the eval table, the statistics and the training evaluation all read it here)."""
+    e = np.asarray(x_errors, dtype=float)
+    return float(np.sqrt(np.mean(e * e)))
+
+
 def is_success(did_fall: bool, final_error: float, tolerance: float = SUCCESS_TOLERANCE) -> bool:
     """An episode succeeds when the robot did not fall and ends within ``tolerance`` of the goal."""
     return (not bool(did_fall)) and math.isfinite(final_error) and abs(final_error) <= tolerance

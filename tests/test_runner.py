@@ -154,3 +154,33 @@ def test_a_non_finite_physics_state_ends_the_episode_as_a_fall():
     log = run_episode(LQRController(), duration=0.2, wrappers=[BlowUp])
     assert log.fell and log.info["physics_error"][-1] and not any(log.info["physics_error"][:-1])
     assert len(log) == 5 and np.all(np.isfinite(log.state))
+
+
+def test_the_training_evaluation_and_the_runner_measure_the_same_rms():
+    """Model selection during training (``evaluate_paper``) reads the RMS x error as the eval table does:
+    over every control step, t = 0 included (it used to leave t = 0 out)."""
+    from ewip_bullet import EWIPEnv
+    from ewip_bullet.controllers import LQRController
+    from ewip_bullet.evaluation import metrics
+    from ewip_bullet.training.runlog import evaluate_paper
+
+    lqr = LQRController()
+    env = EWIPEnv(backend="pybullet", control_dt=lqr.control_dt)   # EWIP-v0: the observation is the 10-state
+    scale = np.array([env.params.tau_max, env.params.f_in_max])
+    clock = {"k": 0}
+
+    def act(obs):   # the runner's clock: t = k * control_dt
+        action = np.asarray(lqr.act(np.asarray(obs, dtype=float), clock["k"] * env.control_dt)) / scale
+        clock["k"] += 1
+        return action
+
+    lqr.reset()
+    trained = evaluate_paper(env, act)
+    env.close()
+    lqr.reset()
+    log = run_episode(lqr)
+    row = metrics(log)
+    assert trained["success"] == int(row["success"]) == 1 and trained["length"] == len(log) - 1
+    # Leaving out one of the ~1000 samples would move it by ~5e-4 (relative); the float32 observation ~1e-7.
+    assert trained["tracking_rms_x"] == pytest.approx(row["rms_x_error"], rel=2e-5)
+    assert row["rms_x_error"] == log.rms_x_error

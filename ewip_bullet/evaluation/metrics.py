@@ -56,7 +56,7 @@ def metrics(log: EpisodeLog) -> dict[str, Any]:
     dt = np.diff(log.t, append=log.t[-1])  # each action holds until the next row
     return {
         "controller": log.controller_name,
-        "rms_x_error": float(np.sqrt(np.mean(err**2))),
+        "rms_x_error": log.rms_x_error,
         "max_x_error": float(np.max(np.abs(err))),
         "final_x_error": log.final_x_error,
         "max_abs_theta": float(np.max(np.abs(theta))),

@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..task import SUCCESS_TOLERANCE, final_x_error, is_success
+from ..task import SUCCESS_TOLERANCE, final_x_error, is_success, rms_x_error
 
 #: Reward terms the env reports in ``info`` each step; episode sums are logged.
 REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
@@ -69,19 +69,19 @@ def evaluate_paper(env, act: Callable[[np.ndarray], np.ndarray], eval_episodes: 
     episodes = []
     for k in range(eval_episodes):
         u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
-        obs, _ = env.reset(seed=k)
-        total, n, sq, fell = 0.0, 0, 0.0, False
+        obs, info = env.reset(seed=k)
+        total, n, fell = 0.0, 0, False
+        errors = [float(info.get("tracking_error_x", math.nan))]   # t = 0 too, as every other table
         while True:
             obs, r, term, trunc, info = env.step(act(obs))
             total += float(r)
             n += 1
-            e = float(info.get("tracking_error_x", math.nan))
-            sq += e * e
+            errors.append(float(info.get("tracking_error_x", math.nan)))
             if term or trunc:
                 fell = bool(term)
                 break
         err = final_x_error(info["state"][0], u.trajectory)
-        episodes.append((total, n, math.sqrt(sq / max(n, 1)), fell, err, is_success(fell, err)))
+        episodes.append((total, n, rms_x_error(errors), fell, err, is_success(fell, err)))
     total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
     return {"return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
             "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}

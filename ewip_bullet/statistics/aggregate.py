@@ -1,0 +1,105 @@
+"""Aggregates over seeds: rliable's (runs x tasks) score matrices, IQM / mean with stratified-bootstrap CIs, and probability of improvement."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from .tables import _evaluation_of
+
+#: Metrics aggregated, with the episode-table column each comes from.
+METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
+
+
+HIGHER_IS_BETTER = {"success_rate"}
+
+
+#: A rate is aggregated as a mean (the IQM of 0/1 outcomes is 0 or 1); everything else as the IQM.
+AGGREGATE = {"success_rate": "mean"}
+
+
+STAT_FIELDS = ("protocol", "config", "variant", "evaluation", "metric", "n_seeds", "n_episodes", "iqm", "ci_low",
+               "ci_high")
+
+
+def score_matrix(rows: Sequence[dict[str, Any]], metric: str) -> np.ndarray:
+    """The scores of one variant's episode rows as rliable's (runs × tasks) matrix.
+
+    With several seeds the runs are the seeds and the tasks the evaluation episodes (the same
+    starts for every seed), so the stratified bootstrap resamples seeds; with one seed the
+    episodes themselves are the runs of a single task (``n × 1``). ``success_rate`` uses each
+    episode's 0/1 success."""
+    key = "success" if metric == "success_rate" else metric
+    seeds = sorted({int(r["seed"]) for r in rows})
+    by_seed = {s: sorted((r for r in rows if int(r["seed"]) == s), key=lambda r: int(r["episode"])) for s in seeds}
+    if len(seeds) == 1:
+        return np.array([[float(r[key])] for r in by_seed[seeds[0]]])
+    n = {len(v) for v in by_seed.values()}
+    if len(n) != 1:
+        raise ValueError(f"{metric}: every seed needs the same number of evaluation episodes, got {sorted(n)}")
+    return np.array([[float(r[key]) for r in by_seed[s]] for s in seeds])
+
+
+def _iqm(scores: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(scores)])
+
+
+def _mean(scores: np.ndarray) -> np.ndarray:
+    return np.array([float(np.mean(scores))])
+
+
+def interval_estimate(scores: np.ndarray, reps: int = 2000, seed: int = 0, aggregate: str = "iqm"
+                      ) -> tuple[float, float, float]:
+    """IQM (or the mean: ``aggregate="mean"``, for rates) and its 95 % stratified bootstrap CI (rliable)
+    of a (runs × tasks) matrix."""
+    from rliable import library as rly
+
+    scores = np.asarray(scores, dtype=float)
+    if scores.ndim != 2 or scores.size == 0 or not np.all(np.isfinite(scores)):
+        raise ValueError(f"interval_estimate: need a finite (runs × tasks) matrix, got shape {scores.shape}")
+    if aggregate not in ("iqm", "mean"):
+        raise ValueError(f"aggregate must be 'iqm' or 'mean', got {aggregate!r}")
+    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+    point, interval = rly.get_interval_estimates({"x": scores}, _iqm if aggregate == "iqm" else _mean, reps=reps)
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray, higher_is_better: bool = False, reps: int = 2000,
+                               seed: int = 0) -> tuple[float, float, float]:
+    """P(X better than Y) over runs × tasks (rliable), with its 95 % stratified bootstrap CI.
+
+    ``x`` and ``y`` must have the same number of tasks (columns)."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1]:
+        raise ValueError(f"probability_of_improvement: need (runs × tasks) matrices with equal tasks, "
+                         f"got {x.shape} and {y.shape}")
+    sign = 1.0 if higher_is_better else -1.0
+    np.random.seed(seed)
+    point, interval = rly.get_interval_estimates({"p": (sign * x, sign * y)}, metrics.probability_of_improvement,
+                                                 reps=reps)
+    lo, hi = np.ravel(interval["p"])
+    return float(point["p"]), float(lo), float(hi)
+
+
+def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """One row per protocol × config × variant × evaluation × metric: IQM and 95 % CI."""
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
+        groups.setdefault(key, []).append(r)
+    out = []
+    for (protocol, config, variant, evaluation), group in sorted(groups.items()):
+        for metric in METRICS:
+            m = score_matrix(group, metric)
+            iqm, lo, hi = interval_estimate(m, reps, aggregate=AGGREGATE.get(metric, "iqm"))
+            out.append({"protocol": protocol, "config": config, "variant": variant, "evaluation": evaluation,
+                        "metric": metric,
+                        "n_seeds": len({r["seed"] for r in group}), "n_episodes": int(len(group)), "iqm": iqm,
+                        "ci_low": lo, "ci_high": hi})
+    return out
