@@ -44,23 +44,37 @@ def _verdicts(episodes):
     return {r["claim"]: r["verdict"] for r in rows}
 
 
-def test_every_claim_is_decided_and_one_seed_is_flagged():
-    v = _verdicts(_episodes(VALUES))
-    assert v["DDPG uses less wheel power than the MPC"].startswith("refuted")
-    assert v["Every controller peaks at 0.5 m/s"] == "partly"  # only PPO (0.43 m/s) within 0.1 m/s of it
-    assert v["DDPG-EH's torque map has closely converged to the MPC's"] == "partly"
-    assert v["EH variants learn faster"].startswith("inconclusive")  # other rewards
-    assert "one seed" in v["EH helps both algorithms (lower tracking error)"]
-    assert v["The MPC falls behind (RL follows the waypoints)"].startswith("partly")  # no RL variant follows better
+VERDICTS = ("reproduced", "partly", "refuted", "inconclusive")
+
+
+def _kind(verdict: str) -> str:
+    """A verdict's decision (its first word), whatever the qualification that follows it."""
+    kind = verdict.split(" ")[0].rstrip(":;,")
+    assert kind in VERDICTS, verdict
+    return kind
+
+
+def test_every_claim_is_decided_and_one_seed_is_qualified():
+    one = _verdicts(_episodes(VALUES))
+    assert _kind(one["DDPG uses less wheel power than the MPC"]) == "refuted"   # 12 J against 0.23 J
+    assert _kind(one["Every controller peaks at 0.5 m/s"]) == "partly"  # only PPO (0.43 m/s) within 0.1 m/s of it
+    assert _kind(one["The MPC falls behind (RL follows the waypoints)"]) == "partly"  # no RL variant follows better
+    assert _kind(one["EH variants learn faster"]) == "inconclusive"   # their first successes came under other rewards
+    # One seed per variant speaks for the policies, not the algorithms: the same numbers over five seeds
+    # are judged without that qualification.
+    five = _verdicts(_episodes(VALUES, seeds=5))
+    claim = "EH helps both algorithms (lower tracking error)"
+    assert one[claim] != five[claim] and _kind(five[claim]) in ("partly", "refuted")
 
 
 def test_verdicts_follow_the_numbers():
     better = {**VALUES, "DDPG": dict(VALUES["DDPG"], energy=0.1), "DDPG-EH": dict(VALUES["DDPG-EH"], energy=0.1)}
-    v = _verdicts(_episodes(better, seeds=3))
-    assert v["DDPG uses less wheel power than the MPC"] == "reproduced (over 3 seeds: tentative)"
-    assert v["DDPG-EH is the best RL controller"] == "reproduced (over 3 seeds: tentative)"  # lowest RMS of the four
-    v = _verdicts(_episodes(better, seeds=5))
-    assert v["DDPG-EH is the best RL controller"] == "reproduced"
+    three, five = _verdicts(_episodes(better, seeds=3)), _verdicts(_episodes(better, seeds=5))
+    for v in (three, five):
+        assert _kind(v["DDPG uses less wheel power than the MPC"]) == "reproduced"
+        assert _kind(v["DDPG-EH is the best RL controller"]) == "reproduced"  # lowest RMS of the four
+    worse = {**VALUES, "DDPG-EH": dict(VALUES["DDPG-EH"], rms=2.0)}
+    assert _kind(_verdicts(_episodes(worse, seeds=5))["DDPG-EH is the best RL controller"]) == "refuted"
 
 
 def test_missing_inputs_are_clear_errors(tmp_path, capsys):

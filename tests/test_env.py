@@ -430,6 +430,10 @@ def test_no_physics_client_leak():
         e.unwrapped.reset()
 
 
-def test_package_exports():
-    assert ewip_bullet.EWIPEnv is EWIPEnv
-    assert set(ewip_bullet.ENV_IDS) == set(IDS)
+def test_every_registered_id_makes_a_working_env():
+    for env_id in ewip_bullet.ENV_IDS:
+        env = gym.make(env_id)
+        obs, info = env.reset(seed=0)
+        assert isinstance(env.unwrapped, ewip_bullet.EWIPEnv) and env.observation_space.contains(obs)
+        assert env.step(env.action_space.sample())[0].shape == obs.shape
+        env.close()

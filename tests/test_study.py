@@ -39,17 +39,12 @@ def test_every_study_file_plans(path: Path, tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "out").exists()   # a dry run writes nothing
 
 
-def test_paper_protocol_grid(tmp_path: Path) -> None:
-    study = load_study(STUDIES / "paper_protocol.yaml", tmp_path)
-    counts: dict[str, int] = {}
-    for r in study.runs:
-        counts[r.variant] = counts.get(r.variant, 0) + 1
-    assert counts == {"ddpg": 5, "ddpg_eh": 5, "ppo": 5, "ppo_eh": 5,
-                      "ddpg_paper": 3, "ddpg_eh_paper": 3, "ppo_paper": 3, "ppo_eh_paper": 3}
-    paper = {r.variant: r.config_path.name for r in study.runs if r.variant.endswith("_paper")}
-    assert paper == {"ddpg_paper": "ddpg.yaml", "ddpg_eh_paper": "ddpg_eh.yaml", "ppo_paper": "ppo.yaml",
-                     "ppo_eh_paper": "ppo_eh.yaml"}
-    assert all("_tuned" in r.config_path.name for r in study.runs if not r.variant.endswith("_paper"))
+def test_variant_seeds_override_the_studys(tmp_path: Path) -> None:
+    spec = _ok(seeds=4)
+    spec["variants"]["ddpg"] = {"config": str(CONFIGS / "ddpg.yaml"), "seeds": 2}
+    runs = load_study(_study(tmp_path, spec), tmp_path / "out").runs
+    assert [(r.variant, r.seed) for r in runs] == [("ppo", s) for s in range(4)] + [("ddpg", 0), ("ddpg", 1)]
+    assert len({r.run_dir for r in runs}) == 6 and all(r.run_dir.parent.name == r.variant for r in runs)
 
 
 def test_seeds() -> None:

@@ -145,10 +145,20 @@ def test_apply_wrappers_from_a_config_list():
         apply_wrappers(_env(), [{"push": {"impulse": [0.04, 0.02]}}])
 
 
-def test_fall_angle_is_the_envs_and_the_runners():
-    from ewip_bullet import runner
+@pytest.mark.parametrize("beyond", [True, False])
+def test_the_env_and_the_runner_judge_a_fall_alike(beyond):
+    """A start just past the fall angle is a fall for both the env (it terminates) and the runner's log;
+    just inside it, neither."""
+    from ewip_bullet import run_episode
+    from ewip_bullet.controllers import LQRController
 
-    assert runner.FALL_ANGLE == FALL_ANGLE == _env().unwrapped.max_abs_theta
+    start = _env().unwrapped.sim.rest_state()
+    start[2] = FALL_ANGLE + (1e-3 if beyond else -0.05)
+    env = _env()
+    env.reset(seed=0, options={"state": start})
+    terminated = env.step(np.zeros(2, np.float32))[2]
+    log = run_episode(LQRController(), initial_state=start, duration=0.05)
+    assert terminated == log.fell == beyond
 
 
 def test_observation_noise_keeps_the_envs_observation_options():
