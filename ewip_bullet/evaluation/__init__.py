@@ -10,11 +10,32 @@ module             job
 =================  ======================================================================
 """
 
-from .config import (CONTROLLER_KINDS, ControllerSpec, EvalConfig, HeatmapSpec, RobustnessSpec, VideoSpec,
-                     build_controllers, load_eval_config)
-from .figures import heatmap_lineup, map_similarity, plot_paper_figures, torque_grid, torque_heatmaps, write_similarity
+from .config import (
+                     CONTROLLER_KINDS,
+                     ControllerSpec,
+                     EvalConfig,
+                     HeatmapSpec,
+                     VideoSpec,
+                     build_controllers,
+                     load_eval_config,
+)
+from .figures import (
+                     heatmap_lineup,
+                     map_similarity,
+                     plot_paper_figures,
+                     torque_grid,
+                     torque_heatmaps,
+                     write_similarity,
+)
 from .metrics import METRIC_COLUMNS, compare, metrics, write_metrics
-from .robustness import Scenario, robustness, scenario, scenario_wrappers, write_robustness
+from .robustness import (
+                     RobustnessSpec,
+                     Scenario,
+                     robustness,
+                     scenario,
+                     scenario_wrappers,
+                     write_robustness,
+)
 
 __all__ = ["CONTROLLER_KINDS", "ControllerSpec", "EvalConfig", "HeatmapSpec", "RobustnessSpec", "VideoSpec",
            "build_controllers", "load_eval_config", "heatmap_lineup", "map_similarity", "plot_paper_figures", "torque_grid",

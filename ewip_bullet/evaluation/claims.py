@@ -18,8 +18,8 @@ Verdicts: **reproduced**, **refuted**, **partly**, **inconclusive**.
 from __future__ import annotations
 
 import csv
-import os
 import math
+import os
 from pathlib import Path
 from typing import Callable, Sequence
 

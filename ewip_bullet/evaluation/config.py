@@ -19,10 +19,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Union
 
-
 from .._validate import require_known_keys
 from ..envs.wrappers import check_wrapper_specs
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
+from .robustness import RobustnessSpec, scenario
 
 __all__ = ["ControllerSpec", "VideoSpec", "HeatmapSpec", "RobustnessSpec", "EvalConfig", "load_eval_config",
            "build_controllers", "CONTROLLER_KINDS"]
@@ -62,17 +62,6 @@ class HeatmapSpec:
     theta_range: tuple[float, float] = (-0.3, 0.3)
     x_range: tuple[float, float] = (-0.3, 0.3)
     theta_dot_range: tuple[float, float] = (-1.5, 1.5)
-
-
-@dataclass(frozen=True)
-class RobustnessSpec:
-    """Scenarios: names (``push``, ``noise``, ``bob_mass±N%``, ``friction±N%``, ``nominal``) or
-    ``{name: ..., wrappers: [...]}`` entries with any wrappers of :mod:`ewip_bullet.envs.wrappers`."""
-
-    seeds: int = 3
-    scenarios: tuple = ("push", "noise", "bob_mass-20%", "bob_mass+20%", "friction-30%", "friction+30%")
-    push_impulse: float = 0.04
-    push_time: Union[float, None] = None  # [s]; None: the middle of the trajectory (mid-move on the paper's)
 
 
 @dataclass(frozen=True)
@@ -156,7 +145,6 @@ def _trajectory_from(data: Any, where: str) -> Trajectory:
 
 
 def _check_scenarios(scenarios: tuple, where: str) -> tuple:
-    from .robustness import scenario
 
     out = []
     for i, sc in enumerate(scenarios):

@@ -12,7 +12,7 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, Union
 
 import numpy as np
 
@@ -20,12 +20,22 @@ from ..params import EWIPParams
 from ..runner import run_episode
 from ..task import DEFAULT_START
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
-from .config import RobustnessSpec
 
-__all__ = ["Scenario", "scenario", "scenario_wrappers", "robustness", "write_robustness"]
+__all__ = ["RobustnessSpec", "Scenario", "scenario", "scenario_wrappers", "robustness", "write_robustness"]
 
 #: Named scenarios' robot changes: the name prefix and the EWIPParams field it scales.
 _PARAM_SCENARIOS = (("bob_mass", "bob_mass"), ("friction", "ground_friction"))
+
+
+@dataclass(frozen=True)
+class RobustnessSpec:
+    """Scenarios: names (``push``, ``noise``, ``bob_mass±N%``, ``friction±N%``, ``nominal``) or
+    ``{name: ..., wrappers: [...]}`` entries with any wrappers of :mod:`ewip_bullet.envs.wrappers`."""
+
+    seeds: int = 3
+    scenarios: tuple = ("push", "noise", "bob_mass-20%", "bob_mass+20%", "friction-30%", "friction+30%")
+    push_impulse: float = 0.04
+    push_time: Union[float, None] = None  # [s]; None: the middle of the trajectory (mid-move on the paper's)
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from ..evaluation.config import RobustnessSpec, build_controllers, load_eval_config
+from ..evaluation.config import build_controllers, load_eval_config
 from ..evaluation.metrics import metrics
-from ..evaluation.robustness import scenario, scenario_wrappers
+from ..evaluation.robustness import RobustnessSpec, scenario, scenario_wrappers
 from ..runner import run_episode
 from ..study import DONE_STATUSES
 from ..task import DEFAULT_START
