@@ -415,6 +415,26 @@ class Reward:
         if self.kind == "default" and self.saturate_cost and not self.alive_bonus > 0:
             raise ValueError("saturate_cost=True needs alive_bonus > 0 (the cost saturates at alive_bonus)")
 
+    @classmethod
+    def from_spec(cls, spec: "str | dict | Reward" = "default", **terms: Any) -> "Reward":
+        """A reward from an env's ``reward=`` argument: a kind (``"default"``, ``"paper"``), a mapping of
+        fields, or a ``Reward``; ``terms`` (any fields by name) are set over it."""
+        names = {f.name for f in fields(cls)}
+        if isinstance(spec, cls):
+            base = {f.name: getattr(spec, f.name) for f in fields(cls)}
+        elif isinstance(spec, str):
+            base = {"kind": spec}
+        elif isinstance(spec, dict):
+            base = dict(spec)
+        else:
+            raise ValueError(f"reward must be a kind ({', '.join(REWARD_KINDS)}), a mapping of Reward fields or a "
+                             f"Reward, got {spec!r}")
+        unknown = sorted(set(base) - names) + sorted(set(terms) - names)
+        if unknown:
+            raise ValueError(f"unknown reward term(s) {unknown}: not an argument of the env, nor a field of "
+                             f"Reward ({', '.join(sorted(names))})")
+        return cls(**{**base, **terms})
+
     @property
     def saturated(self) -> bool:
         return self.kind == "default" and self.saturate_cost

@@ -98,3 +98,24 @@ def test_one_robot_fast_path_is_the_batch_definition(options):
     rows, _ = Reward(action_rate_weight=1.0)(state[:1], prev[:1], action[:1], ref[:1], ref_vel[:1],
                                              np.zeros(1, bool), np.zeros(1, bool))
     assert one == pytest.approx(rows[0])
+
+
+def test_the_env_takes_the_reward_as_one_argument():
+    """``reward=`` takes a kind, a mapping of Reward fields or a Reward; field names work as a shorthand;
+    all give the same reward, and a term the Reward does not declare is refused by name."""
+    from ewip_bullet import EWIPEnv
+
+    ways = [EWIPEnv(reward={"kind": "paper", "x_error_weight": 1.5}),
+            EWIPEnv(reward=Reward(kind="paper", x_error_weight=1.5)),
+            EWIPEnv(reward="paper", x_error_weight=1.5)]
+    assert len({env.reward_fn for env in ways}) == 1
+    rewards = []
+    for env in ways:
+        env.reset(seed=3)
+        rewards.append([env.step(np.array([0.1, -0.2], np.float32))[1] for _ in range(5)])
+        env.close()
+    assert rewards[0] == rewards[1] == rewards[2]
+    with pytest.raises(ValueError, match=r"unknown reward term\(s\) \['x_eror_weight'\]"):
+        EWIPEnv(reward={"x_eror_weight": 1.0})
+    with pytest.raises(ValueError, match="unknown reward term"):
+        EWIPEnv(x_eror_weight=1.0)

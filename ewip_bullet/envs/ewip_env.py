@@ -138,25 +138,16 @@ argument                   default                        meaning
 ``render_mode``            None                           None, ``"rgb_array"`` or ``"human"``
 ``reset_noise_scale``      1.0                            scales the start perturbations
 ``start``                  ``task.DEFAULT_START``         the start distribution
-``reward``                 ``"default"``                  ``"default"`` (the reading above) or
-                                                          ``"paper"`` (eq. 30–32 as printed, see
-                                                          :class:`ewip_bullet.task.Reward`)
-``theta_weight``           0.2                            weight of θ²
-``theta_dot_weight``       0.25                           weight of θ̇²
-``action_weight``          0.02                           weight of |a0| + |a1|
-``x_error_weight``         0.75                           weight of |e_x|
-``z_error_weight``         0.05                           weight of |e_z|
-``velocity_error_weight``  0.5                            weight of |ẋ−ẋ_ref| + |ż−ż_ref|
-``alive_bonus``            0.3                            per-step constant
-``fall_penalty``           50.0                           magnitude of the fall penalty
-``out_of_bounds_penalty``  100.0                          magnitude of the |x| penalty
+``reward``                 ``"default"``                  the reward: ``"default"`` (the reading above),
+                                                          ``"paper"`` (eq. 30–32 as printed), a mapping
+                                                          of :class:`ewip_bullet.task.Reward` fields
+                                                          (``{kind: paper, x_error_weight: 1.0}``) or a
+                                                          ``Reward``; its terms, weights and defaults
+                                                          are declared there, once
+``<any Reward field>``     (``Reward``'s)                 a shorthand: ``x_error_weight=1.0`` is
+                                                          ``reward={"x_error_weight": 1.0}``
 ``max_abs_theta``          π/4                            fall threshold [rad]
 ``max_abs_x``              4.0                            bounds on x [m]
-``saturate_cost``          True                           tanh-saturate the cost (see Rewards)
-``action_rate_weight``     0.0                            weight of |a0−a0'| + |a1−a1'| (the change
-                                                          since the previous step; a smoothness cost)
-``x_precision_weight``     0.0                            weight of the bonus exp(−(e_x/scale)²)
-``x_precision_scale``      0.1                            its width [m]
 ``backend``                ``"pybullet"``                 ``"pybullet"`` or ``"analytic"`` (the
                                                           no-slip model, :mod:`ewip_bullet.analytic`)
 ``relative_observation``   False                          observe ``x − x_ref`` in place of ``x``
@@ -219,25 +210,13 @@ class EWIPEnv(gym.Env):
         render_mode: str | None = None,
         reset_noise_scale: float = 1.0,
         start: StartDistribution = DEFAULT_START,
-        reward: str = "default",
-        theta_weight: float = 0.2,
-        theta_dot_weight: float = 0.25,
-        action_weight: float = 0.02,
-        x_error_weight: float = 0.75,
-        z_error_weight: float = 0.05,
-        velocity_error_weight: float = 0.5,
-        alive_bonus: float = 0.3,
-        fall_penalty: float = 50.0,
-        out_of_bounds_penalty: float = 100.0,
+        reward: "str | dict | Reward" = "default",
         max_abs_theta: float = task.FALL_ANGLE,
         max_abs_x: float = task.MAX_ABS_X,
-        saturate_cost: bool = True,
-        action_rate_weight: float = 0.0,
-        x_precision_weight: float = 0.0,
-        x_precision_scale: float = 0.1,
         backend: str = "pybullet",
         relative_observation: bool = False,
         reference_preview: tuple = (),
+        **reward_terms: Any,
     ) -> None:
         # --- validate everything before a physics client is opened ----------
         if not isinstance(params, EWIPParams):
@@ -269,14 +248,7 @@ class EWIPEnv(gym.Env):
         # Observation and Reward check their own arguments (error_history, weights, reward kind).
         self.observation_builder = Observation(error_history, relative=relative_observation,
                                                preview=reference_preview or ())
-        self.reward_fn = Reward(
-            theta_weight=theta_weight, theta_dot_weight=theta_dot_weight, action_weight=action_weight,
-            x_error_weight=x_error_weight, z_error_weight=z_error_weight,
-            velocity_error_weight=velocity_error_weight, alive_bonus=alive_bonus, fall_penalty=fall_penalty,
-            out_of_bounds_penalty=out_of_bounds_penalty, saturate_cost=saturate_cost, kind=reward,
-            action_rate_weight=action_rate_weight, x_precision_weight=x_precision_weight,
-            x_precision_scale=x_precision_scale,
-        )
+        self.reward_fn = Reward.from_spec(reward, **reward_terms)
 
         self.params = params
         self.trajectory = trajectory

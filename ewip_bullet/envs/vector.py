@@ -58,7 +58,7 @@ class EWIPVectorEnv(VectorEnv):
         error_history: int = 0,
         reset_noise_scale: float = 1.0,
         start: StartDistribution = DEFAULT_START,
-        reward: str = "default",
+        reward: "str | dict | task.Reward" = "default",
         max_abs_theta: float = task.FALL_ANGLE,
         max_abs_x: float = task.MAX_ABS_X,
         backend: str = "analytic",
