@@ -5,9 +5,9 @@ Data flows one way: :class:`EWIPParams` → URDF → :class:`EWIPSim` (checked a
 """
 
 from .params import EWIPParams
+from .runner import EpisodeLog, run_episode
 from .sim import ACTION_NAMES, STATE_NAMES, EWIPSim
 from .trajectory import PAPER_TRAJECTORY, Trajectory
-from .runner import EpisodeLog, run_episode
 
 __all__ = ["EWIPParams", "EWIPSim", "STATE_NAMES", "ACTION_NAMES", "Trajectory", "PAPER_TRAJECTORY",
            "run_episode", "EpisodeLog"]

@@ -50,7 +50,7 @@ from functools import lru_cache
 import numpy as np
 import sympy as sp
 
-from . import model
+from . import checks, model
 from .params import EWIPParams
 
 __all__ = ["AnalyticSim"]
@@ -182,8 +182,7 @@ class AnalyticSim:
     def __init__(self, params: EWIPParams = EWIPParams(), num_envs: int = 1, physics_dt: float = 1e-3) -> None:
         if not isinstance(params, EWIPParams):
             raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer ≥ 1, got {num_envs!r}")
+        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1)
         if not (np.isfinite(physics_dt) and 0 < physics_dt <= 0.05):
             raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
         self.params = params
@@ -367,8 +366,7 @@ class AnalyticSim:
 
     def step(self, tau, f_in, n_substeps: int = 1) -> None:
         """Hold ``(tau, f_in)`` (clipped, (N,) each) for ``n_substeps`` physics steps."""
-        if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-            raise ValueError(f"n_substeps must be an integer ≥ 1, got {n_substeps!r}")
+        n_substeps = checks.number(n_substeps, "n_substeps", integer=True, lo=1)
         tau, f_in = self.clip_action(tau, f_in)
         dt = self.physics_dt
         c = self.constants()

@@ -13,8 +13,9 @@ reasons given field by field.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
+
+from . import checks
 
 
 @dataclass(frozen=True)
@@ -72,10 +73,7 @@ class EWIPParams:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"EWIPParams.{field.name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"EWIPParams.{field.name} must be finite, got {value!r}")
+            checks.number(value, f"EWIPParams.{field.name}")
         positive = (
             "wheel_radius", "wheel_mass", "wheel_width", "bob_radius", "bob_mass", "rod_mass",
             "rod_length", "rod_radius", "link_length_min", "link_length_max",

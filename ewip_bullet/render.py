@@ -396,9 +396,13 @@ class StateRenderer:
 
     def __init__(self, params: EWIPParams = EWIPParams(), width: int = 640, height: int = 480,
                  camera: CameraConfig = CameraConfig(), light: LightConfig = LightConfig(),
-                 composite: bool = True) -> None:
+                 composite: bool = True, terrain=None) -> None:
         self.params = params
         self.sim = EWIPSim(params)
+        if terrain is not None:  # EWIP-Jump-v0's step, drawn where the robot met it
+            from .envs.jump import add_step
+
+            add_step(self.sim, terrain)
         self.renderer = Renderer(self.sim, width, height, camera, light, composite)
 
     def render_state(self, state: Sequence[float], reference_x: float | None = None) -> np.ndarray:
@@ -469,6 +473,7 @@ class RenderTask:
     height: int = 480
     camera: CameraConfig = CameraConfig()
     light: LightConfig = LightConfig()
+    terrain: object = None   # a StepTerrain: EWIP-Jump-v0's step, drawn
 
 
 _WORKER_RENDERERS: dict[tuple, StateRenderer] = {}
@@ -476,13 +481,13 @@ _WORKER_RENDERERS: dict[tuple, StateRenderer] = {}
 
 def _run_task(task: RenderTask) -> np.ndarray:
     """Render one task with this process's cached :class:`StateRenderer` for its settings."""
-    key = (task.params, task.width, task.height, task.camera, task.light)
+    key = (task.params, task.width, task.height, task.camera, task.light, task.terrain)
     renderer = _WORKER_RENDERERS.get(key)
     if renderer is None:
         if len(_WORKER_RENDERERS) >= 4:  # a handful of configurations at most; drop the oldest
             _WORKER_RENDERERS.pop(next(iter(_WORKER_RENDERERS))).close()
         renderer = _WORKER_RENDERERS[key] = StateRenderer(task.params, task.width, task.height,
-                                                          task.camera, task.light)
+                                                          task.camera, task.light, terrain=task.terrain)
     return renderer.render_many(task.states, list(task.references))
 
 

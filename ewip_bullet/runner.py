@@ -159,6 +159,7 @@ def run_episode(
     seed: int | None = None,
     stop_on_fall: bool = True,
     backend: str = "pybullet",
+    terrain: Any = None,
 ) -> EpisodeLog:
     """Drive ``controller`` through a fresh :class:`~ewip_bullet.envs.EWIPEnv` and log every control step.
 
@@ -185,6 +186,9 @@ def run_episode(
         seed: seeds the env (the start draw and every wrapper's draws).
         stop_on_fall: stop at the first row with |θ| > :data:`FALL_ANGLE` (``fell`` is set either way).
         backend: the env's physics, ``"pybullet"`` or ``"analytic"``.
+        terrain: a :class:`~ewip_bullet.envs.jump.StepTerrain` (or a mapping of its fields): run in
+            ``EWIP-Jump-v0``'s world, a step up across the path; the run also ends if the wheel stalls at
+            the step's face (``info["stalled"]``).
     """
     from .envs import EWIPEnv
     from .envs.wrappers import apply_wrappers
@@ -215,15 +219,21 @@ def run_episode(
         start = rest_state(params) if initial_state is None else np.asarray(initial_state, dtype=float)
 
     # Only a fall ends a run here (no |x| bound): the evaluation judges the rest.
-    env = EWIPEnv(params=params, trajectory=trajectory, control_dt=dt, physics_dt=physics_dt,
-                  max_abs_x=math.inf, backend=backend)
+    if terrain is None:
+        env = EWIPEnv(params=params, trajectory=trajectory, control_dt=dt, physics_dt=physics_dt,
+                      max_abs_x=math.inf, backend=backend)
+    else:  # EWIP-Jump-v0's world: a step up across the path
+        from .envs.jump import EWIPJumpEnv
+
+        env = EWIPJumpEnv(terrain=terrain, params=params, trajectory=trajectory, control_dt=dt,
+                          physics_dt=physics_dt, max_abs_x=math.inf, backend=backend)
     for w in wrappers or ():
         env = w(env) if callable(w) else apply_wrappers(env, [w])
     scale = np.array(env.unwrapped.action_scale)
     ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
     has_status = hasattr(controller, "last_status")
     has_noise = False
-    fell = physics_error = model_invalid = False
+    fell = physics_error = model_invalid = stalled = False
     try:
         obs, info = env.reset(seed=seed, options={"state": start})
         controller.reset()
@@ -262,6 +272,18 @@ def run_episode(
                     # The analytic backend's no-slip model stopped holding: what follows is not physics.
                     model_invalid = fell = True
                     break
+                if info.get("stalled"):
+                    # EWIP-Jump-v0: the wheel stalled against the step's face; the run ends there.
+                    stalled = True
+                    ts.append((k + 1) * dt)
+                    states.append(np.array(info["state"], dtype=float))
+                    refs.append(info["reference"])
+                    actions.append(a * scale)
+                    times.append(0.0)
+                    if has_status:
+                        statuses.append(statuses[-1])
+                    observed.append(np.array(info.get("observed_state", info["state"]), dtype=float))
+                    break
     finally:
         env.close()
     info_out: dict[str, Any] = {}
@@ -269,6 +291,8 @@ def run_episode(
         info_out["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
     if model_invalid:
         info_out["model_invalid"] = [False] * (len(ts) - 1) + [True]  # the step after the last row slipped
+    if stalled:
+        info_out["stalled"] = [False] * (len(ts) - 1) + [True]
     if has_status:
         info_out["solver_status"] = statuses
     if has_noise:

@@ -48,14 +48,12 @@ from typing import Any
 
 import yaml
 
+from .checks import parse_dataclass
 from .training.runstate import write_json_atomic
 
 #: run.json statuses of a run that needs no more training ("stopped": stop_on_success / time limit).
 DONE_STATUSES = ("finished", "stopped")
 
-STUDY_KEYS = {"name": str, "description": str, "seeds": (int, list), "num_cpus": (int, float),
-              "overrides": dict, "variants": dict}
-VARIANT_KEYS = {"config": str, "overrides": dict, "seeds": (int, list)}
 ALGORITHMS = ("ddpg", "ppo")
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
@@ -111,15 +109,26 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _check_keys(data: dict[str, Any], schema: dict[str, Any], where: str) -> None:
-    unknown = [k for k in data if k not in schema]
-    if unknown:
-        raise StudyError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(schema)}")
-    for k, types in schema.items():
-        v = data.get(k)
-        if v is not None and (not isinstance(v, types) or isinstance(v, bool)):
-            names = " or ".join(t.__name__ for t in (types if isinstance(types, tuple) else (types,)))
-            raise StudyError(f"{where}: {k} must be {names}, got {v!r}")
+@dataclass(frozen=True)
+class VariantSpec:
+    """One variant of a study file: a training config (relative to the study file), overrides merged
+    over it, and its own seeds (else the study's)."""
+
+    config: str = field(metadata={"non_empty": True})
+    overrides: dict = field(default_factory=dict)
+    seeds: int | list | None = None
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A study file, as :func:`ewip_bullet.checks.parse_dataclass` reads it (unknown keys refused)."""
+
+    variants: dict[str, VariantSpec]
+    name: str | None = None
+    description: str | None = None
+    seeds: int | list | None = None
+    num_cpus: float = field(default=1.0, metadata={"lo": 0, "lo_open": True})
+    overrides: dict = field(default_factory=dict)
 
 
 def parse_seeds(value: Any, where: str) -> list[int]:
@@ -163,48 +172,44 @@ def load_study(path: str | Path, out: str | Path) -> Study:
     spec = _load_yaml(path, "study file")
     if not isinstance(spec, dict):
         raise StudyError(f"{path}: a study is a mapping with 'variants' (and 'seeds'), got {spec!r}")
-    _check_keys(spec, STUDY_KEYS, str(path))
-    if not spec.get("variants"):
-        raise StudyError(f"{path}: 'variants' is required (a mapping name -> {{config, overrides, seeds}})")
-    study_overrides = spec.get("overrides") or {}
+    try:
+        parsed = parse_dataclass(StudySpec, spec, str(path), top=True)
+    except ValueError as err:
+        raise StudyError(str(err)) from None
+    if not parsed.variants:
+        raise StudyError(f"{path}: variants must name at least one variant (name -> {{config, overrides, seeds}})")
+    study_overrides = parsed.overrides
     bad = [k for k in study_overrides if k not in ALGORITHMS]
     if bad:
         raise StudyError(f"{path}: overrides: keys are algorithms ({', '.join(ALGORITHMS)}), got {bad!r}")
     for algo, body in study_overrides.items():
         if not isinstance(body, dict):
             raise StudyError(f"{path}: overrides.{algo} must be a mapping of settings, got {body!r}")
-    num_cpus = spec.get("num_cpus", 1)
-    if num_cpus <= 0:
-        raise StudyError(f"{path}: num_cpus must be > 0, got {num_cpus!r}")
-    default_seeds = parse_seeds(spec["seeds"], f"{path}: seeds") if "seeds" in spec else None
+    num_cpus = parsed.num_cpus
+    default_seeds = parse_seeds(parsed.seeds, f"{path}: seeds") if parsed.seeds is not None else None
 
     out = Path(out).resolve()
-    study = Study(name=spec.get("name") or path.stem, path=path, spec=spec, num_cpus=float(num_cpus))
-    for name, var in spec["variants"].items():
+    study = Study(name=parsed.name or path.stem, path=path, spec=spec, num_cpus=float(num_cpus))
+    for name, var in parsed.variants.items():
         where = f"{path}: variants.{name}"
         if not isinstance(name, str) or not _NAME.match(name):
             raise StudyError(f"{path}: variant name {name!r} must be letters, digits, '_', '.' or '-'")
         if name == "config":  # the trainer writes config.yaml into the run folder itself
             raise StudyError(f"{path}: variant name 'config' is reserved")
-        if not isinstance(var, dict):
-            raise StudyError(f"{where}: expected a mapping with 'config', got {var!r}")
-        _check_keys(var, VARIANT_KEYS, where)
-        if not var.get("config"):
-            raise StudyError(f"{where}: 'config' (a training config path) is required")
-        config_path = (path.parent / var["config"]).resolve()
+        config_path = (path.parent / var.config).resolve()
         base = _load_yaml(config_path, f"{where}: config file")
         if not isinstance(base, dict) or len(base) != 1:
             raise StudyError(f"{where}: config {config_path} must have one top-level key, the algorithm")
         algo = next(iter(base))
         overrides = deep_merge({algo: study_overrides[algo]} if algo in study_overrides else {},
-                               var.get("overrides") or {})
+                               var.overrides)
         merged = deep_merge(base, overrides)
         try:
             parse_config(merged, source=f"{where} ({_display_path(config_path)} + overrides)")
         except ConfigError as e:
             raise StudyError(str(e)) from None
-        if "seeds" in var:
-            seeds = parse_seeds(var["seeds"], f"{where}: seeds")
+        if var.seeds is not None:
+            seeds = parse_seeds(var.seeds, f"{where}: seeds")
         elif default_seeds is not None:
             seeds = default_seeds
         else:

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from . import checks
 from ._validate import require_known_keys
 from .params import EWIPParams
 from .trajectory import Trajectory
@@ -141,9 +142,7 @@ class StartDistribution:
 
     def __post_init__(self) -> None:
         for f in ("theta", "theta_dot", "x", "l"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"StartDistribution.{f} must be a non-negative number, got {v!r}")
+            checks.number(getattr(self, f), f"StartDistribution.{f}", lo=0)
         if self.x_range is not None:
             r = tuple(self.x_range)
             if len(r) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in r) or r[0] > r[1]:
@@ -407,9 +406,8 @@ class Reward:
             elif f.name == "saturate_cost":
                 if not isinstance(v, (bool, np.bool_)):
                     raise ValueError(f"saturate_cost must be true or false, got {v!r}")
-            elif isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                    or not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{f.name} must be a non-negative number, got {v!r}")
+            else:
+                checks.number(v, f.name, lo=0)
         if not self.x_precision_scale > 0:
             raise ValueError(f"x_precision_scale must be positive, got {self.x_precision_scale!r}")
         if self.kind == "default" and self.saturate_cost and not self.alive_bonus > 0:

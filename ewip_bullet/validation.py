@@ -30,8 +30,8 @@ import scipy.linalg
 
 from . import model
 from .params import EWIPParams
-from .sim import EWIPSim
 from .plotting import pyplot, save_figure
+from .sim import EWIPSim
 
 #: Bounds of the agreement required at a 1 kHz physics rate.
 TOLERANCE = {"x": 1e-3, "theta": 2e-3, "l": 1e-3}

@@ -447,7 +447,7 @@ def write_rollout_videos(out_dir: str | os.PathLike | None, params: EWIPParams, 
                          paths: Sequence[str | os.PathLike] | None = None,
                          side_by_side_path: str | os.PathLike | None = None,
                          pool: RenderPool | None = None,
-                         progress: Callable[[int, int], None] | None = None) -> VideoPaths:
+                         progress: Callable[[int, int], None] | None = None, terrain=None) -> VideoPaths:
     """Render each rollout once and write its video and the side-by-side video, in one pass.
 
     Args:
@@ -461,6 +461,7 @@ def write_rollout_videos(out_dir: str | os.PathLike | None, params: EWIPParams, 
         workers: render processes (``spawn`` pool); 1 renders in this process.
         pool: an open :class:`RenderPool` to use instead of starting one.
         progress: called as ``progress(frames_rendered, frames_total)`` after each chunk.
+        terrain: EWIP-Jump-v0's step (a ``StepTerrain``), drawn in every frame.
 
     A rollout shorter than the others holds its last frame in the grid, marked
     "(ended)"; its own video stops at its end.
@@ -507,11 +508,12 @@ def write_rollout_videos(out_dir: str | os.PathLike | None, params: EWIPParams, 
             if k0 < r.n_frames:
                 k1 = min(k0 + chunk_size, r.n_frames)
                 tasks.append(RenderTask(r.params or params, r._frame_states[k0:k1], tuple(r._frame_refs[k0:k1]),
-                                        int(width), int(height), camera, light))
+                                        int(width), int(height), camera, light, terrain))
                 owners.append((i, k0, k1))
 
-    import cv2
     from contextlib import ExitStack
+
+    import cv2
 
     with ExitStack() as stack:
         writers = [stack.enter_context(VideoWriter(p, fps=fps, width=width, height=height)) for p in ind_paths]

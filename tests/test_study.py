@@ -56,14 +56,16 @@ def test_seeds() -> None:
 
 
 @pytest.mark.parametrize("data, match", [
-    (_ok(sedes=3), r"unknown key\(s\) 'sedes'"),
+    (_ok(sedes=3), r"study.yaml: unknown key\(s\) \['sedes'\]"),
     ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"), "seed": 1}}},
-     r"variants\.ppo: unknown key\(s\) 'seed'"),
-    (_ok(seeds="ten"), r"seeds must be int or list"),
-    (_ok(num_cpus=True), r"num_cpus must be"),
-    ({"seeds": 1}, r"'variants' is required"),
+     r"variants\.ppo: unknown key\(s\) \['seed'\]"),
+    (_ok(seeds="ten"), r"study.yaml: seeds must be one of \['int', 'list'\], got 'ten'"),
+    (_ok(num_cpus=True), r"study.yaml: num_cpus must be a number > 0, got True"),
+    (_ok(num_cpus=0), r"num_cpus must be a number > 0, got 0"),
+    ({"seeds": 1}, r"missing required key\(s\) \['variants'\]"),
     ({"seeds": 1, "variants": {"ppo": {"config": "nope/missing.yaml"}}}, r"variants\.ppo: config file not found: .*missing\.yaml"),
-    ({"seeds": 1, "variants": {"ppo": {}}}, r"variants\.ppo: 'config'.*required"),
+    ({"seeds": 1, "variants": {"ppo": {}}}, r"variants\.ppo: missing required key\(s\) \['config'\]"),
+    ({"seeds": 1, "variants": {"ppo": {"config": 3}}}, r"variants\.ppo\.config must be a non-empty string, got 3"),
     ({"seeds": 1, "variants": {"a b": {"config": str(CONFIGS / "ppo.yaml")}}}, r"variant name 'a b'"),
     ({"variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml")}}}, r"variants\.ppo: no seeds"),
     ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"),

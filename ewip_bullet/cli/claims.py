@@ -7,7 +7,14 @@ import sys
 from pathlib import Path
 
 from ..evaluation.claims import (
-    Evidence, MPC_PAPER, RL, STUDY_NAMES, claims_table, evidence_basis, first_success_from_summary, read_csv,
+    MPC_PAPER,
+    RL,
+    STUDY_NAMES,
+    Evidence,
+    claims_table,
+    evidence_basis,
+    first_success_from_summary,
+    read_csv,
     write_claims,
 )
 from ..statistics import read_episodes

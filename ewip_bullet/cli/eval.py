@@ -121,12 +121,16 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
     n = len(controllers)
     counter = iter(range(1, n + 1))
     logs = ev.compare(controllers, config.trajectory, params, config.physics_dt, duration=args.duration,
-                      progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"))
+                      progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"), terrain=config.terrain)
     (out / "logs").mkdir(exist_ok=True)
     for log in logs:
         log.save(out / "logs" / f"{slugify(log.controller_name).lower()}.npz")  # the videos' file-safe names
     rows = [ev.metrics(log) for log in logs]  # a fall is judged against the goal, not where it fell
     table = ev.write_metrics(rows, out)
+    if config.terrain is not None:  # EWIP-Jump-v0: did each climb the step?
+        from ..evaluation.jump import jump_metrics, write_jump_table
+
+        print(write_jump_table([jump_metrics(log, config.terrain) for log in logs], out))
     _say("figures 7–9")
     ev.plot_paper_figures(logs, out)
 
@@ -154,7 +158,8 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
         (out / "videos").mkdir(exist_ok=True)
         result = write_rollout_videos(out / "videos", params,
                                       [(log.controller_name, log.t, log.state, log.reference[:, 0]) for log in logs],
-                                      fps=v.fps, width=v.width, height=v.height, pool=pool, progress=progress)
+                                      fps=v.fps, width=v.width, height=v.height, pool=pool, progress=progress,
+                                      terrain=config.terrain)
         _say(f"videos ({result.codec}) written")
 
     if args.scenario:

@@ -7,9 +7,22 @@ import sys
 from pathlib import Path
 
 from ..statistics import (
-    EPISODE_FIELDS, EvalPlan, HELD_OUT_EVALUATION, STAT_FIELDS, TARGET_FIELDS, evaluate_controllers,
-    evaluate_study, median_seed, plot_statistics, ranking_evaluation, read_episodes, seed_ranking,
-    ship_median_seed, statistics_table, tracking_targets, write_table,
+    EPISODE_FIELDS,
+    HELD_OUT_EVALUATION,
+    STAT_FIELDS,
+    TARGET_FIELDS,
+    EvalPlan,
+    evaluate_controllers,
+    evaluate_study,
+    median_seed,
+    plot_statistics,
+    ranking_evaluation,
+    read_episodes,
+    seed_ranking,
+    ship_median_seed,
+    statistics_table,
+    tracking_targets,
+    write_table,
 )
 
 

@@ -36,6 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .. import checks
 from ..params import EWIPParams
 from ..task import STATE_DIM, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
@@ -306,8 +307,7 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
         if key not in meta:
             raise ValueError(f"{meta_path}: missing {key!r}")
     eh = meta.get("error_history", 0)
-    if isinstance(eh, bool) or not isinstance(eh, int) or eh < 0:
-        raise ValueError(f"{meta_path}: error_history must be a non-negative integer, got {eh!r}")
+    checks.number(eh, f"{meta_path}: error_history", integer=True, lo=0)
     return meta
 
 

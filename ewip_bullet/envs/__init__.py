@@ -3,7 +3,9 @@
 ``import ewip_bullet`` registers:
 
 - ``EWIP-v0``: :class:`EWIPEnv` with ``error_history=0`` (10 observations);
-- ``EWIP-EH-v0``: :class:`EWIPEnv` with ``error_history=6`` (22 observations, the paper's eq. 28).
+- ``EWIP-EH-v0``: :class:`EWIPEnv` with ``error_history=6`` (22 observations, the paper's eq. 28);
+- ``EWIP-Jump-v0``: :class:`~ewip_bullet.envs.jump.EWIPJumpEnv`, the same task with a step up across
+  the path (PyBullet only; ``control_dt=0.01``, ``error_history=6``, 25 observations).
 
 Any constructor argument can be passed through ``gymnasium.make``, e.g.
 ``gymnasium.make("EWIP-v0", error_history=3, control_dt=0.01)``; ``backend="analytic"`` runs the
@@ -18,10 +20,13 @@ import gymnasium
 
 from .ewip_env import EWIPEnv
 
-__all__ = ["EWIPEnv", "ENV_IDS", "register_envs"]
+__all__ = ["EWIPEnv", "ENV_IDS", "JUMP_ENV_ID", "JUMP_ENV_KWARGS", "register_envs"]
 
-#: The registered ids and their default keyword arguments.
+#: The tracking task's registered ids (both backends, and the batched env) and their default keyword arguments.
 ENV_IDS = {"EWIP-v0": {"error_history": 0}, "EWIP-EH-v0": {"error_history": 6}}
+#: The terrain task (PyBullet only) and its defaults.
+JUMP_ENV_ID = "EWIP-Jump-v0"
+JUMP_ENV_KWARGS = {"error_history": 6, "control_dt": 0.01}
 
 
 def register_envs() -> None:
@@ -30,6 +35,9 @@ def register_envs() -> None:
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="ewip_bullet.envs.ewip_env:EWIPEnv",
                                vector_entry_point="ewip_bullet.envs.vector:make_vector_env", kwargs=dict(kwargs))
+    if JUMP_ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=JUMP_ENV_ID, entry_point="ewip_bullet.envs.jump:EWIPJumpEnv",
+                           kwargs=dict(JUMP_ENV_KWARGS))
 
 
 register_envs()

@@ -186,7 +186,7 @@ import numpy as np
 import pybullet
 from gymnasium import spaces
 
-from .. import task
+from .. import checks, task
 from ..params import EWIPParams
 from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
 from ..task import DEFAULT_START, Observation, Reward, StartDistribution
@@ -242,9 +242,7 @@ class EWIPEnv(gym.Env):
             raise ValueError(f"reset_noise_scale must be a non-negative number, got {reset_noise_scale!r}")
         for name, value in (("max_abs_theta", max_abs_theta), ("max_abs_x", max_abs_x)):
             # inf is allowed: no bound (the runner uses it for |x|)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                    or not value > 0:
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
+            checks.number(value, name, lo=0, lo_open=True, allow_inf=True)
         # Observation and Reward check their own arguments (error_history, weights, reward kind).
         self.observation_builder = Observation(error_history, relative=relative_observation,
                                                preview=reference_preview or ())

@@ -41,7 +41,7 @@ from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
-from .. import task
+from .. import checks, task
 from ..analytic import _THETA_LIMIT, _compiled, substep
 from ..model import _param_values
 from ..params import EWIPParams
@@ -99,8 +99,7 @@ class JaxEWIPEnv:
 
         from .vector import EWIPVectorEnv
 
-        if isinstance(bank_size, bool) or not isinstance(bank_size, int) or bank_size < 1:
-            raise ValueError(f"bank_size must be a positive integer, got {bank_size!r}")
+        bank_size = checks.number(bank_size, "bank_size", integer=True, lo=1)
         # The numpy vector env checks every argument, with its messages, and parses the disturbances.
         probe = EWIPVectorEnv(1, params=params, trajectory=trajectory, disturbances=disturbances, **kwargs)
         self.num_envs = int(num_envs)

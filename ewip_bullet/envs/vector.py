@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from .. import task
+from .. import checks, task
 from ..params import EWIPParams
 from ..task import DEFAULT_START, STATE_DIM, Observation, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
@@ -77,8 +77,7 @@ class EWIPVectorEnv(VectorEnv):
                              "for PyBullet use vectorization_mode='sync' or 'async'")
         if render_mode is not None:
             raise ValueError("the vectorized analytic env does not render; use EWIPEnv (backend='pybullet')")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1)
         aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         try:
             self.autoreset_mode = AutoresetMode(aliases.get(autoreset_mode, autoreset_mode))
@@ -146,10 +145,15 @@ class EWIPVectorEnv(VectorEnv):
         self._relative = True
         self._push: dict[str, Any] | None = None
         self._noise_std: np.ndarray | None = None
-        from .wrappers import ObservationNoise, RandomPush, ReferenceSampler, RobotRandomization, StartStates
-
         # Build each single-env wrapper once on a probe: its own checks, messages and defaults.
         from .ewip_env import EWIPEnv
+        from .wrappers import (
+            ObservationNoise,
+            RandomPush,
+            ReferenceSampler,
+            RobotRandomization,
+            StartStates,
+        )
 
         for name, args in check_wrapper_specs(disturbances, "disturbances"):
             probe = EWIPEnv(params=self.params, trajectory=self.trajectory, control_dt=self.control_dt,

@@ -13,13 +13,11 @@ from anywhere with ``--policy-root`` pointing at it.
 from __future__ import annotations
 
 import inspect
-import math
-import typing
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Union
 
-from .._validate import require_known_keys
+from ..checks import check_value, load_yaml_file, parse_dataclass, require_known_keys
 from ..envs.wrappers import check_wrapper_specs
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
 from .robustness import RobustnessSpec, scenario
@@ -28,13 +26,14 @@ __all__ = ["ControllerSpec", "VideoSpec", "HeatmapSpec", "RobustnessSpec", "Eval
            "build_controllers", "CONTROLLER_KINDS"]
 
 #: The controller kinds and the class each builds (options are its keyword arguments).
-CONTROLLER_KINDS = ("mpc", "lqr", "policy")
+CONTROLLER_KINDS = ("mpc", "lqr", "policy", "jump")
 
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """One controller of the comparison: ``kind`` is ``mpc``, ``lqr`` or ``policy`` (needs ``path``);
-    ``options`` are keyword arguments of its constructor (``{preview: false}`` for the paper's MPC)."""
+    """One controller of the comparison: ``kind`` is ``mpc``, ``lqr``, ``policy`` (needs ``path``) or
+    ``jump`` (the LQR with a scripted jump, for a config with a ``terrain``); ``options`` are keyword
+    arguments of its constructor (``{preview: false}`` for the paper's MPC)."""
 
     name: str
     kind: str
@@ -73,73 +72,23 @@ class EvalConfig:
     video: VideoSpec = VideoSpec()
     heatmaps: HeatmapSpec = HeatmapSpec()
     robustness: RobustnessSpec = RobustnessSpec()
+    #: ``EWIP-Jump-v0``'s step (a :class:`~ewip_bullet.envs.jump.StepTerrain`): every rollout runs in that world.
+    terrain: Any = None
 
 
 # ------------------------------------------------------------------------------ checking
-def _check(value: Any, kind: Any, where: str) -> Any:
-    """``value`` as the declared type ``kind``, or a ValueError naming ``where``."""
-    origin, args = typing.get_origin(kind), typing.get_args(kind)
-    if origin is Union:
-        if value is None and type(None) in args:
-            return None
-        (kind,) = [a for a in args if a is not type(None)]
-        return _check(value, kind, where)
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"{where} must be true or false, got {value!r}")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{where} must be a whole number, got {value!r}")
-        return value
-    if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ValueError(f"{where} must be a number, got {value!r}")
-        return float(value)
-    if kind is str:
-        if not isinstance(value, str):
-            raise ValueError(f"{where} must be a string, got {value!r}")
-        return value
-    if kind is dict:
-        if not isinstance(value, dict):
-            raise ValueError(f"{where} must be a mapping, got {value!r}")
-        return dict(value)
-    if origin is tuple and len(args) == 2 and args[1] is not Ellipsis:
-        if not isinstance(value, (list, tuple)) or len(value) != 2:
-            raise ValueError(f"{where} must be a pair [lo, hi], got {value!r}")
-        lo, hi = (_check(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-        if lo > hi:
-            raise ValueError(f"{where} must have lo <= hi, got {value!r}")
-        return (lo, hi)
-    if kind is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ValueError(f"{where} must be a list, got {value!r}")
-        return tuple(value)
-    raise TypeError(f"no check for {kind!r}")  # pragma: no cover - a field declared with a new type
-
-
-def _strict(cls, data: Any, where: str):
-    require_known_keys(data, (f.name for f in fields(cls)), where)
-    hints = typing.get_type_hints(cls)
-    out = {name: _check(value, hints[name], f"{where}.{name}") for name, value in data.items()}
-    try:
-        return cls(**out)
-    except TypeError as err:  # a missing required key
-        raise ValueError(f"{where}: {err}") from None
-
-
 def _trajectory_from(data: Any, where: str) -> Trajectory:
     if data == "paper":
         return PAPER_TRAJECTORY
     if isinstance(data, dict) and data and set(data) <= {"hold", "move", "distance"}:
-        return paper_trajectory(**{k: _check(v, float, f"{where}.{k}") for k, v in data.items()})
+        return paper_trajectory(**{k: check_value(v, float, f"{where}.{k}") for k, v in data.items()})
     if isinstance(data, dict) and set(data) == {"waypoints"}:
         return Trajectory.from_waypoints(data["waypoints"], name="custom")
     if isinstance(data, dict) and set(data) <= {"sampled", "seed"} and "sampled" in data:
         import numpy as np
 
         family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in (data["sampled"] or {}).items()})
-        return family.sample(np.random.default_rng(_check(data.get("seed", 0), int, f"{where}.seed")), name="sampled")
+        return family.sample(np.random.default_rng(check_value(data.get("seed", 0), int, f"{where}.seed")), name="sampled")
     raise ValueError(f"{where}: trajectory must be 'paper', {{hold, move, distance}}, {{waypoints: [[t, x, z], ...]}} "
                      f"or {{sampled: {{ReferenceFamily fields}}, seed: N}}")
 
@@ -162,22 +111,18 @@ def _check_scenarios(scenarios: tuple, where: str) -> tuple:
 def load_eval_config(path: str | Path, policy_root: str | Path | None = None) -> EvalConfig:
     """Read an evaluation config; relative policy paths resolve as the module docstring says."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"evaluation config not found: {path}")
-    from .._validate import load_yaml
-
-    data = load_yaml(path.read_text(), str(path))
+    data = load_yaml_file(path, "evaluation config")
     require_known_keys(data, (f.name for f in fields(EvalConfig)), str(path))
     if not isinstance(data.get("controllers"), list) or not data["controllers"]:
         raise ValueError(f"{path}: 'controllers' must list at least one controller")
     if data.get("policy_root") is not None:
-        root = path.resolve().parent / _check(data["policy_root"], str, f"{path}: policy_root")
+        root = path.resolve().parent / check_value(data["policy_root"], str, f"{path}: policy_root")
     else:
         root = Path(policy_root) if policy_root is not None else Path.cwd()
     specs = []
     for i, c in enumerate(data["controllers"]):
         where = f"{path}: controllers[{i}]"
-        spec = _strict(ControllerSpec, c, where)
+        spec = parse_dataclass(ControllerSpec, c, where)
         if spec.kind not in CONTROLLER_KINDS:
             raise ValueError(f"{where}.kind must be one of {CONTROLLER_KINDS}, got {spec.kind!r}")
         _check_options(spec, where)
@@ -194,11 +139,17 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     kwargs: dict[str, Any] = {"controllers": tuple(specs), "policy_root": str(root)}
     if "trajectory" in data:
         kwargs["trajectory"] = _trajectory_from(data["trajectory"], f"{path}: trajectory")
+    if data.get("terrain") is not None:
+        from ..envs.jump import StepTerrain
+
+        kwargs["terrain"] = parse_dataclass(StepTerrain, data["terrain"], f"{path}: terrain")
+    if any(s.kind == "jump" for s in specs) and "terrain" not in kwargs:
+        raise ValueError(f"{path}: a 'jump' controller needs a terrain (terrain: {{height: 0.04, edge_x: 1.0}})")
     if "physics_dt" in data:
-        kwargs["physics_dt"] = _check(data["physics_dt"], float, f"{path}: physics_dt")
+        kwargs["physics_dt"] = check_value(data["physics_dt"], float, f"{path}: physics_dt")
     for key, cls in (("video", VideoSpec), ("heatmaps", HeatmapSpec), ("robustness", RobustnessSpec)):
         if key in data:
-            kwargs[key] = _strict(cls, data[key] or {}, f"{path}: {key}")
+            kwargs[key] = parse_dataclass(cls, data[key] or {}, f"{path}: {key}")
     hm = kwargs.get("heatmaps", HeatmapSpec())
     unknown_maps = [n for n in hm.controllers if n not in names]
     if unknown_maps:
@@ -217,7 +168,9 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
 def _controller_class(kind: str):
     from ..controllers import LQRController, MPCController, load_policy
 
-    return {"mpc": MPCController, "lqr": LQRController, "policy": load_policy}[kind]
+    from ..controllers.jump import JumpController
+
+    return {"mpc": MPCController, "lqr": LQRController, "policy": load_policy, "jump": JumpController}[kind]
 
 
 def _check_options(spec: ControllerSpec, where: str) -> None:
@@ -247,8 +200,11 @@ def build_controllers(config: EvalConfig, trajectory: Trajectory | None = None) 
             except (OSError, ValueError, KeyError) as err:
                 raise ValueError(f"policy of {spec.name!r} at {spec.path} is unreadable: {err}") from err
         else:
+            options = dict(spec.options)
+            if spec.kind == "jump":
+                options.setdefault("edge_x", config.terrain.edge_x)
             try:
-                c = make(trajectory, **spec.options)
+                c = make(trajectory, **options)
             except (TypeError, ValueError) as err:
                 raise ValueError(f"controller {spec.name!r}: bad options {spec.options}: {err}") from err
         c.name = spec.name

@@ -97,7 +97,8 @@ def compare(controllers: Sequence[Any], trajectory: Trajectory = PAPER_TRAJECTOR
             params: EWIPParams = EWIPParams(), physics_dt: float = 1e-3,
             initial_state: Any = None, duration: float | None = None,
             progress: Callable[[str], None] | None = None, **run_kwargs) -> list[EpisodeLog]:
-    """Run each controller from the same start; returns their logs in order."""
+    """Run each controller from the same start; returns their logs in order (``run_kwargs`` go to
+    :func:`~ewip_bullet.runner.run_episode`, e.g. ``terrain=`` for EWIP-Jump-v0's world)."""
     logs = []
     for c in controllers:
         if progress is not None:

@@ -13,8 +13,16 @@ from typing import Any, Callable
 from stable_baselines3.common.callbacks import BaseCallback
 
 from ..task import SUCCESS_TOLERANCE
-from .runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper, success_key
+from .runlog import (
+    EPISODE_FIELDS,
+    EVAL_FIELDS,
+    REWARD_TERMS,
+    _append_rows,
+    evaluate_paper,
+    success_key,
+)
 from .runstate import RunState
+
 
 class EpisodeLogger(BaseCallback):
     """Per-episode CSV (``episodes.csv``) and TensorBoard means of return, length,

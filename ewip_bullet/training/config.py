@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-
+from .. import checks
 from ..envs.wrappers import check_wrapper_specs
 
 #: Settings of the run itself (not passed to the SB3 constructor), with their defaults.
@@ -192,14 +192,17 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
     need(isinstance(run["env_kwargs"], dict), f"env_kwargs must be a mapping, got {run['env_kwargs']!r}")
     need(run["n_timesteps"] is not None, "n_timesteps is required")
     for k in ("n_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "eval_episodes"):
-        v = run[k]
-        need(isinstance(v, (int, float)) and not isinstance(v, bool) and float(v).is_integer() and v >= 1,
-             f"{k} must be a positive integer, got {v!r}")
-        run[k] = int(v)
+        try:
+            run[k] = checks.number(run[k], f"{source}: {algo}: {k}", integer=True, lo=1)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
     need(run["vec_env"] in ("subproc", "dummy"), f"vec_env must be 'subproc' or 'dummy', got {run['vec_env']!r}")
     need(run["noise_type"] in (None, "normal", "ornstein-uhlenbeck"),
          f"noise_type must be null, 'normal' or 'ornstein-uhlenbeck', got {run['noise_type']!r}")
-    need(isinstance(run["noise_std"], (int, float)) and run["noise_std"] >= 0, "noise_std must be >= 0")
+    try:
+        run["noise_std"] = checks.number(run["noise_std"], f"{source}: {algo}: noise_std", lo=0)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     need(isinstance(run["stop_on_success"], bool), "stop_on_success must be true or false")
     sxr = run["start_x_range"]
     if sxr is not None:
@@ -226,9 +229,12 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         need(not bad, f"unknown normalize key(s): {', '.join(sorted(bad))}")
     if algo in ("ppo", "sac"):
         need(run["noise_type"] is None, f"noise_type is for DDPG/TD3 ({algo.upper()} explores with its own policy)")
-    from ..envs import ENV_IDS
+    from ..envs import ENV_IDS, JUMP_ENV_ID
 
-    need(run["env_id"] in ENV_IDS, f"env_id must be an E-WIP env, one of {sorted(ENV_IDS)}; got {run['env_id']!r}")
+    known_envs = sorted(ENV_IDS) + [JUMP_ENV_ID]
+    need(run["env_id"] in known_envs, f"env_id must be an E-WIP env, one of {known_envs}; got {run['env_id']!r}")
+    need(run["env_id"] != JUMP_ENV_ID or (run["backend"] == "pybullet" and learner == "sb3"),
+         f"{JUMP_ENV_ID} runs in PyBullet only (backend: pybullet, learner: sb3): the analytic model cannot jump")
     if learner == "sb3":
         check_sb3_values(algo, hp, f"{source}: {algo}")
     if algo == "ppo":

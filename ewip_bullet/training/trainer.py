@@ -34,9 +34,15 @@ import yaml
 
 from ..task import SUCCESS_TOLERANCE
 from .checkpoint import latest_checkpoint, load_replay_buffer
+from .config import (
+    ConfigError,
+    TrainConfig,
+    algorithm_class,
+    build_policy_kwargs,
+    load_config,
+)
 from .runlog import truncate_csv
 from .runstate import RunState, write_json_atomic
-from .config import ConfigError, TrainConfig, algorithm_class, build_policy_kwargs, load_config
 
 #: Episodes averaged for the "mean max reward" column (MATLAB RL Toolbox's default
 #: ScoreAveragingWindowLength, which the paper's Simulink training most likely used).
@@ -47,6 +53,7 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, wrappers: li
     """Create one env with the config's disturbance wrappers (module-level, so SubprocVecEnv
     workers can pickle it)."""
     import ewip_bullet  # noqa: F401  (registers EWIP-v0 / EWIP-EH-v0)
+
     from ..envs.wrappers import apply_wrappers
 
     kwargs = dict(env_kwargs or {})
@@ -213,7 +220,10 @@ def _now() -> str:
 
 
 def _action_noise(cfg: TrainConfig, n_actions: int):
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+    from stable_baselines3.common.noise import (
+        NormalActionNoise,
+        OrnsteinUhlenbeckActionNoise,
+    )
 
     if cfg.noise_type is None or cfg.noise_std == 0:
         return None
@@ -404,10 +414,10 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
                           init_from=init_from)
     import torch
     from stable_baselines3.common.logger import configure
-
-    from .callbacks import Checkpointer, EpisodeLogger, PaperEval, WallClockLimit
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from .callbacks import Checkpointer, EpisodeLogger, PaperEval, WallClockLimit
 
     fresh_folder = not out.exists()
     meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)

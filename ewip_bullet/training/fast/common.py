@@ -17,9 +17,8 @@ ACTIVATIONS = ("tanh", "relu")
 
 
 def _act(name: str):
-    import jax.numpy as jnp
-
     import jax
+    import jax.numpy as jnp
 
     return {"tanh": jnp.tanh, "relu": jax.nn.relu}[name]
 

@@ -22,9 +22,9 @@ the learner's), ``noise_type`` (``normal``, ``ornstein-uhlenbeck`` or null) and 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
+from ... import checks
 from .offpolicy import OffPolicySettings
 from .ppo import PPOSettings
 
@@ -50,18 +50,16 @@ class _Checker:
         raise self.error(f"{self.where}: {key}: {msg}")
 
     def number(self, key: str, v: Any, lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(key, f"must be a finite number, got {v!r}")
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            self.fail(key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
-        if hi is not None and v > hi:
-            self.fail(key, f"must be <= {hi}, got {v!r}")
-        return float(v)
+        try:
+            return checks.number(v, f"{self.where}: {key}", lo=lo, hi=hi, lo_open=lo_open)
+        except ValueError as err:
+            raise self.error(str(err)) from None
 
     def integer(self, key: str, v: Any, lo: int = 1) -> int:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not float(v).is_integer() or v < lo:
-            self.fail(key, f"must be an integer >= {lo}, got {v!r}")
-        return int(v)
+        try:
+            return checks.number(v, f"{self.where}: {key}", integer=True, lo=lo)
+        except ValueError as err:
+            raise self.error(str(err)) from None
 
     def boolean(self, key: str, v: Any) -> bool:
         if not isinstance(v, bool):

@@ -26,9 +26,16 @@ from typing import Any
 import numpy as np
 
 from ...controllers.policy import ActorSpec, Normalization, load_policy, save_policy
-from ..runlog import EPISODE_FIELDS, EVAL_FIELDS, REWARD_TERMS, _append_rows, evaluate_paper, success_key
 from ..checkpoint import write_checkpoint
 from ..config import ConfigError, TrainConfig
+from ..runlog import (
+    EPISODE_FIELDS,
+    EVAL_FIELDS,
+    REWARD_TERMS,
+    _append_rows,
+    evaluate_paper,
+    success_key,
+)
 from ..runstate import RunState
 from .common import actor_state_dict, layers_from_state_dict
 from .ppo import LOG_TERMS
@@ -227,7 +234,14 @@ def train_fast(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, 
     """Train ``cfg`` (``learner: jax``) into the run folder ``out``; returns the run summary."""
     import jax
 
-    from ..trainer import _raise_interrupt, close_run, make_eval_env, open_run, report, write_summary
+    from ..trainer import (
+        _raise_interrupt,
+        close_run,
+        make_eval_env,
+        open_run,
+        report,
+        write_summary,
+    )
 
     fresh_folder = not out.exists()
     use_compilation_cache()
