@@ -27,6 +27,8 @@ def load_yaml(text: str, where: str):
     def mapping(loader, node, deep=False):
         seen = {}
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # ``<<: *anchor``: merged keys may be overridden by the mapping's own
             key = loader.construct_object(key_node, deep=deep)
             try:
                 hash(key)
@@ -36,6 +38,7 @@ def load_yaml(text: str, where: str):
                 raise ValueError(f"{where}: key {key!r} appears twice in one mapping (lines "
                                  f"{seen[key] + 1} and {key_node.start_mark.line + 1})")
             seen[key] = key_node.start_mark.line
+        loader.flatten_mapping(node)
         return loader.construct_mapping(node, deep=deep)
 
     StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)

@@ -242,6 +242,8 @@ def select_runs(study: Study, only: list[str]) -> list[int]:
                 except ValueError:
                     raise StudyError(f"--only {item!r}: seeds are a comma list of ints and ranges "
                                      f"like 0,3-5, got {seeds_text!r}") from None
+                if dash and int(hi) < int(lo):
+                    raise StudyError(f"--only {item!r}: the range {part!r} is empty (write it low-high)")
         else:
             seeds = [r.seed for r in study.runs if r.variant == name]
         for s in seeds:
@@ -457,13 +459,22 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
                        for row in rows]}
     # Each invocation's record is kept: the earlier ones under "earlier" (newest last).
     previous = read_json(out / "study.json")
+    if not previous and (out / "study.json").exists() and (out / "study.json").stat().st_size:
+        # Unreadable: keep it beside the new record rather than drop the history it held.
+        kept = out / f"study.json.unreadable-{int(time.time())}"
+        (out / "study.json").rename(kept)
+        print(f"[study] {out / 'study.json'} was not readable JSON; kept as {kept.name}", file=sys.stderr)
     earlier = previous.pop("earlier", []) + ([previous] if previous else [])
     if earlier:
         record["earlier"] = [{k: e.get(k) for k in ("started", "ended", "wall_s", "n_runs", "n_skipped",
                                                     "n_failed", "max_concurrent", "only")} for e in earlier]
     write_json_atomic(out / "study.json", record)
-    print(f"[study] done in {_fmt_min(time.monotonic() - t0)}: {len(rows) - len(failed)}/{len(rows)} runs "
-          f"complete; {out / 'summary.csv'}", flush=True)
+    complete = sum(rows[i]["status"] in DONE_STATUSES for i in order)
+    everything = sum(row["status"] in DONE_STATUSES for row in rows)
+    print(f"[study] done in {_fmt_min(time.monotonic() - t0)}: {complete}/{len(order)} "
+          f"{'selected ' if only is not None else ''}runs complete"
+          + (f" ({everything}/{len(rows)} of the whole study)" if only is not None else "")
+          + f"; {out / 'summary.csv'}", flush=True)
     for row in failed:
         print(f"[study] {row['variant']}/seed_{row['seed']}: {row['status']} (log: {row['log']})", file=sys.stderr)
     return 1 if failed else 0

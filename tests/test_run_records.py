@@ -307,3 +307,116 @@ def test_diverged_one_robot_is_the_batch_definition():
     batch = task.diverged(states)
     assert batch.any() and not batch.all()
     assert [bool(task.diverged(s)) for s in states] == batch.tolist()
+
+
+# --------------------------------------------------------------------------- the second sweep's holes
+
+_TINY_EVAL = ("trajectory: {hold: 0.1, move: 0.2, distance: 0.1}\ncontrollers:\n  - {name: LQR, kind: lqr}\n"
+              "video: {enabled: false}\nheatmaps: {enabled: false}\n")
+
+
+def test_eval_force_replaces_only_its_own_results(tmp_path, monkeypatch, capsys):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    config = tmp_path / "tiny.yaml"
+    config.write_text(_TINY_EVAL)
+    notes = tmp_path / "notes"                      # a folder of anything else
+    notes.mkdir()
+    (notes / "thesis.tex").write_text("years of work")
+    assert eval_main(["--config", str(config), "--out", str(notes), "--force"]) == 2
+    assert "not ewip eval results" in capsys.readouterr().err and (notes / "thesis.tex").exists()
+    link = tmp_path / "link"
+    link.symlink_to(notes)
+    assert eval_main(["--config", str(config), "--out", str(link), "--force"]) == 2
+    assert "is a link" in capsys.readouterr().err and link.is_symlink()
+    monkeypatch.chdir(notes)
+    assert eval_main(["--config", str(config), "--out", "."]) == 2
+    assert "current folder" in capsys.readouterr().err and (notes / "thesis.tex").exists()
+    assert eval_main(["--config", str(config), "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / ".ewip_eval").exists()              # marked as ewip eval's own
+    assert eval_main(["--config", str(config), "--out", str(tmp_path / "r"), "--force"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+    for bad in (["--duration", "inf"], ["--duration", "1e9"]):
+        with pytest.raises(SystemExit):
+            eval_main(["--config", str(config), "--out", str(tmp_path / "d")] + bad)
+    assert not (tmp_path / "d").exists()
+
+
+def test_controller_names_that_make_one_file_name_are_refused(tmp_path):
+    from ewip_bullet import evaluation as ev
+
+    config = tmp_path / "c.yaml"
+    config.write_text("controllers:\n  - {name: MPC (preview), kind: mpc}\n  - {name: MPC preview, kind: mpc}\n")
+    with pytest.raises(ValueError, match="same file name"):
+        ev.load_eval_config(config)
+
+
+def test_stats_never_writes_over_its_input_or_half_its_outputs(tmp_path, capsys):
+    from ewip_bullet.cli.stats import main as stats
+
+    table = tmp_path / "t.csv"
+    table.write_text((Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv").read_text())
+    before = _md5(table)
+    assert stats([str(table), "--out", str(table), "--figure", str(tmp_path / "f.png"), "--force"]) == 2
+    assert "both read and written" in capsys.readouterr().err and _md5(table) == before
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    out = tmp_path / "o.csv"
+    assert stats([str(table), "--out", str(out), "--figure", str(blocker / "f.png")]) == 2
+    assert "cannot write" in capsys.readouterr().err and not out.exists()
+
+
+def test_claims_and_study_refuse_meaningless_arguments(tmp_path, capsys):
+    from ewip_bullet.cli.claims import main as claims
+    from ewip_bullet.study import StudyError, load_study, select_runs
+
+    with pytest.raises(SystemExit):
+        claims(["--reps", "0"])
+    assert "--reps must be >= 100" in capsys.readouterr().err
+    study = load_study(Path(__file__).resolve().parents[1] / "train" / "studies" / "smoke.yaml", tmp_path)
+    with pytest.raises(StudyError, match="empty"):
+        select_runs(study, ["ppo:2-0"])
+
+
+def test_yaml_merge_keys_read_and_duplicates_still_refused():
+    from ewip_bullet._validate import load_yaml
+
+    assert load_yaml("base: &b {gamma: 0.9, n: 1}\nppo: {<<: *b, n: 2}\n", "x")["ppo"] == {"gamma": 0.9, "n": 2}
+    with pytest.raises(ValueError, match="appears twice"):
+        load_yaml("ppo: {<<: {n: 1}, gamma: 0.9, gamma: 0.8}\n", "x")
+
+
+@pytest.mark.parametrize("edit", ["normalization", "activation", "normalize"])
+def test_a_policy_json_edited_since_it_was_saved_is_refused(tmp_path, edit):
+    """The settings of policy.json (normalisation, actor, observation) are covered by a hash too: editing them
+    would make the torch backend act otherwise than the ONNX graph."""
+    import json
+    import shutil
+
+    from ewip_bullet.controllers import load_policy
+
+    dest = tmp_path / "p"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "policies" / "ppo_eh", dest)
+    meta = json.loads((dest / "policy.json").read_text())
+    if edit == "normalization":
+        meta["normalization"]["obs_mean"][2] += 100.0
+    elif edit == "activation":
+        meta["actor"]["activation"] = "relu" if meta["actor"]["activation"] != "relu" else "tanh"
+    else:
+        meta["normalize"] = False
+    (dest / "policy.json").write_text(json.dumps(meta))
+    for backend in ("torch", "onnx"):
+        with pytest.raises(ValueError, match="settings_sha256"):
+            load_policy(dest, backend=backend)
+
+
+def test_an_analytic_start_under_the_ground_is_named_as_such():
+    from ewip_bullet import EWIPEnv
+    from ewip_bullet.task import rest_state
+
+    env = EWIPEnv(backend="analytic")
+    state = rest_state()
+    state[1] -= 5.0
+    with pytest.raises(ValueError, match="below the ground"):
+        env.reset(options={"state": state})
+    env.close()

@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reps", type=int, default=2000)
     p.add_argument("--force", action="store_true", help="replace existing outputs (the default is the committed table)")
     args = p.parse_args(argv)
+    if args.reps < 100:
+        p.error(f"--reps must be >= 100 (bootstrap replications), got {args.reps}")
     try:
         episodes = read_episodes([args.episodes])
         if args.rl_episodes is not None:

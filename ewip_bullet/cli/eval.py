@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -20,6 +22,8 @@ from .. import evaluation as ev
 from ..params import EWIPParams
 from ..video import slugify
 
+#: The longest --duration [s]: an hour of simulated time (the paper's trajectory lasts 10 s).
+MAX_DURATION = 3600.0
 #: Relative to the current directory: ``ewip eval`` runs from a checkout (or pass --config).
 DEFAULT_CONFIG = Path("eval") / "paper.yaml"
 
@@ -49,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--seeds needs --scenario (it sets the seeds of the robustness scenarios)")
     if args.seeds is not None and args.seeds < 1:
         parser.error(f"--seeds must be at least 1, got {args.seeds}")
-    if args.duration is not None and not args.duration > 0:
-        parser.error(f"--duration must be positive, got {args.duration}")
+    if args.duration is not None and not (0 < args.duration <= MAX_DURATION):
+        parser.error(f"--duration must be in (0, {MAX_DURATION:g}] s, got {args.duration}")
     if args.config == str(DEFAULT_CONFIG) and not DEFAULT_CONFIG.is_file():
         print(f"ewip eval: no {DEFAULT_CONFIG} in {Path.cwd()}; run from the repository root or pass --config",
               file=sys.stderr)
@@ -69,22 +73,21 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
         return 2
-    final = Path(args.out)
-    if final.exists() and not final.is_dir():
-        print(f"ewip eval: --out {final} is a file, not a folder", file=sys.stderr)
-        return 2
-    if final.is_dir() and any(final.iterdir()) and not args.force:
-        print(f"ewip eval: {final} holds earlier results; pass --force to replace them, or another --out",
-              file=sys.stderr)
+    final, problem = _results_folder(args.out, args.force)
+    if problem:
+        print(f"ewip eval: {problem}", file=sys.stderr)
         return 2
     # The run writes into a fresh sibling folder that replaces --out only once complete: a failed or
     # interrupted run leaves the earlier results whole, and a replaced run leaves no stale files behind.
     try:  # before any rollout: a folder that cannot be written fails now, in one line
         final.parent.mkdir(parents=True, exist_ok=True)
-        out = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+        for stale in final.parent.glob(f"{_TEMP_PREFIX}{final.name}.*"):  # what a killed run left
+            shutil.rmtree(stale, ignore_errors=True)
+        out = Path(tempfile.mkdtemp(prefix=f"{_TEMP_PREFIX}{final.name}.", dir=final.parent))
     except OSError as err:
         print(f"ewip eval: cannot write the results folder {final}: {err.strerror or err}", file=sys.stderr)
         return 2
+    signal.signal(signal.SIGTERM, _terminate)   # a kill (SIGTERM) cleans up as Ctrl-C does
     params = EWIPParams()
     start = time.perf_counter()
     videos = config.video.enabled and not args.no_video
@@ -97,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
                 pool = stack.enter_context(RenderPool(config.video.workers)).start()
             rc = _run(args, config, controllers, out, params, start, pool)
         if rc == 0:
+            (out / MARKER).write_text(json.dumps({"config": str(Path(args.config).resolve()),
+                                                  "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
             _replace_folder(out, final)
             _say(f"done in {time.perf_counter() - start:.0f} s; results in {final}")
         return rc
@@ -104,11 +109,44 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(out, ignore_errors=True)
 
 
+#: Where a run writes until it is complete (a hidden sibling of --out), and the file that marks a results
+#: folder as ``ewip eval``'s, so that ``--force`` never replaces a folder of anything else.
+_TEMP_PREFIX = ".ewip-eval-"
+MARKER = ".ewip_eval"
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _results_folder(out: str, force: bool) -> tuple[Path, str]:
+    """``--out`` as an absolute path, and what forbids writing there (empty: nothing)."""
+    given = Path(out)
+    if given.is_symlink():
+        return given, f"--out {given} is a link; give the folder it leads to ({given.resolve()})"
+    final = given.resolve()
+    if final.exists() and not final.is_dir():
+        return final, f"--out {given} is a file, not a folder"
+    for parent in final.parents:
+        if parent.exists() and not parent.is_dir():
+            return final, f"cannot write the results folder {given}: {parent} is a file, not a folder"
+    cwd = Path.cwd().resolve()
+    if final == cwd or final in cwd.parents:   # it would be replaced, the current folder with it
+        return final, f"--out {given} is (or holds) the current folder; give a results folder of its own"
+    if final.is_dir() and any(final.iterdir()):
+        if not force:
+            return final, f"{given} holds earlier results; pass --force to replace them, or another --out"
+        if not ((final / MARKER).exists() or (final / "metrics.csv").exists()):
+            return final, (f"{given} holds files that are not ewip eval results (no {MARKER} or metrics.csv); "
+                           "refusing to replace it, even with --force")
+    return final, ""
+
+
 def _replace_folder(new: Path, final: Path) -> None:
     """Put the complete folder ``new`` at ``final``, removing what was there only after."""
     old = None
     if final.exists():
-        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        old = final.with_name(f"{_TEMP_PREFIX}{final.name}.old-{os.getpid()}")
         final.rename(old)
     new.rename(final)
     final.chmod(0o755)  # mkdtemp's folders are private

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -67,6 +68,23 @@ def main(argv: list[str] | None = None) -> int:
             read_episodes(args.episodes)
         except (FileNotFoundError, ValueError) as err:
             print(f"ewip stats: {err}", file=sys.stderr)
+            return 2
+    inputs = {Path(e).resolve() for e in args.episodes} if not (args.evaluate or args.evaluate_config) else set()
+    written = [Path(o).resolve() for o in [args.out, args.figure] + ([args.targets] if args.targets else [])]
+    clash = [str(o) for o in written if o in inputs or written.count(o) > 1]
+    if clash:
+        print(f"ewip stats: {', '.join(sorted(set(clash)))} would be both read and written (or written twice); "
+              "give the outputs paths of their own", file=sys.stderr)
+        return 2
+    for o in outputs:  # every output's folder, before any work: a run never stops half-written
+        folder = Path(o).resolve().parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            ok = os.access(folder, os.W_OK)
+        except OSError:
+            ok = False
+        if not ok:
+            print(f"ewip stats: cannot write {o} (its folder {folder} cannot be made or written)", file=sys.stderr)
             return 2
     existing = [o for o in outputs if Path(o).exists()]
     if existing and not args.force:

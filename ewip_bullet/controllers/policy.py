@@ -383,6 +383,21 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+#: The entries of ``policy.json`` that decide what the policy computes (the observation it is fed, the
+#: normalisation and the actor the torch backend applies); ``settings_sha256`` covers them, as ``files``
+#: covers the weights and the ONNX graph, so the two backends cannot be made to disagree.
+SETTINGS_KEYS = ("algo", "env_id", "env_kwargs", "control_dt", "physics_dt", "error_history", "observation_dim",
+                 "normalize", "actor", "normalization", "onnx", "files")
+
+
+def settings_sha256(meta: dict[str, Any]) -> str:
+    """SHA-256 of the :data:`SETTINGS_KEYS` entries of ``meta``, as canonical JSON."""
+    import hashlib
+
+    settings = {k: meta.get(k) for k in SETTINGS_KEYS}
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
 def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path) -> None:
     """The folder as a whole: no file that is a link out of it, and (where ``policy.json`` records them,
     as every folder written by :func:`save_policy` does) each file's SHA-256 as recorded, so an actor
@@ -404,6 +419,10 @@ def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path) -> None:
         if f.is_file() and file_sha256(f) != digest:
             raise ValueError(f"{f}: its SHA-256 differs from the one {META_FILE} records: the file is not the one "
                              "this policy was saved with (from another policy, or changed since)")
+    digest = meta.get("settings_sha256")
+    if digest is not None and digest != settings_sha256(meta):
+        raise ValueError(f"{meta_path}: its settings ({', '.join(SETTINGS_KEYS[:-1])}) differ from those it was "
+                         "saved with (settings_sha256): edited since, so the torch and ONNX backends would disagree")
 
 
 def _load_weights(weights_path: Path, spec: ActorSpec):
@@ -477,6 +496,7 @@ def save_policy(dest: str | Path, spec: ActorSpec, state_dict: dict[str, Any], n
     full.update(format_version=FORMAT_VERSION, observation_dim=spec.layers[0], normalize=normalization is not None,
                 actor=spec.to_dict(), normalization=None if normalization is None else normalization.to_dict(),
                 onnx=ONNX_FILE, files={name: file_sha256(dest / name) for name in (WEIGHTS_FILE, ONNX_FILE)})
+    full["settings_sha256"] = settings_sha256(full)
     tmp = dest / (META_FILE + ".tmp")
     tmp.write_text(json.dumps(full, indent=2) + "\n")
     tmp.replace(dest / META_FILE)

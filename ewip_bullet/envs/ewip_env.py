@@ -378,20 +378,20 @@ class EWIPEnv(gym.Env):
         if not np.all(np.isfinite(s)):
             raise ValueError(f"options['state'] must be finite, got {s}")
         p = self.params
-        if self.backend == "analytic" and abs(s[1] - p.wheel_radius) > 1e-3:
-            raise ValueError(f"options['state']: z={s[1]!r}: the analytic model's wheel rolls on the ground "
-                             f"(z = wheel_radius = {p.wheel_radius} m); an airborne start needs backend='pybullet'")
         if s[1] < p.wheel_radius - 1e-3:
-            raise ValueError(f"options['state']: z={s[1]!r} puts the wheel below the ground (its centre rests at "
+            raise ValueError(f"options['state']: z={float(s[1])} puts the wheel below the ground (its centre rests at "
                              f"z = wheel_radius = {p.wheel_radius} m)")
+        if self.backend == "analytic" and abs(s[1] - p.wheel_radius) > 1e-3:
+            raise ValueError(f"options['state']: z={float(s[1])}: the analytic model's wheel rolls on the ground "
+                             f"(z = wheel_radius = {p.wheel_radius} m); an airborne start needs backend='pybullet'")
         if task.diverged(s):
             raise ValueError(f"options['state']: speeds beyond what the robot can reach (|linear| <= "
                              f"{task.MAX_SPEED['linear']} m/s, |angular| <= {task.MAX_SPEED['angular']} rad/s): {s[5:]}")
         if abs(s[2]) > math.pi / 2:
-            raise ValueError(f"options['state']: theta={s[2]!r} is outside the joint limits [-pi/2, pi/2]")
+            raise ValueError(f"options['state']: theta={float(s[2])} is outside the joint limits [-pi/2, pi/2]")
         if not p.link_length_min <= s[4] <= p.link_length_max:
             raise ValueError(
-                f"options['state']: l={s[4]!r} is outside [link_length_min, link_length_max] = "
+                f"options['state']: l={float(s[4])} is outside [link_length_min, link_length_max] = "
                 f"[{p.link_length_min}, {p.link_length_max}]"
             )
         return s

@@ -136,6 +136,15 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ValueError(f"{path}: controller names must be unique, got {names}")
+    from ..video import slugify
+
+    files: dict[str, str] = {}
+    for n in names:  # logs and videos are named after them: two names may not make one file name
+        slug = slugify(n).lower()
+        if slug in files:
+            raise ValueError(f"{path}: controller names {files[slug]!r} and {n!r} give the same file name "
+                             f"({slug}); rename one")
+        files[slug] = n
     kwargs: dict[str, Any] = {"controllers": tuple(specs), "policy_root": str(root)}
     if "trajectory" in data:
         kwargs["trajectory"] = _trajectory_from(data["trajectory"], f"{path}: trajectory")
