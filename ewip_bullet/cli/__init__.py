@@ -20,6 +20,7 @@ COMMANDS = {
     "stats": ("ewip_bullet.cli.stats", "main", "IQM and bootstrap CIs over seeds from a study's evaluations"),
     "claims": ("ewip_bullet.cli.claims", "main", "the paper's claims table from the committed results"),
     "urdf": ("ewip_bullet.cli.urdf", "main", "generate the URDF from the default parameters"),
+    "jump": ("ewip_bullet.cli.jump", "main", "the step-climbing task: tune the scripted jump, evaluate climbers"),
 }
 
 

@@ -48,7 +48,7 @@ from ..task import STATE_DIM, Observation, StartDistribution
 from ..trajectory import ReferenceFamily
 
 __all__ = ["ObservationNoise", "RandomPush", "RobotRandomization", "StartStates", "ReferenceSampler",
-           "WRAPPERS", "apply_wrappers", "NOISE_STD"]
+           "StepRandomization", "WRAPPERS", "apply_wrappers", "NOISE_STD"]
 
 #: Default sensor-noise standard deviations of the 10-state (x, z, θ, φ, l, then the rates), in SI units.
 NOISE_STD = (0.002, 0.0005, 0.005, 0.01, 0.002, 0.01, 0.005, 0.02, 0.05, 0.01)
@@ -245,6 +245,40 @@ class ReferenceSampler(gym.Wrapper):
         return obs, info
 
 
+class StepRandomization(gym.Wrapper):
+    """``EWIP-Jump-v0`` only: a new step per episode, its height drawn from ``height`` [m] and its edge
+    shifted by a draw from ``edge`` [m] from the env's own ``terrain.edge_x``. ``info["terrain"]`` is the
+    episode's :class:`~ewip_bullet.envs.jump.StepTerrain`.
+
+    ``StepRandomization(env, height=(0.02, 0.05), edge=(-0.2, 0.2))`` are the issue's ranges (the defaults).
+    """
+
+    def __init__(self, env: gym.Env, height: Sequence[float] = (0.02, 0.05), edge: Sequence[float] = (-0.2, 0.2)) -> None:
+        super().__init__(env)
+        u = env.unwrapped
+        if not hasattr(u, "set_terrain"):
+            raise ValueError(f"StepRandomization: the env has no step to randomize ({type(u).__name__}); "
+                             "it is for EWIP-Jump-v0")
+        self.height = _pair(height, "StepRandomization: height")
+        self.edge = _pair(edge, "StepRandomization: edge")
+        self.nominal = u.terrain
+        for h in self.height:   # the range checked against StepTerrain's, now
+            dataclasses.replace(self.nominal, height=h)
+
+    def reset(self, **kwargs):
+        u = self.env.unwrapped
+        if kwargs.get("seed") is not None:
+            _seed_only(u, kwargs["seed"])
+            kwargs = {**kwargs, "seed": None}
+        rng = u.np_random
+        terrain = dataclasses.replace(self.nominal, height=float(rng.uniform(*self.height)),
+                                      edge_x=self.nominal.edge_x + float(rng.uniform(*self.edge)))
+        u.set_terrain(terrain)
+        obs, info = self.env.reset(**kwargs)
+        info["terrain"] = terrain
+        return obs, info
+
+
 def _seed_only(env: gym.Env, seed: int) -> None:
     """Seed ``env.np_random`` as ``env.reset(seed=seed)`` would, without resetting (so no draw is spent)."""
     gym.Env.reset(env, seed=seed)
@@ -257,6 +291,7 @@ WRAPPERS: dict[str, type[gym.Wrapper]] = {
     "robot_randomization": RobotRandomization,
     "start_states": StartStates,
     "reference_sampler": ReferenceSampler,
+    "step_randomization": StepRandomization,
 }
 
 
