@@ -104,3 +104,28 @@ def test_the_video_shows_the_step():
     colour = np.array(STEP_RGBA[:3]) * 255
     near = lambda f: (np.abs(f.astype(float) - colour).max(axis=2) < 40).sum()  # noqa: E731
     assert near(b) > 50 + near(a)
+
+
+def test_a_tiny_ppo_run_on_the_step_exports_a_policy_that_sees_the_step(tmp_path):
+    """ppo_jump.yaml trains (a few rollouts), exports data-only, and loads as a controller whose observation
+    is the env's, step entries included; torch and ONNX agree."""
+    from pathlib import Path
+
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.training.export import export_policy
+    from ewip_bullet.training.trainer import train
+
+    config = Path(__file__).resolve().parents[1] / "train" / "configs" / "ppo_jump.yaml"
+    run = tmp_path / "run"
+    train(config, seed=0, out=run, total_timesteps=512, n_envs=1, progress_bar=False)
+    dest = export_policy(run, tmp_path / "ppo_jump", "final_model")
+    terrain = StepTerrain(height=0.03, edge_x=1.1)
+    torch_policy = load_policy(dest, terrain=terrain)
+    onnx_policy = load_policy(dest, backend="onnx", terrain=terrain)
+    env = EWIPJumpEnv(terrain=terrain)
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(torch_policy.observation(info["state"], 0.0), obs, atol=1e-5)
+    np.testing.assert_allclose(torch_policy.act(info["state"], 0.0), onnx_policy.act(info["state"], 0.0), atol=1e-4)
+    env.close()
+    with pytest.raises(ValueError, match="terrain= is for policies trained on EWIP-Jump-v0"):
+        load_policy(Path(__file__).resolve().parents[1] / "policies" / "ppo_eh", terrain=terrain)

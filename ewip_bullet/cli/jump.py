@@ -78,5 +78,5 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--policy takes NAME=FOLDER, got {item!r}")
         from ..controllers import load_policy
 
-        rows += evaluate_jump(lambda t, f=folder: load_policy(f), args.heights, seeds, name=name)
+        rows += evaluate_jump(lambda t, f=folder: load_policy(f, terrain=t), args.heights, seeds, name=name)
     return _write(rows, out, args.force)

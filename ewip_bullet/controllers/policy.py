@@ -245,7 +245,7 @@ class PolicyController(Controller):
 
     def __init__(self, policy: Policy, meta: dict[str, Any], normalization: Normalization | None = None,
                  trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
-                 name: str | None = None, backend: str = "torch") -> None:
+                 name: str | None = None, backend: str = "torch", terrain=None) -> None:
         super().__init__(trajectory=trajectory, params=params, control_dt=float(meta["control_dt"]))
         self.policy = policy
         self.model = policy  # SB3-style ``predict`` on normalised observations (torch / SB3 backends)
@@ -257,6 +257,14 @@ class PolicyController(Controller):
         self._obs = _observation_builder(meta)
         self._fresh = True
         self._scale = np.array([params.tau_max, params.f_in_max])
+        self.terrain = None
+        if meta.get("env_id") == JUMP_ID:   # EWIP-Jump-v0's policies also see the step
+            from ..envs.jump import StepTerrain
+
+            self.terrain = terrain if terrain is not None else StepTerrain.of((meta.get("env_kwargs") or {}).get("terrain"))
+        elif terrain is not None:
+            raise ValueError(f"terrain= is for policies trained on {JUMP_ID}; this one was trained on "
+                             f"{meta.get('env_id')!r}")
 
     def reset(self) -> None:
         self._fresh = True
@@ -270,6 +278,11 @@ class PolicyController(Controller):
         ahead = self._obs.ahead_from_trajectory(self.trajectory, t, self.control_dt)
         obs = self._obs.reset(state, ref, ahead=ahead) if self._fresh else self._obs.step(state, ref, ahead=ahead)
         self._fresh = False
+        if self.terrain is not None:
+            from ..envs.jump import step_observation
+
+            return np.concatenate([obs, step_observation(state, self.terrain, self.params.wheel_radius)]).astype(
+                np.float32)
         return obs.astype(np.float32)  # a copy: the builder reuses its buffer
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
@@ -286,6 +299,15 @@ class PolicyController(Controller):
 
 
 # ----------------------------------------------------------------------------- loading
+
+#: The terrain task's id (its policies observe the step too; see :mod:`ewip_bullet.envs.jump`).
+JUMP_ID = "EWIP-Jump-v0"
+_JUMP_EXTRA = 3
+
+
+def _observation_dim(meta: dict[str, Any]) -> int:
+    return _observation_builder(meta).dim + (_JUMP_EXTRA if meta.get("env_id") == JUMP_ID else 0)
+
 
 def _observation_builder(meta: dict[str, Any]) -> Observation:
     """The training env's observation, rebuilt from ``policy.json``: ``error_history`` and the
@@ -312,7 +334,7 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
 
 
 def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
-                backend: str = "torch", trust_pickle: bool = False) -> PolicyController:
+                backend: str = "torch", trust_pickle: bool = False, terrain=None) -> PolicyController:
     """Load a policy folder as a controller.
 
     Args:
@@ -320,6 +342,8 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
         trajectory: the reference to track (the paper's, which the policies were trained on, by default).
         params: the robot (scales the normalised action to N·m and N).
         backend: ``"torch"`` (``actor.safetensors``) or ``"onnx"`` (``policy.onnx`` with onnxruntime).
+        terrain: for a policy trained on EWIP-Jump-v0, the step it meets (a ``StepTerrain``; default: its
+            training env's), whose distance, height and clearance it observes.
         trust_pickle: allow loading a Stable-Baselines3 ``model.zip`` + ``vecnormalize.pkl`` (pickles: they
             can run code) when the folder has no data-only actor, or when ``path`` names such a file.
             ``EWIP_TRUST_PICKLE=1`` does the same.
@@ -351,7 +375,7 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     if meta["format_version"] != FORMAT_VERSION:
         raise ValueError(f"{meta_path}: format_version {meta['format_version']!r} is not supported "
                          f"(this version reads {FORMAT_VERSION})")
-    dim = _observation_builder(meta).dim
+    dim = _observation_dim(meta)
     try:
         spec = ActorSpec.from_dict(meta["actor"])
         norm = Normalization.from_dict(meta.get("normalization"), dim)
@@ -374,7 +398,8 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
         policy: Policy = OnnxPolicy(onnx_path, dim)
     else:
         policy = TorchPolicy(_load_weights(folder / WEIGHTS_FILE, spec), norm)
-    return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend)
+    return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend,
+                            terrain=terrain)
 
 
 def file_sha256(path: Path) -> str:

@@ -68,7 +68,7 @@ from ..sim import EWIPSim
 from ..task import SUCCESS_TOLERANCE, final_x_error
 from .ewip_env import EWIPEnv
 
-__all__ = ["StepTerrain", "EWIPJumpEnv", "JUMP_EXTRA_OBS", "add_step"]
+__all__ = ["StepTerrain", "EWIPJumpEnv", "JUMP_EXTRA_OBS", "add_step", "step_observation"]
 
 #: Entries appended to the observation (see the module docstring).
 JUMP_EXTRA_OBS = ("distance_to_edge", "step_height", "wheel_clearance")
@@ -109,6 +109,12 @@ class StepTerrain:
         return checks.parse_dataclass(cls, spec, "terrain")
 
 
+def step_observation(state, terrain: StepTerrain, wheel_radius: float) -> np.ndarray:
+    """The three entries :data:`JUMP_EXTRA_OBS` of a 10-state: the env's and a loaded policy's, once."""
+    x, z = float(state[0]), float(state[1])
+    return np.array([terrain.edge_x - x, terrain.height, z - wheel_radius - terrain.ground(x)])
+
+
 def add_step(sim: EWIPSim, terrain: StepTerrain) -> int:
     """Put the upper level of ``terrain`` into ``sim`` (replacing an earlier one): a static box from the
     edge on, its top at the step's height; the sim's ground plane is the lower level. Returns its body id
@@ -142,7 +148,9 @@ class EWIPJumpEnv(EWIPEnv):
         self.stall_time = checks.number(stall_time, "stall_time", lo=0.0, lo_open=True)
         self.stall_speed = checks.number(stall_speed, "stall_speed", lo=0.0)
         self._terrain_dirty = False
-        super().__init__(**kwargs)
+        from . import JUMP_ENV_KWARGS
+
+        super().__init__(**{**JUMP_ENV_KWARGS, **kwargs})   # EWIPJumpEnv() is gymnasium.make("EWIP-Jump-v0")
         base = self.obs_dim
         self.obs_dim = base + len(JUMP_EXTRA_OBS)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
@@ -174,9 +182,7 @@ class EWIPJumpEnv(EWIPEnv):
         return s
 
     def _extras(self, state: np.ndarray) -> np.ndarray:
-        x, z = float(state[0]), float(state[1])
-        t = self.terrain
-        return np.array([t.edge_x - x, t.height, z - self.params.wheel_radius - t.ground(x)])
+        return step_observation(state, self.terrain, self.params.wheel_radius)
 
     def _on_upper_level(self, state: np.ndarray) -> bool:
         t = self.terrain
