@@ -190,3 +190,47 @@ def test_randomized_robots_start_within_their_own_link_range():
     _, info = vec.reset(seed=0)
     mins = [p.link_length_min for p in vec.sim.robot_params]
     assert all(m <= s[4] for m, s in zip(mins, info["state"]))
+
+
+def test_disturbance_parity_between_the_single_env_the_batch_and_the_backends():
+    """One definition of an episode's draws: a wrapped EWIPEnv reset with seed s, robot 0 of the batch reset
+    with seed s, and the PyBullet env with the same wrappers meet the same robot, reference, start and push,
+    whatever order the wrappers were applied in; the analytic single env and the batch then step alike."""
+    import gymnasium
+
+    from ewip_bullet.envs.vector import EWIPVectorEnv
+    from ewip_bullet.envs.wrappers import apply_wrappers
+
+    specs = [{"reference_sampler": {"distance": [0.3, 1.5], "speed": [0.2, 0.5]}},
+             {"robot_randomization": {"bob_mass": [0.8, 1.2], "ground_friction": [0.7, 1.3]}},
+             {"push": {"impulse": [0.02, 0.04], "time": [0.5, 1.5]}}]
+    kwargs = {"control_dt": 0.01, "error_history": 6}
+    single = apply_wrappers(gymnasium.make("EWIP-EH-v0", backend="analytic", **kwargs), specs)
+    reordered = apply_wrappers(gymnasium.make("EWIP-EH-v0", backend="pybullet", **kwargs), specs[::-1])
+    batch = EWIPVectorEnv(1, disturbances=specs, autoreset_mode="same_step", **kwargs)
+    for seed in (3, 11):
+        obs_s, info_s = single.reset(seed=seed)
+        obs_p, info_p = reordered.reset(seed=seed)
+        obs_b, info_b = batch.reset(seed=seed)
+        a, b = single.unwrapped.last_episode, reordered.unwrapped.last_episode
+        assert a.draws == b.draws and a.params == b.params == batch.sim.robot_params[0]
+        assert a.trajectory == b.trajectory == batch.trajectories[0]
+        np.testing.assert_array_equal(a.start, b.start)
+        np.testing.assert_array_equal(info_s["state"], info_b["state"][0])
+        assert (a.push_step, a.push_impulse) == (b.push_step, b.push_impulse) == \
+            (int(batch._push_k[0]), float(batch._push_impulse[0]))
+        np.testing.assert_allclose(obs_s, obs_b[0], atol=1e-6)
+        rng = np.random.default_rng(seed)
+        pushed = []
+        for _ in range(200):   # past the push (0.5-1.5 s): the same physics, push included
+            action = rng.uniform(-0.2, 0.2, 2).astype(np.float32)
+            o_s, r_s, term_s, trunc_s, i_s = single.step(action)
+            o_b, r_b, term_b, trunc_b, i_b = batch.step(action[None])
+            np.testing.assert_allclose(i_s["state"], i_b["state"][0], atol=1e-9)
+            assert r_s == pytest.approx(float(r_b[0]), abs=1e-9) and i_s["push"] == pytest.approx(float(i_b["push"][0]))
+            pushed.append(i_s["push"])
+            if term_s or trunc_s:
+                break
+        assert len(pushed) <= a.push_step or any(p != 0.0 for p in pushed)   # the push came, unless it fell first
+    single.close()
+    reordered.close()

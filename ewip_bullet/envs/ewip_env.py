@@ -187,6 +187,7 @@ import pybullet
 from gymnasium import spaces
 
 from .. import checks, task
+from .disturbances import Disturbances
 from ..params import EWIPParams
 from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
 from ..task import DEFAULT_START, Observation, Reward, StartDistribution
@@ -273,6 +274,9 @@ class EWIPEnv(gym.Env):
         self._sim = None
         self._renderer = None
         self._sim_broken = False
+        self.disturbances = Disturbances()   # what the wrappers randomize per episode (robot, reference, push)
+        self.last_episode = None
+        self._push_step, self._push_impulse = -1, 0.0
         self._k = 0
         self._state = np.zeros(STATE_DIM)
         self._prev_action = np.zeros(2)
@@ -337,6 +341,23 @@ class EWIPEnv(gym.Env):
         super().reset(seed=seed)
         if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
+        options = {} if options is None else options
+        unknown = set(options) - {"state"}
+        if unknown:
+            raise ValueError(f"EWIPEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
+        fixed = options.get("state")
+        if fixed is not None:
+            fixed = self._validate_state(fixed)  # against the robot of before; again below, against this one's
+        # The episode's draws, in their one order (robot, reference, start, push): see .disturbances.
+        episode = self.disturbances.draw_episode(self.np_random, self.params, self.trajectory,
+                                                 self.start.scaled(self.reset_noise_scale), self.control_dt,
+                                                 fixed_start=fixed)
+        if self.disturbances.robot_ranges:
+            self.set_params(episode.params)
+        if self.disturbances.family is not None:
+            self._set_reference(episode.trajectory)
+        self._push_step, self._push_impulse = episode.push_step, episode.push_impulse
+        self.last_episode = episode
         if self._sim_broken:
             # After non-finite physics (or new parameters), start from a fresh world rather than trust
             # Bullet's caches.
@@ -344,14 +365,7 @@ class EWIPEnv(gym.Env):
             self._sim.close()
             self._sim = self._make_sim()
             self._sim_broken = False
-        options = {} if options is None else options
-        unknown = set(options) - {"state"}
-        if unknown:
-            raise ValueError(f"EWIPEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
-        if options.get("state") is not None:
-            start = self._validate_state(options["state"])
-        else:
-            start = self.start.scaled(self.reset_noise_scale).sample(self.np_random, self.params)
+        start = episode.start if fixed is None else self._validate_state(fixed)
         self._sim.reset(start)
         state = self._read_state()
         self._state = state
@@ -418,6 +432,9 @@ class EWIPEnv(gym.Env):
         sim = self._sim
         if sim is None:
             raise RuntimeError("this EWIPEnv is closed")
+        pushed = self._k == self._push_step
+        if pushed:  # the episode's push, over the first physics step of this control step
+            sim.apply_impulse_to_bob(self._push_impulse)
         prev = self._state
         if self.backend == "analytic":
             sim.step(np.array([tau]), np.array([f_in]), self.n_substeps)
@@ -452,6 +469,8 @@ class EWIPEnv(gym.Env):
             reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
             state=state, physics_error=False, model_invalid=model_invalid,
         )
+        if self.disturbances.pushes:
+            info["push"] = self._push_impulse if pushed else 0.0
         if self.render_mode == "human":
             self._render_human()
         return obs.astype(np.float32), float(reward), terminated, truncated, info

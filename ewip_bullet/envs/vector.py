@@ -18,11 +18,12 @@ terms are what training logs) and ``info["final_info"]`` holds only the final ``
 
 ``info`` holds the same keys as :class:`EWIPEnv`'s, each an array over the robots.
 
-Disturbances (``disturbances=[...]``, the config names of :mod:`ewip_bullet.envs.wrappers`)
-are their batched twins here, drawn per robot at each reset from that robot's generator:
-``reference_sampler``, ``start_states``, ``robot_randomization`` (a per-robot
-:class:`EWIPParams`), ``push`` and ``observation_noise``. Per-step noise comes from one
-generator seeded with the first robot's seed.
+Disturbances (``disturbances=[...]``, the config names of :mod:`ewip_bullet.envs.wrappers`:
+``reference_sampler``, ``start_states``, ``robot_randomization``, ``push``, ``observation_noise``)
+are read by those very wrappers into one :class:`~ewip_bullet.envs.disturbances.Disturbances`, and
+each robot's episode is drawn from its own generator by its one definition: robot ``i`` reset with
+seed ``s + i`` meets the episode a single ``EWIPEnv`` with those wrappers meets with seed ``s``.
+Per-step sensor noise comes from one generator seeded with the first robot's seed.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from .. import checks, task
 from ..params import EWIPParams
 from ..task import DEFAULT_START, STATE_DIM, Observation, Reward, StartDistribution
-from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
+from ..trajectory import PAPER_TRAJECTORY, Trajectory
+from .disturbances import Disturbances
 from .wrappers import check_wrapper_specs
 
 __all__ = ["EWIPVectorEnv", "make_vector_env"]
@@ -138,44 +140,30 @@ class EWIPVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ setup
     def _parse_disturbances(self, disturbances: Sequence[dict[str, Any]] | None) -> None:
-        self._family: ReferenceFamily | None = None
-        self._paper_probability = 0.0
-        self._start_override: StartDistribution | None = None
-        self._ranges: dict[str, tuple[float, float]] = {}
-        self._relative = True
-        self._push: dict[str, Any] | None = None
-        self._noise_std: np.ndarray | None = None
-        # Build each single-env wrapper once on a probe: its own checks, messages and defaults.
-        from .ewip_env import EWIPEnv
-        from .wrappers import (
-            ObservationNoise,
-            RandomPush,
-            ReferenceSampler,
-            RobotRandomization,
-            StartStates,
-        )
+        """Read ``disturbances`` as the single env's wrappers read them, on a probe: the same checks,
+        messages and defaults, and the same :class:`Disturbances` the episodes are drawn from."""
+        import gymnasium as gym
 
-        for name, args in check_wrapper_specs(disturbances, "disturbances"):
-            probe = EWIPEnv(params=self.params, trajectory=self.trajectory, control_dt=self.control_dt,
-                            physics_dt=self.physics_dt, error_history=self.error_history, backend="analytic")
-            try:
-                if name == "reference_sampler":
-                    w = ReferenceSampler(probe, **args)
-                    self._family, self._paper_probability = w.family, w.paper_probability
-                elif name == "start_states":
-                    self._start_override = StartStates(probe, **args).distribution
-                elif name == "robot_randomization":
-                    w = RobotRandomization(probe, **args)
-                    self._ranges, self._relative = w.ranges, w.relative
-                elif name == "push":
-                    w = RandomPush(probe, **args)
-                    self._push = {"impulse": w.impulse, "time": w.time, "probability": w.probability}
-                elif name == "observation_noise":
-                    self._noise_std = ObservationNoise(probe, **args).std
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"disturbances ({name}): {err}") from None
-            finally:
-                probe.close()
+        from .ewip_env import EWIPEnv
+        from .wrappers import ObservationNoise, apply_wrappers
+
+        specs = check_wrapper_specs(disturbances, "disturbances")
+        probe = EWIPEnv(params=self.params, trajectory=self.trajectory, control_dt=self.control_dt,
+                        physics_dt=self.physics_dt, error_history=self.error_history, backend="analytic")
+        try:
+            env = apply_wrappers(probe, [{name: args} for name, args in specs], "disturbances")
+        except ValueError:
+            probe.close()
+            raise
+        self._disturbances: Disturbances = probe.disturbances
+        self._start_override: StartDistribution | None = (
+            probe.start if any(name == "start_states" for name, _ in specs) else None)
+        self._noise_std: np.ndarray | None = None
+        while isinstance(env, gym.Wrapper):
+            if isinstance(env, ObservationNoise):
+                self._noise_std = env.std
+            env = env.env
+        probe.close()
 
     def _set_reference(self, i: int, trajectory: Trajectory) -> None:
         """Tabulate robot i's reference at its control instants (padded with the held end point)."""
@@ -211,24 +199,17 @@ class EWIPVectorEnv(VectorEnv):
         starts = self.sim.state() if fixed is None else fixed
         dist = (self._start_override or self.start).scaled(self.reset_noise_scale)
         drawn: dict[int, EWIPParams] = {}
+        d = self._disturbances
         for i in rows:
-            rng = self._rngs[i]
-            robot = self.params
-            if self._ranges:
-                draws = {k: (getattr(self.params, k) * rng.uniform(lo, hi) if self._relative else rng.uniform(lo, hi))
-                         for k, (lo, hi) in self._ranges.items()}
-                robot = drawn[i] = self.params.replace(**draws)
-            if self._family is not None:
-                paper = rng.uniform() < self._paper_probability
-                self._set_reference(i, paper_trajectory(robot) if paper else self._family.sample(rng, robot))
-            if fixed is None:
-                starts[i] = dist.sample(rng, robot)  # the robot's own wheel radius and link range
-            if self._push is not None:
-                p = self._push
-                when = rng.uniform(*p["time"]) if p["time"] is not None else 0.5 * self._trajectories[i].duration
-                size, sign, happens = rng.uniform(*p["impulse"]), rng.choice([-1.0, 1.0]), rng.uniform() < p["probability"]
-                self._push_k[i] = math.ceil(when / self.control_dt - 1e-9) if happens else -1
-                self._push_impulse[i] = size * sign
+            # One definition of an episode's draws, in its order: robot, reference, start, push.
+            ep = d.draw_episode(self._rngs[i], self.params, self._trajectories[i], dist, self.control_dt,
+                                fixed_start=None if fixed is None else fixed[i])
+            if d.robot_ranges:
+                drawn[i] = ep.params
+            if d.family is not None:
+                self._set_reference(i, ep.trajectory)
+            starts[i] = ep.start
+            self._push_k[i], self._push_impulse[i] = ep.push_step, ep.push_impulse
         if drawn:  # one call: each set_params re-derives the batch's parameter arrays
             self.sim.set_params(list(drawn), list(drawn.values()))
         mask = np.zeros(self.num_envs, dtype=bool)
@@ -292,7 +273,7 @@ class EWIPVectorEnv(VectorEnv):
             raise ValueError("EWIPVectorEnv.step: actions must be finite (NaN or inf)")
         a = np.clip(a, -1.0, 1.0)
         restart = self._done.copy() if self.autoreset_mode is AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, bool)
-        if self._push is not None:
+        if self._disturbances.pushes:
             pushed = (self._k == self._push_k) & ~restart
             if pushed.any():
                 self.sim.apply_impulse_to_bob(np.where(pushed, self._push_impulse, 0.0))

@@ -1,9 +1,11 @@
 """Disturbances and randomization as small Gymnasium wrappers of :class:`EWIPEnv`.
 
 The same classes serve ``ewip train`` (a config's ``wrappers:`` list) and ``ewip eval``'s
-robustness scenarios, so a policy is trained and judged under the same definitions. Every
-draw comes from the wrapped env's ``np_random``: a seed passed to ``reset`` fixes the episode,
-disturbances included.
+robustness scenarios, so a policy is trained and judged under the same definitions. The
+per-episode ones (robot, reference, push) are thin views of the env's
+:class:`~ewip_bullet.envs.disturbances.Disturbances`: they set its parameters, and the env draws
+the episode from its ``np_random`` in one fixed order (robot, reference, start, push), as the
+batched env does for each robot. A seed passed to ``reset`` fixes the episode, disturbances included.
 
 ==========================  ======================================================  ===========================
 wrapper                     what it does, per episode or per step                   config name
@@ -19,6 +21,7 @@ wrapper                     what it does, per episode or per step               
                             :class:`~ewip_bullet.task.StartDistribution`
 :class:`ReferenceSampler`   a new reference per episode from a                      ``reference_sampler``
                             :class:`~ewip_bullet.trajectory.ReferenceFamily`
+:class:`StepRandomization`  EWIP-Jump-v0 only: the step's height and edge           ``step_randomization``
 ==========================  ======================================================  ===========================
 
 Example::
@@ -29,7 +32,7 @@ Example::
                                {"push": {"impulse": [0.02, 0.04]}}, {"observation_noise": {}}])
 
 Order matters only in that :class:`ObservationNoise` should come last of those that change
-what is observed; :func:`apply_wrappers` applies them in the order given.
+what is observed; the episode's draws do not depend on it.
 """
 
 from __future__ import annotations
@@ -130,31 +133,20 @@ class RandomPush(gym.Wrapper):
         if not (isinstance(probability, (int, float)) and 0.0 <= probability <= 1.0):
             raise ValueError(f"RandomPush: probability must be in [0, 1], got {probability!r}")
         self.probability = float(probability)
-        self.push_time = math.inf
-        self.push_impulse = 0.0
-        self._k = 0
+        # The env draws the push with the episode and applies it (one definition for one robot and a batch).
+        d = env.unwrapped.disturbances
+        d.push_impulse, d.push_time, d.push_probability = self.impulse, self.time, self.probability
 
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        u, rng = self.env.unwrapped, self.env.unwrapped.np_random
-        # Always draw all three, so the episode's other draws do not depend on the probability.
-        when = rng.uniform(*self.time) if self.time is not None else 0.5 * u.trajectory.duration
-        size, sign, happens = rng.uniform(*self.impulse), rng.choice([-1.0, 1.0]), rng.uniform() < self.probability
-        self.push_time = when if happens else math.inf
-        self.push_impulse = float(size * sign)
-        self._k = 0
-        return obs, info
-
-    def step(self, action):
+    @property
+    def push_time(self) -> float:
+        """This episode's push time [s] (inf: none)."""
         u = self.env.unwrapped
-        t = self._k * u.control_dt
-        push = self.push_time <= t < self.push_time + u.control_dt - 1e-9
-        if push:
-            u.sim.apply_impulse_to_bob(self.push_impulse)
-        self._k += 1
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        info["push"] = self.push_impulse if push else 0.0
-        return obs, reward, terminated, truncated, info
+        return u._push_step * u.control_dt if u._push_step >= 0 else math.inf
+
+    @property
+    def push_impulse(self) -> float:
+        """This episode's signed impulse [N·s]."""
+        return self.env.unwrapped._push_impulse
 
 
 class RobotRandomization(gym.Wrapper):
@@ -178,19 +170,18 @@ class RobotRandomization(gym.Wrapper):
         self.relative = bool(relative)
         self.nominal: EWIPParams = env.unwrapped.params
         self.nominal.replace(**{k: self._value(k, hi) for k, (_, hi) in self.ranges.items()})  # checks the ranges
+        d = env.unwrapped.disturbances   # the env draws the robot with the episode
+        if d.robot_ranges and d.relative != self.relative:
+            raise ValueError("RobotRandomization: two randomizations, one relative and one not; use one")
+        d.robot_ranges.update(self.ranges)
+        d.relative, d.nominal_params = self.relative, self.nominal
 
     def _value(self, name: str, draw: float) -> float:
         return getattr(self.nominal, name) * draw if self.relative else draw
 
     def reset(self, **kwargs):
-        u = self.env.unwrapped
-        if kwargs.get("seed") is not None:
-            _seed_only(u, kwargs["seed"])  # seed the generator first, then draw this episode's robot
-            kwargs = {**kwargs, "seed": None}
-        draws = {k: self._value(k, u.np_random.uniform(lo, hi)) for k, (lo, hi) in self.ranges.items()}
-        u.set_params(self.nominal.replace(**draws))
         obs, info = self.env.reset(**kwargs)
-        info["params"] = draws
+        info["params"] = {k: v for k, v in self.env.unwrapped.last_episode.draws.items() if k in self.ranges}
         return obs, info
 
 
@@ -229,19 +220,12 @@ class ReferenceSampler(gym.Wrapper):
         if not (isinstance(paper_probability, (int, float)) and 0.0 <= paper_probability <= 1.0):
             raise ValueError(f"ReferenceSampler: paper_probability must be in [0, 1], got {paper_probability!r}")
         self.paper_probability = float(paper_probability)
+        d = env.unwrapped.disturbances   # the env draws the reference with the episode
+        d.family, d.paper_probability = self.family, self.paper_probability
 
     def reset(self, **kwargs):
-        from ..trajectory import paper_trajectory
-
-        u = self.env.unwrapped
-        if kwargs.get("seed") is not None:
-            _seed_only(u, kwargs["seed"])
-            kwargs = {**kwargs, "seed": None}
-        rng = u.np_random
-        paper = rng.uniform() < self.paper_probability
-        u.set_trajectory(paper_trajectory(u.params) if paper else self.family.sample(rng, u.params))
         obs, info = self.env.reset(**kwargs)
-        info["trajectory"] = u.trajectory
+        info["trajectory"] = self.env.unwrapped.trajectory
         return obs, info
 
 
