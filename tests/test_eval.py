@@ -192,10 +192,17 @@ def test_cli_rejects_meaningless_flags(args, message, capsys):
     assert exc.value.code == 2 and message in capsys.readouterr().err
 
 
-def test_default_config_outside_a_checkout_is_a_clear_error(tmp_path, monkeypatch, capsys):
+def test_outside_a_checkout_the_packaged_comparison_runs(tmp_path, monkeypatch):
+    """`pip install ewip-bullet` then `ewip eval` anywhere: the package carries eval/paper.yaml and the policies."""
+    import ewip_bullet
+
+    package = Path(ewip_bullet.__file__).resolve().parent
+    assert (package / "eval_configs" / "paper.yaml").is_file()
+    assert (package / "policies" / "ppo_eh" / "policy.json").is_file()
     monkeypatch.chdir(tmp_path)
-    assert eval_main([]) == 2
-    assert "--config" in capsys.readouterr().err
+    assert eval_main(["--duration", "0.3", "--no-video", "--no-heatmaps", "--out", "r"]) == 0
+    with open(tmp_path / "r" / "metrics.csv") as f:
+        assert {r["controller"] for r in csv.DictReader(f)} >= {"MPC (paper)", "LQR", "PPO-EH"}
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "eval").glob("*.yaml")))

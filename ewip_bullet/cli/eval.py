@@ -34,7 +34,8 @@ def _say(msg: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ewip eval", description="Compare every controller on the paper's task.")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml)")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml; "
+                        "outside a checkout, the copy the package carries, with its policies)")
     parser.add_argument("--out", default="results/eval", help="results folder (default: results/eval)")
     parser.add_argument("--force", action="store_true",
                         help="replace the results already in --out (they are kept until the new ones are complete)")
@@ -56,9 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.duration is not None and not (0 < args.duration <= MAX_DURATION):
         parser.error(f"--duration must be in (0, {MAX_DURATION:g}] s, got {args.duration}")
     if args.config == str(DEFAULT_CONFIG) and not DEFAULT_CONFIG.is_file():
-        print(f"ewip eval: no {DEFAULT_CONFIG} in {Path.cwd()}; run from the repository root or pass --config",
-              file=sys.stderr)
-        return 2
+        # Outside a checkout (pip install ewip-bullet): the comparison and the policies the package carries.
+        bundled = Path(__file__).resolve().parents[1]
+        args.config = str(bundled / "eval_configs" / "paper.yaml")
+        if args.policy_root is None:
+            args.policy_root = str(bundled)
+        _say(f"no {DEFAULT_CONFIG} here: running the packaged comparison ({args.config})")
 
     if args.scenario:
         try:  # before minutes of rollouts and videos, not after

@@ -76,7 +76,13 @@ def export_main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true", help="replace DEST if it already holds files (e.g. a shipped policy)")
     args = p.parse_args(argv)
     dest = Path(args.dest)
-    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())) and not args.force:
+    if not Path(args.run_dir).exists():
+        print(f"export: {args.run_dir}: no such run or policy folder", file=sys.stderr)
+        return 2
+    if dest.exists() and not dest.is_dir():
+        print(f"export: {dest} is a file, not a folder (a policy is a folder)", file=sys.stderr)
+        return 2
+    if dest.exists() and any(dest.iterdir()) and not args.force:
         print(f"export: {dest} already exists and is not empty (a shipped policy?); pass --force to replace it",
               file=sys.stderr)
         return 2
