@@ -206,6 +206,28 @@ def final_x_error(x_final: float, trajectory: Trajectory, t_end: float | None = 
     return float(abs(float(x_final) - goal(trajectory, t_end)))
 
 
+def control_steps(trajectory: Trajectory, control_dt: float) -> int:
+    """The control steps of an episode on ``trajectory``: its duration in whole steps (at least 1)."""
+    return max(1, math.ceil(trajectory.duration / control_dt - 1e-9))
+
+
+def reference_table(trajectory: Trajectory, control_dt: float, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """The reference ``(x_ref, z_ref)`` and its velocity at the control instants t_k = k·control_dt,
+    k = 0 … rows − 1 (held at the end point past the trajectory's end): the table every env looks the
+    reference up in by step index, one robot's or each of a batch's."""
+    ts = np.arange(rows) * control_dt
+    ref = np.stack([trajectory.x_ref(ts), trajectory.z_ref(ts)], axis=1).astype(float)
+    return ref, np.asarray(trajectory.velocity(ts), dtype=float)
+
+
+def physics_error_terms(reward_fn: "Reward") -> dict[str, float]:
+    """The reward terms of a step whose physics stopped being finite: no cost, the error penalty."""
+    terms = {name: 0.0 for name in ("reward_alive", "reward_precision", "cost_total", "cost_saturated")}
+    terms.update({f"cost_{term}": 0.0 for term in COST_TERMS})
+    terms["reward_penalty"] = reward_fn.physics_error_penalty
+    return terms
+
+
 def rms_x_error(x_errors) -> float:
     """The RMS x tracking error [m] of an episode: over its every control step, t = 0 included (the
     runner's log, the eval table, the statistics and the training evaluation all read it here)."""

@@ -288,10 +288,8 @@ class EWIPEnv(gym.Env):
         """Tabulate the reference at every control instant t_k = k·control_dt, k = 0 … max_steps (the
         last entry is the held end point), looked up by index on the hot path."""
         self.trajectory = trajectory
-        self.max_steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
-        ts = np.arange(self.max_steps + 1) * self.control_dt
-        self._ref = np.stack([trajectory.x_ref(ts), trajectory.z_ref(ts)], axis=1).astype(float)
-        self._ref_vel = np.asarray(trajectory.velocity(ts), dtype=float)
+        self.max_steps = task.control_steps(trajectory, self.control_dt)
+        self._ref, self._ref_vel = task.reference_table(trajectory, self.control_dt, self.max_steps + 1)
 
     def set_trajectory(self, trajectory: Trajectory) -> None:
         """Track ``trajectory`` from the next :meth:`reset` on (the reference sampler wrapper uses this)."""
@@ -479,10 +477,9 @@ class EWIPEnv(gym.Env):
         """A non-finite simulation state: terminate with a penalty, keep the last finite observation."""
         self._sim_broken = True
         penalty = self.reward_fn.physics_error_penalty
-        info = {name: 0.0 for name in ("reward_alive", "reward_precision", "cost_total", "cost_saturated")}
-        info.update({f"cost_{term}": 0.0 for term in task.COST_TERMS})
+        info = task.physics_error_terms(self.reward_fn)
         info.update(
-            reward_penalty=penalty, tracking_error_x=math.nan, tracking_error_z=math.nan, time=t,
+            tracking_error_x=math.nan, tracking_error_z=math.nan, time=t,
             reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
             state=state, physics_error=True, model_invalid=False,
         )

@@ -28,7 +28,6 @@ Per-step sensor noise comes from one generator seeded with the first robot's see
 
 from __future__ import annotations
 
-import math
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -167,15 +166,12 @@ class EWIPVectorEnv(VectorEnv):
 
     def _set_reference(self, i: int, trajectory: Trajectory) -> None:
         """Tabulate robot i's reference at its control instants (padded with the held end point)."""
-        steps = max(1, math.ceil(trajectory.duration / self.control_dt - 1e-9))
+        steps = task.control_steps(trajectory, self.control_dt)
         if steps + 1 > self._ref.shape[1]:
             grow = steps + 1 - self._ref.shape[1]
             self._ref = np.concatenate([self._ref, np.repeat(self._ref[:, -1:], grow, axis=1)], axis=1)
             self._ref_vel = np.concatenate([self._ref_vel, np.zeros((self.num_envs, grow, 2))], axis=1)
-        ts = np.arange(self._ref.shape[1]) * self.control_dt
-        self._ref[i, :, 0] = trajectory.x_ref(ts)
-        self._ref[i, :, 1] = trajectory.z_ref(ts)
-        self._ref_vel[i] = trajectory.velocity(ts)
+        self._ref[i], self._ref_vel[i] = task.reference_table(trajectory, self.control_dt, self._ref.shape[1])
         self._max_steps[i] = steps
         self._trajectories[i] = trajectory
 
