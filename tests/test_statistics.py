@@ -138,3 +138,15 @@ def test_a_plan_with_scenarios_evaluates_each_on_the_trajectory(tmp_path):
     assert [r["evaluation"] for r in rows] == [nominal, "push", "push", "bob_mass+20%", "bob_mass+20%"]
     assert rows[1]["rms_x_error"] != rows[0]["rms_x_error"]  # the push changed the run
     assert all(r["success"] == 1 for r in rows)
+
+
+def test_one_seed_against_several_pools_the_episodes():
+    """A variant with one seed (n x 1) against one with several (seeds x starts): both read as one task's
+    episodes, instead of an error; a clearly better one still wins."""
+    rng = np.random.default_rng(0)
+    one = rng.normal(0.3, 0.01, (8, 1))            # one seed, 8 starts: lower error
+    many = rng.normal(1.0, 0.05, (3, 8))           # three seeds x 8 starts
+    p, lo, hi = st.probability_of_improvement(one, many, reps=200)
+    assert p > 0.95 and lo <= p <= hi
+    with pytest.raises(ValueError, match="equal tasks"):
+        st.probability_of_improvement(rng.normal(size=(3, 4)), rng.normal(size=(3, 8)), reps=200)

@@ -71,11 +71,15 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, higher_is_better: b
                                seed: int = 0) -> tuple[float, float, float]:
     """P(X better than Y) over runs × tasks (rliable), with its 95 % stratified bootstrap CI.
 
-    ``x`` and ``y`` must have the same number of tasks (columns)."""
+    ``x`` and ``y`` must have the same number of tasks (columns). A one-seed variant's ``n × 1`` matrix
+    against a multi-seed one's: both are read as episodes of one task (the seeds' episodes pooled), the
+    only comparison one seed allows."""
     from rliable import library as rly
     from rliable import metrics
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.ndim == 2 and y.ndim == 2 and x.shape[1] != y.shape[1] and 1 in (x.shape[1], y.shape[1]):
+        x, y = x.reshape(-1, 1), y.reshape(-1, 1)
     if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1]:
         raise ValueError(f"probability_of_improvement: need (runs × tasks) matrices with equal tasks, "
                          f"got {x.shape} and {y.shape}")
