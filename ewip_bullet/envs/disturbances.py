@@ -76,7 +76,7 @@ class Disturbances:
         if self.family is not None:
             paper = rng.uniform() < self.paper_probability
             trajectory = paper_trajectory(robot) if paper else self.family.sample(rng, robot)
-        state = np.array(fixed_start, dtype=float) if fixed_start is not None else start.sample(rng, robot)
+        state = fixed_start if fixed_start is not None else start.sample(rng, robot)
         push_step, impulse = -1, 0.0
         if self.push_impulse is not None:
             when = rng.uniform(*self.push_time) if self.push_time is not None else 0.5 * trajectory.duration

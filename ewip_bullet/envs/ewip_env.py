@@ -344,8 +344,8 @@ class EWIPEnv(gym.Env):
         if unknown:
             raise ValueError(f"EWIPEnv.reset: unknown option(s) {sorted(unknown)}; the only option is 'state'")
         fixed = options.get("state")
-        if fixed is not None:
-            fixed = self._validate_state(fixed)  # against the robot of before; again below, against this one's
+        if fixed is not None and not self.disturbances.robot_ranges:
+            fixed = self._validate_state(fixed)  # now: a bad state spends no draw (with randomization, below)
         # The episode's draws, in their one order (robot, reference, start, push): see .disturbances.
         episode = self.disturbances.draw_episode(self.np_random, self.params, self.trajectory,
                                                  self.start.scaled(self.reset_noise_scale), self.control_dt,
@@ -363,7 +363,7 @@ class EWIPEnv(gym.Env):
             self._sim.close()
             self._sim = self._make_sim()
             self._sim_broken = False
-        start = episode.start if fixed is None else self._validate_state(fixed)
+        start = episode.start if fixed is None else self._validate_state(episode.start)  # this episode's robot
         self._sim.reset(start)
         state = self._read_state()
         self._state = state
