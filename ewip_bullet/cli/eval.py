@@ -159,7 +159,6 @@ def _replace_folder(new: Path, final: Path) -> None:
 
 
 def _run(args, config, controllers, out: Path, params: EWIPParams, start: float, pool) -> int:
-
     n = len(controllers)
     counter = iter(range(1, n + 1))
     logs = ev.compare(controllers, config.trajectory, params, config.physics_dt, duration=args.duration,

@@ -19,7 +19,6 @@ Sensor noise is drawn each step, after the episode's draws.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -89,9 +88,3 @@ class Disturbances:
     @property
     def pushes(self) -> bool:
         return self.push_impulse is not None
-
-    def copy(self) -> "Disturbances":
-        return dataclasses.replace(self, robot_ranges=dict(self.robot_ranges))
-
-    def __bool__(self) -> bool:  # anything beyond the start drawn per episode
-        return bool(self.robot_ranges) or self.family is not None or self.pushes

@@ -201,8 +201,9 @@ class EWIPJumpEnv(EWIPEnv):
             self._terrain_dirty = False
         obs, info = super().reset(seed=seed, options=options)
         self._stalled_for = 0.0
-        info.update(on_upper_level=self._on_upper_level(info["state"]), clearance=self._extras(info["state"])[2])
-        return np.concatenate([obs, self._extras(info["state"]).astype(np.float32)]), info
+        extras = self._extras(info["state"])
+        info.update(on_upper_level=self._on_upper_level(info["state"]), clearance=float(extras[2]))
+        return np.concatenate([obs, extras.astype(np.float32)]), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = super().step(action)
