@@ -83,6 +83,18 @@ class _FLOATS:
     def where(condition, a, b):
         return a if condition else b
 
+    @staticmethod
+    def logical_and(a, b):
+        return a and b
+
+    @staticmethod
+    def logical_or(a, b):
+        return a or b
+
+    @staticmethod
+    def logical_not(a):
+        return not a
+
 
 def fell(state, max_abs_theta: float = FALL_ANGLE):
     """Whether each state has fallen: |θ| > ``max_abs_theta`` (eq. 29)."""
@@ -548,16 +560,27 @@ def step_outcome(reward_fn: Reward, state, prev_state, action, prev_action, refe
     Returns ``(reward, terminated, terms, invalid)`` with ``invalid = model_invalid & ~broken``.
     """
     xp = array_namespace(state, action)
-    did_fall = fell(state, max_abs_theta)
-    out = out_of_bounds(state, max_abs_x)
-    invalid = model_invalid & ~broken
+    if xp is np and np.ndim(state) == 1:   # one robot (every PyBullet step): the same rules on Python bools
+        xp = _FLOATS
+        did_fall, out = bool(fell(state, max_abs_theta)), bool(out_of_bounds(state, max_abs_x))
+        model_invalid, broken = bool(model_invalid), bool(broken)
+    else:
+        did_fall, out = fell(state, max_abs_theta), out_of_bounds(state, max_abs_x)
+    and_, not_ = xp.logical_and, xp.logical_not
+    invalid = and_(model_invalid, not_(broken))
     reward, terms = reward_fn(state, prev_state, action, reference, ref_velocity, did_fall, out,
                               prev_action=prev_action)
-    penalty = xp.where(invalid & ~did_fall & ~out, -reward_fn.fall_penalty, terms["reward_penalty"])
+    penalty = xp.where(and_(invalid, not_(xp.logical_or(did_fall, out))), -reward_fn.fall_penalty,
+                       terms["reward_penalty"])
     reward = reward - terms["reward_penalty"] + penalty
+    ended = xp.logical_or(xp.logical_or(did_fall, out), invalid)
+    if (not broken) if xp is _FLOATS else (xp is np and not broken.any()):
+        # The common case on numpy, decided once (a jitted program takes the general one below).
+        terms["reward_penalty"] = penalty
+        return reward, ended, terms, invalid
     error_penalty = reward_fn.physics_error_penalty
     reward = xp.where(broken, error_penalty, reward)
     zero = 0.0 * reward
     terms = {k: xp.where(broken, zero, v + zero) for k, v in terms.items()}  # scalars broadcast per robot
     terms["reward_penalty"] = xp.where(broken, error_penalty, penalty)
-    return reward, did_fall | out | invalid | broken, terms, invalid
+    return reward, xp.logical_or(ended, broken), terms, invalid

@@ -12,6 +12,7 @@ jax = pytest.importorskip("jax")
 import jax.numpy as jnp  # noqa: E402
 
 from ewip_bullet.envs.jax_env import JaxEWIPEnv  # noqa: E402
+from ewip_bullet.envs.disturbances import Episode  # noqa: E402
 from ewip_bullet.envs.vector import EWIPVectorEnv  # noqa: E402
 from ewip_bullet.task import Observation  # noqa: E402
 
@@ -29,29 +30,16 @@ class Replayed(EWIPVectorEnv):
 
     draws: dict | None = None
 
-    def _reset_rows(self, rows, starts=None):
+    def _draw(self, i, start, fixed_start):
         d = self.draws
-        starts = self.sim.state()
-        for i in rows:
-            self.sim.set_params(int(i), d["robots"][d["robot"][i]])
-            self._set_reference(int(i), d["references"][d["ref"][i]])
-            starts[i] = d["state"][i]
-            self._push_k[i], self._push_impulse[i] = d["push_k"][i], d["push_impulse"][i]
-        mask = np.zeros(self.num_envs, dtype=bool)
-        mask[rows] = True
-        self.sim.reset(starts, mask=mask)
-        state = self.sim.state()
-        self._state[mask] = state[mask]
-        self._prev_action[mask] = 0.0
-        self._k[mask] = 0
-        self.observation_builder.reset(state, self._ref[self._rows, 0], mask=mask, ahead=self._ahead())
-
+        return Episode(d["robots"][d["robot"][i]], {}, d["references"][d["ref"][i]], d["state"][i],
+                       int(d["push_k"][i]), float(d["push_impulse"][i]))
 
     def sync(self, states: np.ndarray, rows: np.ndarray) -> None:
         """Put robots ``rows`` in the JAX env's states (mid-episode), so that each step is compared on
         the same inputs: the closed loop is unstable enough to grow rounding differences ×1.4 per step."""
         self.sim.reset(states, mask=rows)
-        self._state[rows] = self.sim.state()[rows]
+        self.core.state[rows] = self.sim.state()[rows]
 
 
 def _draws(env: JaxEWIPEnv, s) -> dict:

@@ -146,8 +146,11 @@ def test_a_non_finite_physics_state_ends_the_episode_as_a_fall():
     from ewip_bullet.controllers import LQRController
 
     class BlowUp(gymnasium.Wrapper):
+        steps = 0
+
         def step(self, action):
-            if self.env.unwrapped._k >= 4:  # the state after row 4 is what a diverged simulation reports
+            self.steps += 1
+            if self.steps >= 5:  # the state after row 4 is what a diverged simulation reports
                 self.env.unwrapped.sim.state = lambda: np.full(10, np.nan)
             return self.env.step(action)
 

@@ -217,17 +217,19 @@ def test_disturbance_parity_between_the_single_env_the_batch_and_the_backends():
         assert a.trajectory == b.trajectory == batch.trajectories[0]
         np.testing.assert_array_equal(a.start, b.start)
         np.testing.assert_array_equal(info_s["state"], info_b["state"][0])
-        assert (a.push_step, a.push_impulse) == (b.push_step, b.push_impulse) == \
-            (int(batch._push_k[0]), float(batch._push_impulse[0]))
-        np.testing.assert_allclose(obs_s, obs_b[0], atol=1e-6)
+        assert (a.push_step, a.push_impulse) == (b.push_step, b.push_impulse)
+        np.testing.assert_array_equal(obs_s, obs_b[0])
         rng = np.random.default_rng(seed)
         pushed = []
         for _ in range(200):   # past the push (0.5-1.5 s): the same physics, push included
             action = rng.uniform(-0.2, 0.2, 2).astype(np.float32)
             o_s, r_s, term_s, trunc_s, i_s = single.step(action)
             o_b, r_b, term_b, trunc_b, i_b = batch.step(action[None])
-            np.testing.assert_allclose(i_s["state"], i_b["state"][0], atol=1e-9)
-            assert r_s == pytest.approx(float(r_b[0]), abs=1e-9) and i_s["push"] == pytest.approx(float(i_b["push"][0]))
+            # One core for one robot and for N: the same numbers, bit for bit (the push included).
+            np.testing.assert_array_equal(i_s["state"], i_b["state"][0])
+            np.testing.assert_array_equal(o_s, i_b["final_obs"][0] if term_b[0] or trunc_b[0] else o_b[0])
+            # (the reward's one definition on floats and on arrays: math.tanh against np.tanh, 1e-16 apart)
+            assert r_s == pytest.approx(float(r_b[0]), abs=1e-12) and i_s["push"] == float(i_b["push"][0])
             pushed.append(i_s["push"])
             if term_s or trunc_s:
                 break

@@ -1,7 +1,8 @@
 """The per-episode disturbances, written once for one robot and for a batch.
 
 An env holds one :class:`Disturbances`; the Gymnasium wrappers of :mod:`ewip_bullet.envs.wrappers`
-(``robot_randomization``, ``reference_sampler``, ``push``) only set its parameters, and the batched
+(``robot_randomization``, ``reference_sampler``, ``push``, ``observation_noise``) only set its
+parameters, the env's core (:class:`~ewip_bullet.envs.core.TaskCore`) draws and applies them, and the batched
 :class:`~ewip_bullet.envs.vector.EWIPVectorEnv` reads its ``disturbances=`` into one the same way.
 :meth:`Disturbances.draw_episode` then draws an episode from a robot's generator in one fixed order,
 whatever order the wrappers were applied in:
@@ -14,7 +15,9 @@ whatever order the wrappers were applied in:
 
 So ``EWIPEnv(...)`` wrapped and reset with seed ``s`` and robot 0 of ``EWIPVectorEnv(1, ...)`` reset
 with seed ``s`` meet the same episode, in either backend (``tests/test_vector_env.py`` checks it).
-Sensor noise is drawn each step, after the episode's draws.
+Sensor noise (``noise_std``) is drawn each step, after the episode's draws: by a single env from the
+episode's generator, by the batch from one generator seeded with its first robot's seed (one draw for
+all robots, rather than N).
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ class Disturbances:
     push_impulse: tuple[float, float] | None = None
     push_time: tuple[float, float] | None = None
     push_probability: float = 1.0
+    #: Sensor noise: the standard deviations [SI] of the measured 10-state, drawn each step (None: none).
+    noise_std: np.ndarray | None = None
 
     def draw_episode(self, rng: np.random.Generator, params: EWIPParams, trajectory: Trajectory,
                      start: StartDistribution, control_dt: float, fixed_start: np.ndarray | None = None) -> Episode:

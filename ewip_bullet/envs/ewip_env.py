@@ -177,6 +177,7 @@ wrapper rebuilds it (with the options) from the noisy measurement.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time as _time
 from typing import Any
@@ -187,6 +188,7 @@ import pybullet
 from gymnasium import spaces
 
 from .. import checks, task
+from .core import AnalyticRobot, PyBulletBackend, TaskCore
 from .disturbances import Disturbances
 from ..params import EWIPParams
 from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
@@ -250,7 +252,6 @@ class EWIPEnv(gym.Env):
         self.reward_fn = Reward.from_spec(reward, **reward_terms)
 
         self.params = params
-        self.trajectory = trajectory
         self.control_dt = float(control_dt)
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(n_substeps)
@@ -269,33 +270,41 @@ class EWIPEnv(gym.Env):
         self.obs_dim = self.observation_builder.dim
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
         self.action_scale = (float(params.tau_max), float(params.f_in_max))
-        self._set_reference(trajectory)
+        # The task itself (reference, episode draws, push, physics step, reward, validity, observation)
+        # is the batched core's, run here for one robot: the vector env runs the same code for N.
+        self.core = TaskCore(None, trajectory=trajectory, control_dt=self.control_dt, n_substeps=self.n_substeps,
+                             observation=self.observation_builder, reward=self.reward_fn,
+                             max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
+                             action_scale=self.action_scale)
 
         self._sim = None
         self._renderer = None
         self._sim_broken = False
-        self.disturbances = Disturbances()   # what the wrappers randomize per episode (robot, reference, push)
         self.last_episode = None
-        self._push_step, self._push_impulse = -1, 0.0
-        self._k = 0
-        self._state = np.zeros(STATE_DIM)
-        self._prev_action = np.zeros(2)
         self._last_render_wall = None
-        self._sim = self._make_sim()
+        self._set_sim(self._make_sim())
 
     # ----------------------------------------------------------------- helpers
-    def _set_reference(self, trajectory: Trajectory) -> None:
-        """Tabulate the reference at every control instant t_k = k·control_dt, k = 0 … max_steps (the
-        last entry is the held end point), looked up by index on the hot path."""
-        self.trajectory = trajectory
-        self.max_steps = task.control_steps(trajectory, self.control_dt)
-        self._ref, self._ref_vel = task.reference_table(trajectory, self.control_dt, self.max_steps + 1)
+    @property
+    def disturbances(self) -> Disturbances:
+        """What varies per episode (robot, reference, push, sensor noise): the wrappers set it."""
+        return self.core.disturbances
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The reference tracked (this episode's, under a reference sampler)."""
+        return self.core.trajectories[0]
+
+    @property
+    def max_steps(self) -> int:
+        """Control steps in the current reference (the episode truncates there)."""
+        return self.core.max_steps
 
     def set_trajectory(self, trajectory: Trajectory) -> None:
-        """Track ``trajectory`` from the next :meth:`reset` on (the reference sampler wrapper uses this)."""
+        """Track ``trajectory`` from the next :meth:`reset` on."""
         if not isinstance(trajectory, Trajectory):
             raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
-        self._set_reference(trajectory)
+        self.core.set_reference(0, trajectory)
 
     def set_params(self, params: EWIPParams) -> None:
         """Simulate ``params`` from the next :meth:`reset` on; the simulation is rebuilt when they change
@@ -313,9 +322,9 @@ class EWIPEnv(gym.Env):
             return AnalyticSim(self.params, num_envs=1, physics_dt=self.physics_dt)
         return EWIPSim(self.params, physics_dt=self.physics_dt, gui=self.render_mode == "human")
 
-    def _read_state(self) -> np.ndarray:
-        s = self._sim.state()
-        return s[0] if s.ndim == 2 else s
+    def _set_sim(self, sim) -> None:
+        self._sim = sim
+        self.core.backend = AnalyticRobot(sim) if self.backend == "analytic" else PyBulletBackend(sim)
 
     @property
     def sim(self):
@@ -323,16 +332,6 @@ class EWIPEnv(gym.Env):
         if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
         return self._sim
-
-    def _ahead(self, k: int):
-        """The reference preview's x values at control step ``k`` (None without a preview)."""
-        if not self.reference_preview:
-            return None
-        return self.observation_builder.ahead_from_table(self._ref[:, 0], k, self.max_steps)
-
-    def _ref_index(self) -> int:
-        k = self._k
-        return k if k <= self.max_steps else self.max_steps
 
     # ------------------------------------------------------------------- reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -346,39 +345,36 @@ class EWIPEnv(gym.Env):
         fixed = options.get("state")
         if fixed is not None and not self.disturbances.robot_ranges:
             fixed = self._validate_state(fixed)  # now: a bad state spends no draw (with randomization, below)
+        core = self.core
+        core.noise_rng = self.np_random   # the sensor noise comes after the episode's draws, from its generator
         # The episode's draws, in their one order (robot, reference, start, push): see .disturbances.
-        episode = self.disturbances.draw_episode(self.np_random, self.params, self.trajectory,
-                                                 self.start.scaled(self.reset_noise_scale), self.control_dt,
-                                                 fixed_start=fixed)
+        episode = core.draw(self.np_random, 0, self.params, self.start.scaled(self.reset_noise_scale),
+                            fixed_start=fixed)
         if self.disturbances.robot_ranges:
             self.set_params(episode.params)
-        if self.disturbances.family is not None:
-            self._set_reference(episode.trajectory)
-        self._push_step, self._push_impulse = episode.push_step, episode.push_impulse
-        self.last_episode = episode
         if self._sim_broken:
             # After non-finite physics (or new parameters), start from a fresh world rather than trust
             # Bullet's caches.
             self._close_renderer()
             self._sim.close()
-            self._sim = self._make_sim()
+            self._set_sim(self._make_sim())
             self._sim_broken = False
-        start = episode.start if fixed is None else self._validate_state(episode.start)  # this episode's robot
-        self._sim.reset(start)
-        state = self._read_state()
-        self._state = state
-        self._k = 0
-        self._prev_action = np.zeros(2)
-        ref = self._ref[0]
-        obs = self.observation_builder.reset(state, ref, ahead=self._ahead(0))
+        if fixed is not None and self.disturbances.robot_ranges:
+            episode = dataclasses.replace(episode, start=self._validate_state(episode.start))  # this episode's robot
+        self.last_episode = episode
+        core.begin({0: episode})
+        first = core.first_info()
+        ref = first["reference"]
         info = {
-            "time": 0.0, "reference": (float(ref[0]), float(ref[1])), "tracking_error_x": float(ref[0] - state[0]),
-            "tracking_error_z": float(ref[1] - state[1]), "state": state, "action_scale": self.action_scale,
-            "physics_error": False, "model_invalid": False,
+            "time": 0.0, "reference": (float(ref[0]), float(ref[1])),
+            "tracking_error_x": float(first["tracking_error_x"]), "tracking_error_z": float(first["tracking_error_z"]),
+            "state": first["state"], "action_scale": self.action_scale, "physics_error": False, "model_invalid": False,
         }
+        if "observed_state" in first:
+            info["observed_state"] = first["observed_state"]
         if self.render_mode == "human":
             self._render_human()
-        return obs.astype(np.float32), info
+        return core.obs.astype(np.float32), info
 
     def _validate_state(self, state) -> np.ndarray:
         try:
@@ -425,65 +421,20 @@ class EWIPEnv(gym.Env):
             raise ValueError(f"EWIPEnv.step: action must be finite, got {action!r} (NaN or inf)")
         a0 = -1.0 if a0 < -1.0 else (1.0 if a0 > 1.0 else a0)
         a1 = -1.0 if a1 < -1.0 else (1.0 if a1 > 1.0 else a1)
-        tau, f_in = a0 * self.action_scale[0], a1 * self.action_scale[1]
-
-        sim = self._sim
-        if sim is None:
+        if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
-        pushed = self._k == self._push_step
-        if pushed:  # the episode's push, over the first physics step of this control step
-            sim.apply_impulse_to_bob(self._push_impulse)
-        prev = self._state
-        if self.backend == "analytic":
-            sim.step(np.array([tau]), np.array([f_in]), self.n_substeps)
-        else:
-            sim.step(tau, f_in, self.n_substeps)
-        self._k += 1
-        state = self._read_state()
-        k = self._k if self._k <= self.max_steps else self.max_steps
-        ref = self._ref[k]
-        t = self._k * self.control_dt
-
-        if task.diverged(state):  # NaN, inf, or speeds no actuator could produce
-            return self._physics_error(state, t, ref, tau, f_in)
-        self._state = state
-
-        did_fall = abs(state[2]) > self.max_abs_theta
-        out = abs(state[0]) > self.max_abs_x
-        model_invalid = bool(self.backend == "analytic" and sim.model_invalid[0])
-        terminated = did_fall or out or model_invalid
-        action = np.array((a0, a1))
-        reward, info = self.reward_fn(state, prev, action, ref, self._ref_vel[k], did_fall, out,
-                                      prev_action=self._prev_action)
-        self._prev_action = action
-        if model_invalid and not (did_fall or out):
-            # The no-slip model stopped holding: end as a fall, so no policy learns physics PyBullet lacks.
-            info["reward_penalty"] = -self.reward_fn.fall_penalty
-            reward = reward - self.reward_fn.fall_penalty
-        truncated = (not terminated) and self._k >= self.max_steps
-        obs = self.observation_builder.step(state, ref, ahead=self._ahead(self._k))
-        info.update(
-            tracking_error_x=float(ref[0] - state[0]), tracking_error_z=float(ref[1] - state[1]), time=t,
-            reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
-            state=state, physics_error=False, model_invalid=model_invalid,
-        )
-        if self.disturbances.pushes:
-            info["push"] = self._push_impulse if pushed else 0.0
+        reward, terminated, truncated, info = self.core.step(np.array((a0, a1)))
+        # Gymnasium's one-env types: Python floats and bools, tuples for the pairs.
+        broken = bool(info["physics_error"])
+        if broken:
+            self._sim_broken = True   # rebuild the simulation on the next reset
+        x_ref, z_ref = info["reference"].tolist()
+        info.update(tracking_error_x=float(info["tracking_error_x"]), tracking_error_z=float(info["tracking_error_z"]),
+                    reference=(x_ref, z_ref), action_physical=tuple(info["action_physical"].tolist()),
+                    action_scale=self.action_scale, physics_error=broken, model_invalid=info["model_invalid"])
         if self.render_mode == "human":
             self._render_human()
-        return obs.astype(np.float32), float(reward), terminated, truncated, info
-
-    def _physics_error(self, state, t, ref, tau, f_in):
-        """A non-finite simulation state: terminate with a penalty, keep the last finite observation."""
-        self._sim_broken = True
-        penalty = self.reward_fn.physics_error_penalty
-        info = task.physics_error_terms(self.reward_fn)
-        info.update(
-            tracking_error_x=math.nan, tracking_error_z=math.nan, time=t,
-            reference=(float(ref[0]), float(ref[1])), action_physical=(tau, f_in), action_scale=self.action_scale,
-            state=state, physics_error=True, model_invalid=False,
-        )
-        return self.observation_builder.current.astype(np.float32), penalty, True, False, info
+        return self.core.obs.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
 
     # ------------------------------------------------------------------ render
     def render(self):
@@ -499,7 +450,7 @@ class EWIPEnv(gym.Env):
             from ..render import Renderer  # lazy: only when a frame is asked for
 
             self._renderer = Renderer(self.sim)
-        return self._renderer.render(reference_x=float(self._ref[self._ref_index(), 0]))
+        return self._renderer.render(reference_x=float(self.core.reference_at(self.core.k)[0][0]))
 
     def _render_human(self) -> None:
         """GUI mode: keep the camera on the robot and pace the simulation at real time."""

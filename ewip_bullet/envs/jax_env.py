@@ -114,10 +114,10 @@ class JaxEWIPEnv:
         self.single_observation_space, self.single_action_space = probe.single_observation_space, probe.single_action_space
         self.action_scale = probe.action_scale
         self.start = (probe._start_override or probe.start).scaled(probe.reset_noise_scale)
-        d = probe._disturbances   # the disturbances, as the single env's wrappers read them
+        d = probe.core.disturbances   # the disturbances, as the single env's wrappers read them
         self.push = ({"impulse": d.push_impulse, "time": d.push_time, "probability": d.push_probability}
                      if d.pushes else None)
-        self.noise_std = None if probe._noise_std is None else jnp.asarray(probe._noise_std)
+        self.noise_std = None if d.noise_std is None else jnp.asarray(d.noise_std)
         family, self.paper_probability = d.family, d.paper_probability
         ranges, relative = d.robot_ranges, d.relative
         probe.close()

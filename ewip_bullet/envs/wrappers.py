@@ -47,7 +47,7 @@ import numpy as np
 
 from .._validate import require_known_keys
 from ..params import EWIPParams
-from ..task import STATE_DIM, Observation, StartDistribution
+from ..task import STATE_DIM, StartDistribution
 from ..trajectory import ReferenceFamily
 
 __all__ = ["ObservationNoise", "RandomPush", "RobotRandomization", "StartStates", "ReferenceSampler",
@@ -86,30 +86,9 @@ class ObservationNoise(gym.Wrapper):
         if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
             raise ValueError(f"ObservationNoise: scale must be a non-negative number, got {scale!r}")
         self.std = std * float(scale)
-        u = env.unwrapped
-        b = u.observation_builder  # the env's own definition, options (relative, preview) included
-        self._obs = Observation(b.error_history, relative=b.relative, preview=b.preview)
-
-    def _measure(self, info: dict[str, Any]) -> np.ndarray:
-        measured = info["state"] + self.std * self.env.unwrapped.np_random.standard_normal(STATE_DIM)
-        info["observed_state"] = measured
-        return measured
-
-    def _ahead(self):
-        u = self.env.unwrapped
-        return u._ahead(u._k) if self._obs.preview else None
-
-    def reset(self, **kwargs):
-        _, info = self.env.reset(**kwargs)
-        obs = self._obs.reset(self._measure(info), np.asarray(info["reference"]), ahead=self._ahead())
-        return obs.astype(np.float32), info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if info.get("physics_error"):
-            return obs, reward, terminated, truncated, info
-        obs = self._obs.step(self._measure(info), np.asarray(info["reference"]), ahead=self._ahead())
-        return obs.astype(np.float32), reward, terminated, truncated, info
+        # The env measures and builds the observation of the measurement (one definition for one robot
+        # and a batch), from the episode's generator after its draws.
+        env.unwrapped.disturbances.noise_std = self.std
 
 
 class RandomPush(gym.Wrapper):
@@ -141,12 +120,14 @@ class RandomPush(gym.Wrapper):
     def push_time(self) -> float:
         """This episode's push time [s] (inf: none)."""
         u = self.env.unwrapped
-        return u._push_step * u.control_dt if u._push_step >= 0 else math.inf
+        step = u.last_episode.push_step if u.last_episode is not None else -1
+        return step * u.control_dt if step >= 0 else math.inf
 
     @property
     def push_impulse(self) -> float:
         """This episode's signed impulse [N·s]."""
-        return self.env.unwrapped._push_impulse
+        episode = self.env.unwrapped.last_episode
+        return episode.push_impulse if episode is not None else 0.0
 
 
 class RobotRandomization(gym.Wrapper):
