@@ -52,6 +52,9 @@ FALL_ANGLE = math.pi / 4
 MAX_ABS_X = 4.0
 #: Final |x − goal| [m] within which an episode that did not fall is a success.
 SUCCESS_TOLERANCE = 0.10
+#: The env's control period when none is given [s] (the paper's DDPG: 0.05; its PPO: 0.01).
+DEFAULT_CONTROL_DT = 0.05
+
 #: |x − goal| [m] within which the robot counts as arrived (settling time).
 SETTLE_BAND = 0.05
 
@@ -271,9 +274,14 @@ class Observation:
       the reference x at ``t + p_i·control_dt``, held after the trajectory's end) must then be given
       to ``reset`` and ``step``, and ``x_ref(t + p_i·dt) − x`` is appended (a preview of the
       reference, as the MPC has). :meth:`ahead_from_trajectory` and :meth:`ahead_from_table` build it.
+    - ``integral_dt=dt`` (the control period [s]): the integral of the x error, ``Σ e_x·dt`` over
+      the episode's steps [m·s] (0 at reset, then the error after each step), is appended last:
+      the integral action zero steady-state error needs (a PI's I term, or an LQR with an
+      integrator state).
     """
 
-    def __init__(self, error_history: int = 0, relative: bool = False, preview: Any = ()) -> None:
+    def __init__(self, error_history: int = 0, relative: bool = False, preview: Any = (),
+                 integral_dt: float | None = None) -> None:
         if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
             raise ValueError(f"error_history must be a non-negative integer, got {error_history!r}")
         if not isinstance(relative, (bool, np.bool_)):
@@ -284,12 +292,15 @@ class Observation:
             raise ValueError(f"reference_preview must be a list of positive integers, got {preview!r}") from None
         if not all(isinstance(p, (int, np.integer)) and not isinstance(p, bool) and p >= 1 for p in preview):
             raise ValueError(f"reference_preview must be a list of positive integers (control steps), got {preview!r}")
+        if integral_dt is not None:
+            integral_dt = checks.number(integral_dt, "integral_dt (the control period)", lo=0.0, lo_open=True)
         self.error_history = int(error_history)
         self.relative = bool(relative)
         self.preview = tuple(int(p) for p in preview)
+        self.integral_dt = integral_dt
         self._preview_arr = np.array(self.preview, dtype=np.int64)
         self._eh_end = STATE_DIM + 2 * self.error_history
-        self.dim = self._eh_end + len(self.preview)
+        self.dim = self._eh_end + len(self.preview) + (integral_dt is not None)
         self._buf: np.ndarray | None = None
 
     @classmethod
@@ -297,8 +308,12 @@ class Observation:
         """The builder of an env's keyword arguments (``relative_observation``, ``reference_preview``;
         absent keys take the defaults), as a policy's ``env_kwargs`` holds them."""
         options = options or {}
+        integral = options.get("integral_error", False)
+        if not isinstance(integral, (bool, np.bool_)):
+            raise ValueError(f"integral_error must be true or false, got {integral!r}")
         return cls(error_history, relative=options.get("relative_observation", False),
-                   preview=options.get("reference_preview", ()) or ())
+                   preview=options.get("reference_preview", ()) or (),
+                   integral_dt=float(options.get("control_dt", DEFAULT_CONTROL_DT)) if integral else None)
 
     def ahead_from_trajectory(self, trajectory: Trajectory, t: float, control_dt: float) -> np.ndarray | None:
         """``ahead`` for one robot at time ``t`` (``None`` without a preview)."""
@@ -337,7 +352,9 @@ class Observation:
         xp = array_namespace(state, reference, ahead)
         e = reference - state[..., :2]
         history = xp.concatenate([e] * self.error_history, axis=-1) if self.error_history else state[..., :0]
-        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead)], axis=-1)
+        integral = 0.0 * state[..., :1] if self.integral_dt is not None else state[..., :0]
+        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead), integral],
+                              axis=-1)
 
     def advance(self, previous, state, reference, ahead=None):
         """The next observation after ``previous``, a new array: the history aged by one control step,
@@ -348,7 +365,12 @@ class Observation:
             history = xp.concatenate([e, previous[..., STATE_DIM:self._eh_end - 2]], axis=-1)
         else:
             history = state[..., :0]
-        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead)], axis=-1)
+        if self.integral_dt is not None:
+            integral = previous[..., -1:] + (reference[..., :1] - state[..., :1]) * self.integral_dt
+        else:
+            integral = state[..., :0]
+        return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead), integral],
+                              axis=-1)
 
     def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
               ahead: np.ndarray | None = None) -> np.ndarray:
@@ -387,7 +409,7 @@ class Observation:
 COST_TERMS = ("theta", "theta_dot", "action", "x_error", "z_error", "velocity_error", "action_rate")
 #: ``"default"``: the env's reading of eq. 30–32 (absolute values, a velocity-tracking error,
 #: saturated); ``"paper"``: eq. 30–32 as printed (signed terms, raw velocities, unsaturated).
-REWARD_KINDS = ("default", "paper")
+REWARD_KINDS = ("default", "paper", "quadratic")
 
 
 @dataclass(frozen=True)
@@ -406,8 +428,15 @@ class Reward:
 
         cost = θw·θ² + θ̇w·θ̇² + aw·(τ + F_in) + xw·e_x + zw·e_z + vw·(ẋ + ż)
 
-    with τ, F_in the normalised actions and ẋ, ż the velocities of the previous state. The penalty
+    with τ, F_in the normalised actions and ``ẋ, ż`` the velocities of the previous state. The penalty
     (eq. 32) is ``−fall_penalty`` for a fall, else ``−out_of_bounds_penalty`` out of bounds.
+
+    ``kind="quadratic"`` (not in the paper; unsaturated): the LQR's kind of cost, with a gradient at
+    every distance from the goal where the saturated or absolute-value costs go flat or constant::
+
+        cost = θw·θ² + θ̇w·θ̇² + aw·(a0² + a1²) + xw·e_x² + zw·e_z² + vw·((ẋ − ẋ_ref)² + (ż − ż_ref)²)
+             + rw·((a0 − a0')² + (a1 − a1')²)
+        reward = alive − cost + precision + penalty
 
     Two additions, off by default (weight 0), for the tracking protocol (either kind):
     ``action_rate_weight`` (rw) charges the change of the normalised action since the previous
@@ -512,6 +541,10 @@ class Reward:
             act = xp.abs(a0) + xp.abs(a1)
             ex, ez = xp.abs(e_x), xp.abs(e_z)
             vel = xp.abs(x_dot - x_dot_ref) + xp.abs(z_dot - z_dot_ref)
+        elif self.kind == "quadratic":
+            act = a0 * a0 + a1 * a1
+            ex, ez = e_x * e_x, e_z * e_z
+            vel = (x_dot - x_dot_ref) ** 2 + (z_dot - z_dot_ref) ** 2
         else:
             act = a0 + a1
             ex, ez = e_x, e_z
@@ -525,7 +558,8 @@ class Reward:
             "cost_velocity_error": self.velocity_error_weight * vel,
         }
         if self.action_rate_weight > 0:
-            terms["cost_action_rate"] = self.action_rate_weight * (xp.abs(da0) + xp.abs(da1))
+            rate = da0 * da0 + da1 * da1 if self.kind == "quadratic" else xp.abs(da0) + xp.abs(da1)
+            terms["cost_action_rate"] = self.action_rate_weight * rate
         else:
             terms["cost_action_rate"] = 0.0 * th
         if self.x_precision_weight > 0:

@@ -13,7 +13,7 @@ import pybullet
 import pytest
 
 import ewip_bullet
-from ewip_bullet import PAPER_TRAJECTORY, EWIPEnv, EWIPParams, Trajectory
+from ewip_bullet import PAPER_TRAJECTORY, EWIPEnv, EWIPParams, Trajectory, task
 
 P = EWIPParams()
 R = P.wheel_radius
@@ -437,3 +437,71 @@ def test_every_registered_id_makes_a_working_env():
         assert isinstance(env.unwrapped, ewip_bullet.EWIPEnv) and env.observation_space.contains(obs)
         assert env.step(env.action_space.sample())[0].shape == obs.shape
         env.close()
+
+
+def test_the_integral_of_the_x_error_is_observed_last():
+    """``integral_error=True`` appends Σ e_x·control_dt since the reset (0 at the reset): the integral action a
+    tracker needs for zero steady-state error. Held still 0.3 m behind a held reference, it grows by
+    0.3 m × 0.05 s per step."""
+
+    hold = Trajectory(times=(0.0, 1.0), x=(0.3, 0.3), z=(R, R))
+    env = EWIPEnv(backend="analytic", trajectory=hold, integral_error=True)
+    assert env.observation_space.shape == (11,)
+    obs, info = env.reset(seed=0, options={"state": task.rest_state(env.params)})
+    assert obs[-1] == 0.0
+    total = 0.0
+    for _ in range(4):
+        obs, _, term, _, info = env.step(np.array([0.0, 0.245], np.float32))
+        total += info["tracking_error_x"] * env.control_dt
+        assert not term and obs[-1] == pytest.approx(total, rel=1e-6)
+    assert total == pytest.approx(4 * 0.3 * 0.05, rel=0.05)
+    with pytest.raises(ValueError, match="integral_error must be true or false"):
+        EWIPEnv(integral_error="yes")
+
+
+def test_the_quadratic_reward_has_a_gradient_at_every_distance():
+    """``reward="quadratic"``: the LQR's kind of cost (squares, unsaturated). Twice the x error costs four
+    times as much however far from the goal, where the default reward's cost saturates."""
+    from ewip_bullet.task import Reward
+
+    state = task.rest_state()
+    zero = np.zeros(2)
+
+    def cost(kind, e_x):
+        r = Reward.from_spec(kind)
+        _, terms = r(state, state, zero, np.array([state[0] + e_x, state[1]]), zero, False, False)
+        return terms["cost_total"], terms["cost_saturated"]
+
+    for e in (0.1, 1.0, 3.0):
+        (c1, s1), (c2, s2) = cost("quadratic", e), cost("quadratic", 2 * e)
+        assert c2 - cost("quadratic", 0.0)[0] == pytest.approx(4 * (c1 - cost("quadratic", 0.0)[0]))
+        assert s1 == c1   # unsaturated
+    far, farther = cost("default", 3.0)[1], cost("default", 6.0)[1]
+    assert farther - far < 1e-3   # the default's saturated cost is flat out there
+    with pytest.raises(ValueError, match="reward must be one of"):
+        Reward.from_spec("cubic")
+
+
+def test_a_policy_rebuilds_the_integral_observation_from_its_env_kwargs():
+    """What a loaded policy rebuilds from ``policy.json``'s env_kwargs (``Observation.from_options``) is the
+    env's observation, the integral over the policy's own control period included."""
+    kwargs = {"control_dt": 0.01, "integral_error": True, "reference_preview": [5, 20], "relative_observation": True}
+    env = EWIPEnv(backend="analytic", error_history=6, **kwargs)
+    rebuilt = task.Observation.from_options(6, kwargs)
+    from ewip_bullet.controllers import LQRController
+
+    lqr = LQRController(control_dt=0.01)
+    lqr.reset()
+    scale = np.array(env.action_scale)
+    obs, info = env.reset(seed=4)
+    mine = rebuilt.reset(info["state"], np.asarray(info["reference"]),
+                         ahead=rebuilt.ahead_from_trajectory(env.trajectory, 0.0, 0.01))
+    for k in range(1, 300):
+        action = np.asarray(lqr.act(info["state"], (k - 1) * 0.01)) / scale
+        obs, _, term, trunc, info = env.step(action.astype(np.float32))
+        mine = rebuilt.step(info["state"], np.asarray(info["reference"]),
+                            ahead=rebuilt.ahead_from_trajectory(env.trajectory, k * 0.01, 0.01))
+        np.testing.assert_allclose(mine, obs, rtol=0, atol=1e-6, err_msg=f"step {k}")
+        if term or trunc:
+            break
+    assert k > 100 and abs(obs[-1]) > 1e-4   # the integral moved

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="evaluate this study's runs first and write the (single) episode table given")
     p.add_argument("--evaluate-config", metavar="EVAL_YAML", default=None,
                    help="evaluate every controller of an eval config (one seed each) into the episode table given")
-    p.add_argument("--protocol", choices=("paper", "paper_budget", "tracking", "shipped"), default="paper",
+    p.add_argument("--protocol", choices=("paper", "paper_budget", "tracking", "ablation", "shipped"), default="paper",
                    help="the rows' protocol label (paper_budget: the paper protocol at the paper's budgets)")
     p.add_argument("--config", choices=("tuned", "paper", "shipped", "baseline"), default="tuned",
                    help="the config column: tuned or paper hyperparameters; shipped policies; baseline (MPC, LQR)")

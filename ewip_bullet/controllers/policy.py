@@ -311,9 +311,11 @@ def _observation_dim(meta: dict[str, Any]) -> int:
 
 def _observation_builder(meta: dict[str, Any]) -> Observation:
     """The training env's observation, rebuilt from ``policy.json``: ``error_history`` and the
-    observation options of its ``env_kwargs`` (``relative_observation``, ``reference_preview``)."""
+    observation options of its ``env_kwargs`` (``relative_observation``, ``reference_preview``,
+    ``integral_error``, which integrates over the policy's ``control_dt``)."""
     env_kwargs = meta.get("env_kwargs") or {}
-    return Observation.from_options(int(meta.get("error_history", 0)), env_kwargs if isinstance(env_kwargs, dict) else {})
+    options = {**(env_kwargs if isinstance(env_kwargs, dict) else {}), "control_dt": meta["control_dt"]}
+    return Observation.from_options(int(meta.get("error_history", 0)), options)
 
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:

@@ -39,8 +39,8 @@ With the default parameters ``tau_max = 0.5`` N·m and ``f_in_max = 5.0`` N.
 
 ## Observation Space
 
-``Box(-inf, inf, (10 + 2·error_history + len(reference_preview),), float32)``, unscaled SI values (computed in
-float64, returned as float32).
+``Box(-inf, inf, (10 + 2·error_history + len(reference_preview) + integral_error,), float32)``, unscaled SI
+values (computed in float64, returned as float32).
 
 =======  ========================================================  =====
 Num      Observation                                               Unit
@@ -139,7 +139,8 @@ argument                   default                        meaning
 ``reset_noise_scale``      1.0                            scales the start perturbations
 ``start``                  ``task.DEFAULT_START``         the start distribution
 ``reward``                 ``"default"``                  the reward: ``"default"`` (the reading above),
-                                                          ``"paper"`` (eq. 30–32 as printed), a mapping
+                                                          ``"paper"`` (eq. 30–32 as printed),
+                                                          ``"quadratic"`` (the LQR's kind), a mapping
                                                           of :class:`ewip_bullet.task.Reward` fields
                                                           (``{kind: paper, x_error_weight: 1.0}``) or a
                                                           ``Reward``; its terms, weights and defaults
@@ -157,6 +158,9 @@ argument                   default                        meaning
                                                           ``x_ref(t + p·control_dt) − x`` for each
                                                           (a preview, as the MPC has; not in the
                                                           paper's eq. 28)
+``integral_error``         False                          append ``Σ e_x·control_dt``, the x error's
+                                                          integral since the reset [m·s] (integral
+                                                          action; not in the paper)
 =========================  =============================  ======================================
 
 With the two observation options (see :class:`ewip_bullet.task.Observation`) the observation has
@@ -207,7 +211,7 @@ class EWIPEnv(gym.Env):
         self,
         params: EWIPParams = EWIPParams(),
         trajectory: Trajectory = PAPER_TRAJECTORY,
-        control_dt: float = 0.05,
+        control_dt: float = task.DEFAULT_CONTROL_DT,
         physics_dt: float = 1e-3,
         error_history: int = 0,
         render_mode: str | None = None,
@@ -219,6 +223,7 @@ class EWIPEnv(gym.Env):
         backend: str = "pybullet",
         relative_observation: bool = False,
         reference_preview: tuple = (),
+        integral_error: bool = False,
         **reward_terms: Any,
     ) -> None:
         # --- validate everything before a physics client is opened ----------
@@ -247,8 +252,11 @@ class EWIPEnv(gym.Env):
             # inf is allowed: no bound (the runner uses it for |x|)
             checks.number(value, name, lo=0, lo_open=True, allow_inf=True)
         # Observation and Reward check their own arguments (error_history, weights, reward kind).
+        if not isinstance(integral_error, (bool, np.bool_)):
+            raise ValueError(f"integral_error must be true or false, got {integral_error!r}")
         self.observation_builder = Observation(error_history, relative=relative_observation,
-                                               preview=reference_preview or ())
+                                               preview=reference_preview or (),
+                                               integral_dt=float(control_dt) if integral_error else None)
         self.reward_fn = Reward.from_spec(reward, **reward_terms)
 
         self.params = params
@@ -258,6 +266,7 @@ class EWIPEnv(gym.Env):
         self.error_history = self.observation_builder.error_history
         self.relative_observation = self.observation_builder.relative
         self.reference_preview = self.observation_builder.preview
+        self.integral_error = bool(integral_error)
         self.render_mode = render_mode
         self.reset_noise_scale = float(reset_noise_scale)
         self.start = start

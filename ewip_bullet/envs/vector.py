@@ -56,7 +56,7 @@ class EWIPVectorEnv(VectorEnv):
         num_envs: int = 1,
         params: EWIPParams = EWIPParams(),
         trajectory: Trajectory = PAPER_TRAJECTORY,
-        control_dt: float = 0.05,
+        control_dt: float = task.DEFAULT_CONTROL_DT,
         physics_dt: float = 1e-3,
         error_history: int = 0,
         reset_noise_scale: float = 1.0,
@@ -70,6 +70,7 @@ class EWIPVectorEnv(VectorEnv):
         render_mode: str | None = None,
         relative_observation: bool = False,
         reference_preview: Sequence[int] = (),
+        integral_error: bool = False,
         **reward_kwargs: Any,
     ) -> None:
         from ..analytic import AnalyticSim
@@ -96,7 +97,7 @@ class EWIPVectorEnv(VectorEnv):
                         error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
                         reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
                         relative_observation=relative_observation, reference_preview=reference_preview,
-                        **reward_kwargs)
+                        integral_error=integral_error, **reward_kwargs)
         probe.close()
         self.num_envs = int(num_envs)
         self.params = params
@@ -104,6 +105,7 @@ class EWIPVectorEnv(VectorEnv):
         self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
         self.error_history = probe.error_history
         self.relative_observation, self.reference_preview = probe.relative_observation, probe.reference_preview
+        self.integral_error = probe.integral_error
         self.reset_noise_scale = probe.reset_noise_scale
         self.start = start
         self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x

@@ -117,7 +117,7 @@ def _live_actor_linears(model) -> list:
 
 
 #: Env options that change what an observation means: a source policy must have the config's.
-_OBSERVATION_OPTIONS = ("relative_observation", "reference_preview")
+_OBSERVATION_OPTIONS = ("relative_observation", "reference_preview", "integral_error")
 
 
 @contextlib.contextmanager

@@ -266,7 +266,8 @@ def train_fast(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, 
     del template
 
     per_iter = learner.steps_per_iteration
-    chunk = max(1, math.ceil(min(cfg.eval_freq, cfg.checkpoint_freq) / per_iter))
+    # (capped by the budget: a run shorter than its eval and checkpoint periods stops at its budget)
+    chunk = max(1, math.ceil(min(cfg.eval_freq, cfg.checkpoint_freq, cfg.n_timesteps) / per_iter))
     run_chunk = jax.jit(learner.train_iterations, static_argnums=1, donate_argnums=0)
     policy_meta = {"algo": cfg.algo, "learner": "jax", "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs,
                    "control_dt": env_info.get("control_dt"), "physics_dt": env_info.get("physics_dt", 1e-3),
