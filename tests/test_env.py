@@ -473,7 +473,7 @@ def test_the_quadratic_reward_has_a_gradient_at_every_distance():
         return terms["cost_total"], terms["cost_saturated"]
 
     for e in (0.1, 1.0, 3.0):
-        (c1, s1), (c2, s2) = cost("quadratic", e), cost("quadratic", 2 * e)
+        (c1, s1), (c2, _) = cost("quadratic", e), cost("quadratic", 2 * e)
         assert c2 - cost("quadratic", 0.0)[0] == pytest.approx(4 * (c1 - cost("quadratic", 0.0)[0]))
         assert s1 == c1   # unsaturated
     far, farther = cost("default", 3.0)[1], cost("default", 6.0)[1]
