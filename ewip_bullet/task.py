@@ -101,11 +101,15 @@ class _FLOATS:
 
 def fell(state, max_abs_theta: float = FALL_ANGLE):
     """Whether each state has fallen: |θ| > ``max_abs_theta`` (eq. 29)."""
+    if type(state) is np.ndarray and state.ndim == 1:   # one robot: a Python bool
+        return abs(state.item(2)) > max_abs_theta
     return array_namespace(state).abs(state[..., 2]) > max_abs_theta
 
 
 def out_of_bounds(state, max_abs_x: float = MAX_ABS_X):
     """Whether each state has left the track: |x| > ``max_abs_x`` (eq. 29)."""
+    if type(state) is np.ndarray and state.ndim == 1:
+        return abs(state.item(0)) > max_abs_x
     return array_namespace(state).abs(state[..., 0]) > max_abs_x
 
 
@@ -596,7 +600,7 @@ def step_outcome(reward_fn: Reward, state, prev_state, action, prev_action, refe
     xp = array_namespace(state, action)
     if xp is np and np.ndim(state) == 1:   # one robot (every PyBullet step): the same rules on Python bools
         xp = _FLOATS
-        did_fall, out = bool(fell(state, max_abs_theta)), bool(out_of_bounds(state, max_abs_x))
+        did_fall, out = fell(state, max_abs_theta), out_of_bounds(state, max_abs_x)
         model_invalid, broken = bool(model_invalid), bool(broken)
     else:
         did_fall, out = fell(state, max_abs_theta), out_of_bounds(state, max_abs_x)

@@ -26,6 +26,7 @@ runs the same :mod:`ewip_bullet.task` definitions inside one jitted program.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 import numpy as np
@@ -284,7 +285,10 @@ class TaskCore:
             if np.any(pushed):   # the episode's push, over the first physics step of this control step
                 backend.apply_impulse_to_bob(np.where(pushed, self.push_impulse, 0.0))
         physical = action * self.scale
-        tau, f_in = physical.T   # two floats for one robot, two (N,) rows for a batch
+        if self.batched:
+            tau, f_in = physical.T
+        else:
+            tau, f_in = physical = tuple(physical.tolist())   # one robot: Python floats
         prev = self.state
         backend.step(tau, f_in, self.n_substeps)
         self.k = self.k + 1
@@ -308,16 +312,18 @@ class TaskCore:
         if noisy and (self.batched or not broken):
             self.measured = state + d.noise_std * self.noise_rng.standard_normal(state.shape)
             self._advance(self._noisy, self.measured, ref, ahead, broken)
-        error = ref - state[..., :2]
-        if not self.batched:
+        if not self.batched:   # one robot: Python floats and tuples, as Gymnasium's one-env info has them
             truncated = not terminated and self.k >= self.max_steps
-            if broken:
-                error = error + np.nan
+            ref = tuple(ref.tolist())
+            x, z = state[:2].tolist()
+            ex, ez = (math.nan, math.nan) if broken else (ref[0] - x, ref[1] - z)
         else:
             truncated = ~terminated & (self.k >= self.max_steps)
+            error = ref - state[..., :2]
             if broken.any():
                 error[broken] = np.nan
-        info.update(tracking_error_x=error[..., 0], tracking_error_z=error[..., 1], time=self.k * self.control_dt,
+            ex, ez = error[..., 0], error[..., 1]
+        info.update(tracking_error_x=ex, tracking_error_z=ez, time=self.k * self.control_dt,
                     reference=ref, action_physical=physical, state=state.copy(), physics_error=broken,
                     model_invalid=invalid)
         if noisy:

@@ -433,17 +433,12 @@ class EWIPEnv(gym.Env):
         if self._sim is None:
             raise RuntimeError("this EWIPEnv is closed")
         reward, terminated, truncated, info = self.core.step(np.array((a0, a1)))
-        # Gymnasium's one-env types: Python floats and bools, tuples for the pairs.
-        broken = bool(info["physics_error"])
-        if broken:
+        if info["physics_error"]:
             self._sim_broken = True   # rebuild the simulation on the next reset
-        x_ref, z_ref = info["reference"].tolist()
-        info.update(tracking_error_x=float(info["tracking_error_x"]), tracking_error_z=float(info["tracking_error_z"]),
-                    reference=(x_ref, z_ref), action_physical=tuple(info["action_physical"].tolist()),
-                    action_scale=self.action_scale, physics_error=broken, model_invalid=info["model_invalid"])
+        info["action_scale"] = self.action_scale
         if self.render_mode == "human":
             self._render_human()
-        return self.core.obs.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
+        return self.core.obs.astype(np.float32), reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ render
     def render(self):
