@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     eva.add_argument("--seeds", type=int, default=8, help="starts per step height (env.reset(seed=s))")
     eva.add_argument("--policy", action="append", default=[], metavar="NAME=FOLDER",
                      help="also a policy trained on EWIP-Jump-v0 (repeatable)")
+    eva.add_argument("--no-baselines", action="store_true",
+                     help="only the --policy folders (not the scripted jump and the LQR)")
     for q in (tune, eva):
         q.add_argument("--heights", type=_floats, default=[0.02, 0.03, 0.04, 0.05], help="step heights [m]")
         q.add_argument("--out", required=True, help="CSV to write")
@@ -70,8 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[jump] best: {', '.join(f'{k}={best[k]:g}' for k in grid)}: success {best['success_rate']:.2f}")
         return _write(rows, out, args.force)
     seeds = range(args.seeds)
-    rows = evaluate_jump(lambda t: JumpController(edge_x=t.edge_x), args.heights, seeds, name="lqr+jump")
-    rows += evaluate_jump(lambda t: LQRController(), args.heights, seeds, name="lqr")
+    if args.no_baselines and not args.policy:
+        p.error("--no-baselines needs at least one --policy")
+    rows = []
+    if not args.no_baselines:
+        rows += evaluate_jump(lambda t: JumpController(edge_x=t.edge_x), args.heights, seeds, name="lqr+jump")
+        rows += evaluate_jump(lambda t: LQRController(), args.heights, seeds, name="lqr")
     for item in args.policy:
         name, sep, folder = item.partition("=")
         if not sep:

@@ -55,6 +55,8 @@ RUN_KEYS: dict[str, Any] = {
     "torch_threads": 1,            # torch intra-op threads (1: the machine has 2 cores for everything)
     "learner": "sb3",              # "sb3" (Stable-Baselines3, torch) or "jax": the jitted learner on the JAX env
                                    # (ewip_bullet.training.fast; backend analytic; ddpg, td3, sac or ppo)
+    "warm_start": None,            # PPO only: behaviour cloning + DAgger of a scripted expert before PPO learns
+                                   # (ewip_bullet.training.warm_start.WarmStart: expert, episodes, dagger_iterations, ...)
 }
 
 #: DDPG takes separate actor and critic learning rates instead of SB3's single one.
@@ -124,6 +126,7 @@ class TrainConfig:
     backend: str = "pybullet"
     eval_episodes: int = 1
     learner: str = "sb3"
+    warm_start: Any = None          # a warm_start.WarmStart, or None
     hyperparams: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
     source: str = ""
@@ -237,6 +240,14 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
          f"{JUMP_ENV_ID} runs in PyBullet only (backend: pybullet, learner: sb3): the analytic model cannot jump")
     if learner == "sb3":
         check_sb3_values(algo, hp, f"{source}: {algo}")
+    if run["warm_start"] is not None:
+        from .warm_start import parse_warm_start
+
+        need(learner == "sb3", "warm_start runs with learner: sb3")
+        try:
+            run["warm_start"] = parse_warm_start(run["warm_start"], f"{source}: {algo}", run["env_id"], algo)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
     if algo == "ppo":
         rollout = int(hp.get("n_steps", 2048)) * int(run["n_envs"]) if isinstance(run["n_envs"], int) else None
         need(rollout is None or int(hp.get("batch_size", 64)) <= rollout,
@@ -266,7 +277,7 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
         noise_type=run["noise_type"], noise_std=float(run["noise_std"]), eval_freq=run["eval_freq"],
         checkpoint_freq=run["checkpoint_freq"], stop_on_success=run["stop_on_success"],
         torch_threads=run["torch_threads"], start_x_range=run["start_x_range"], wrappers=run["wrappers"],
-        backend=run["backend"], eval_episodes=run["eval_episodes"], learner=learner, hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
+        backend=run["backend"], eval_episodes=run["eval_episodes"], learner=learner, warm_start=run["warm_start"], hyperparams=hp, raw={algo: copy.deepcopy(body)}, source=source,
     )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from ..controllers.policy import ActorSpec, Normalization, save_policy
 
 #: Models a run saves, in the order tried when the requested one is missing.
-CHOICES = ("best_success", "first_success", "best_model", "final_model")
+CHOICES = ("best_success", "first_success", "best_model", "final_model", "warm_start")
 _STATE_KEY = {"best_success": "best_success", "first_success": "first_success", "best_model": "best_eval"}
 
 
@@ -57,6 +57,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         ckpt = latest_checkpoint(run_dir)
         if ckpt is not None:
             evaluation = json.loads((ckpt / "state.json").read_text()).get(_STATE_KEY[chosen])
+    warm = run.get("warm_start") if chosen == "warm_start" else None   # the model before PPO's first step
     meta = {
         "variant": variant or dest.name,
         "algo": run["algo"],
@@ -70,13 +71,14 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "learner": run.get("learner", "sb3"),
         "model": chosen,
         "seed": run["seed"],
-        "steps": evaluation["timesteps"] if evaluation else run.get("num_timesteps"),
-        "episodes": evaluation["episodes"] if evaluation else run.get("episodes"),
-        "wall_clock_s": evaluation["wall_s"] if evaluation else run.get("wall_s"),
+        "steps": 0 if warm else evaluation["timesteps"] if evaluation else run.get("num_timesteps"),
+        "episodes": 0 if warm else evaluation["episodes"] if evaluation else run.get("episodes"),
+        "wall_clock_s": warm["wall_s"] if warm else evaluation["wall_s"] if evaluation else run.get("wall_s"),
         "evaluation": evaluation,
         "run": {"dir": str(run_dir), "config_path": run.get("config_path"), "status": run.get("status"),
                 "total_steps": run.get("num_timesteps"), "total_episodes": run.get("episodes"),
                 "total_wall_clock_s": run.get("wall_s"), "n_envs": run.get("n_envs")},
+        "warm_start": run.get("warm_start"),
         "commit": run.get("git_commit"),
         "config": run.get("config"),
     }

@@ -419,6 +419,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
 
     from .callbacks import Checkpointer, EpisodeLogger, PaperEval, WallClockLimit
 
+    if cfg.warm_start is not None and init_from is not None:
+        raise ConfigError(f"{config_path}: warm_start and --init-from both set the starting policy; use one")
     fresh_folder = not out.exists()
     meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)
     torch.set_num_threads(cfg.torch_threads)
@@ -463,6 +465,17 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
             meta["init_from"] = {"path": str(init_from), "variant": source.get("variant"),
                                  "git_commit": source.get("git_commit")}
             print(f"[train] actor initialised from {init_from}", flush=True)
+        if cfg.warm_start is not None:
+            from .checkpoint import save_model_dir
+            from .warm_start import warm_start_ppo
+
+            # Behaviour cloning + DAgger of the scripted expert (in the training env, its wrappers too); the
+            # time counts in the run's wall-clock. The warm-started model is kept in warm_start/.
+            meta["warm_start"] = warm_start_ppo(
+                model, venv, cfg.warm_start, functools.partial(make_env, cfg.env_id, cfg.env_kwargs, cfg.wrappers),
+                int(seed), out=out, gamma=float(cfg.hyperparams.get("gamma", 0.99)), verbose=verbose)
+            save_model_dir(model, out / "warm_start")
+            write_json_atomic(out / "run.json", meta)
     model.set_logger(configure(str(out / "logs" / f"segment_{segment}"), ["csv", "tensorboard"]))
 
     episode_logger = EpisodeLogger(out / "episodes.csv", state)
