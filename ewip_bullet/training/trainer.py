@@ -433,7 +433,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     if cfg.normalize is not None:
         if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
-            venv.training = True
+            # A warm start's frozen statistics stay frozen (warm_start.freeze_normalization).
+            venv.training = not (cfg.warm_start is not None and cfg.warm_start.freeze_normalization)
         else:
             venv = VecNormalize(venv, gamma=cfg.hyperparams.get("gamma", 0.99), **cfg.normalize)
 

@@ -14,7 +14,9 @@ A config's ``warm_start:`` section (:class:`WarmStart`) makes ``ewip train`` do 
    before the first fit, and kept), the policy's **log std** is set to ``log_std``, and with
    ``value_epochs`` the **critic** is fitted to the normalised discounted returns of the learner's
    episodes (the reward normaliser's return statistics set from them), so that PPO's first advantages
-   are not those of a random critic.
+   are not those of a random critic. With ``freeze_normalization`` the ``VecNormalize`` statistics (of
+   the observations and of the returns) stay as set here while PPO fine-tunes (``venv.training`` off), so
+   that the inputs the cloned network was fitted on do not drift.
 
 The expert is a scripted controller of the project: ``jump``, the LQR + scripted jump of
 :class:`~ewip_bullet.controllers.jump.JumpController` for ``EWIP-Jump-v0`` (its timing arguments in
@@ -64,6 +66,7 @@ class WarmStart:
     log_std: float | None = dataclasses.field(default=-2.0, metadata={"lo": -20.0, "hi": 2.0})
     value_epochs: int = dataclasses.field(default=10, metadata={"lo": 0})
     var_floor: float = dataclasses.field(default=1e-4, metadata={"lo": 0.0})
+    freeze_normalization: bool = False
 
     def __post_init__(self) -> None:
         bad = [k for k in self.expert_kwargs if k not in _JUMP_KWARGS]
@@ -284,6 +287,8 @@ def warm_start_ppo(model, venv, ws: WarmStart, env_fn: Callable[[], Any], seed: 
         with torch.no_grad():
             policy.log_std.fill_(ws.log_std)
     value_loss = None
+    if ws.freeze_normalization and isinstance(venv, VecNormalize):
+        venv.training = False
     if ws.value_epochs > 0:
         # The critic on the discounted returns (of the learner's episodes when DAgger ran, as PPO will see).
         source = learner_eps or episodes

@@ -21,15 +21,17 @@ ppo:
     jump_weight: 5.0              # loss weight of the push and tuck samples
     log_std: -2.5                 # PPO's exploration after the warm start (std 0.08 of the action range)
     value_epochs: 10              # the critic fitted to the learner's discounted returns
+    freeze_normalization: true    # PPO fine-tunes on the statistics the cloned network was fitted on
   n_timesteps: 100000
   n_envs: 1
   vec_env: dummy
   normalize: {norm_obs: true, norm_reward: true}
   learning_rate: 1.0e-5
   gamma: 0.99
-  n_steps: 2048
-  batch_size: 256
+  n_steps: 8192                   # 8 episodes per update: one episode's gradient is mostly noise
+  batch_size: 512
   n_epochs: 5
+  target_kl: 0.01
   gae_lambda: 0.95
   clip_range: 0.1
   ent_coef: 0.0
