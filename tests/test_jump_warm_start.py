@@ -149,3 +149,32 @@ def test_warm_start_and_init_from_together_are_refused(tmp_path):
     with pytest.raises(ConfigError, match="init-from"):
         train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0, init_from=tmp_path / "nowhere")
     assert not (tmp_path / "run").exists()
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_shipped_ppo_jump_is_data_only_and_climbs_the_default_step():
+    """policies/ppo_jump: the data-only files, trained on EWIP-Jump-v0 with the warm start from a committed
+    tree; loaded with load_policy, it climbs the default 4 cm step from env.reset(seed=0)'s start."""
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.evaluation.jump import evaluate_jump
+
+    folder = ROOT / "policies" / "ppo_jump"
+    assert sorted(p.name for p in folder.iterdir()) == ["actor.safetensors", "policy.json", "policy.onnx"]
+    meta = json.loads((folder / "policy.json").read_text())
+    assert meta["env_id"] == "EWIP-Jump-v0" and meta["algo"] == "ppo" and meta["observation_dim"] == 25
+    assert meta["config"]["ppo"]["warm_start"]["expert"] == "jump" and meta["warm_start"]["rounds"]
+    assert not meta["commit"].endswith("+dirty")
+    ctrl = load_policy(folder)
+    assert ctrl.terrain.height == 0.04 and ctrl.terrain.edge_x == 1.0
+    row, = evaluate_jump(lambda t: load_policy(folder, terrain=t), heights=(0.04,), seeds=[0])
+    assert row["success"] and not row["fell"] and row["peak_clearance"] > 0.04, row
+
+
+def test_jump_evaluate_no_baselines_needs_a_policy(capsys):
+    from ewip_bullet.cli.jump import main
+
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--no-baselines", "--out", "/nonexistent/x.csv"])
+    assert "--no-baselines needs" in capsys.readouterr().err
