@@ -178,3 +178,20 @@ def test_jump_evaluate_no_baselines_needs_a_policy(capsys):
     with pytest.raises(SystemExit):
         main(["evaluate", "--no-baselines", "--out", "/nonexistent/x.csv"])
     assert "--no-baselines needs" in capsys.readouterr().err
+
+
+def test_an_eval_config_gives_a_step_policy_its_terrain(tmp_path):
+    """In an eval config with a terrain, a policy trained on EWIP-Jump-v0 observes that step (not its
+    default one); a flat-ground policy beside it still loads."""
+    from ewip_bullet.evaluation.config import build_controllers, load_eval_config
+
+    text = (ROOT / "eval" / "jump.yaml").read_text().replace("height: 0.04, edge_x: 1.0", "height: 0.03, edge_x: 1.2")
+    text = text.replace("controllers:\n", "controllers:\n  - {name: PPO-EH, kind: policy, path: policies/ppo_eh}\n")
+    (tmp_path / "jump.yaml").write_text(text)
+    config = load_eval_config(tmp_path / "jump.yaml", policy_root=ROOT)
+    built = {c.name: c for c in build_controllers(config, config.trajectory)}
+    step = built["PPO (BC warm start)"]
+    assert step.terrain.height == 0.03 and step.terrain.edge_x == 1.2
+    assert built["PPO-EH"].terrain is None
+    obs = step.observation(ewip_bullet.task.rest_state(), 0.0)
+    np.testing.assert_allclose(obs[-3:-1], [1.2 - ewip_bullet.task.rest_state()[0], 0.03], atol=1e-6)

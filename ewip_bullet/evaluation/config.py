@@ -194,6 +194,18 @@ def _check_options(spec: ControllerSpec, where: str) -> None:
                          f"allowed: {sorted(allowed)}")
 
 
+def _trained_on_the_step(path) -> bool:
+    """Whether the policy folder ``path`` was trained on EWIP-Jump-v0 (so it observes the step too)."""
+    import json
+
+    from ..envs import JUMP_ENV_ID
+
+    try:
+        return json.loads((Path(path) / "policy.json").read_text()).get("env_id") == JUMP_ENV_ID
+    except (OSError, ValueError, AttributeError):
+        return False   # load_policy names what is wrong with the folder
+
+
 def build_controllers(config: EvalConfig, trajectory: Trajectory | None = None) -> list:
     """Instantiate the listed controllers for ``trajectory`` (default: the config's)."""
     trajectory = trajectory or config.trajectory
@@ -204,8 +216,11 @@ def build_controllers(config: EvalConfig, trajectory: Trajectory | None = None) 
             if not Path(spec.path).exists():
                 raise FileNotFoundError(f"policy of {spec.name!r} not found: {spec.path} "
                                         f"(relative paths resolve against {config.policy_root})")
+            options = dict(spec.options)
+            if config.terrain is not None and _trained_on_the_step(spec.path):
+                options.setdefault("terrain", config.terrain)   # the step this config puts across the path
             try:
-                c = make(spec.path, trajectory=trajectory, **spec.options)
+                c = make(spec.path, trajectory=trajectory, **options)
             except (OSError, ValueError, KeyError) as err:
                 raise ValueError(f"policy of {spec.name!r} at {spec.path} is unreadable: {err}") from err
         else:
