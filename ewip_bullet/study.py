@@ -386,8 +386,10 @@ def _fmt_min(seconds: float) -> str:
 
 # --------------------------------------------------------------------------- driver
 
-def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str) -> str:
-    """Start a local Ray (quiet, its files in ``temp_dir``) or connect to ``address``; returns the address."""
+def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str, cpus_per_run: float = 1.0) -> str:
+    """Start a local Ray (quiet, its files in ``temp_dir``) or connect to ``address``; returns the address.
+    A local Ray gets the CPUs of ``max_concurrent`` runs of ``cpus_per_run`` each (else the machine's, and
+    never fewer than one run needs: a run asking more CPUs than Ray has would wait forever)."""
     import logging
 
     import ray
@@ -397,7 +399,9 @@ def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str) -> 
     if address:
         ray.init(address=address, **quiet)
     else:
-        ray.init(num_cpus=max_concurrent or os.cpu_count(), _temp_dir=temp_dir, **quiet)
+        need = math.ceil(cpus_per_run)
+        cpus = math.ceil(max_concurrent * cpus_per_run) if max_concurrent else max(os.cpu_count() or 1, need)
+        ray.init(num_cpus=max(cpus, need), _temp_dir=temp_dir, **quiet)
     return ray.get_runtime_context().gcs_address
 
 
@@ -419,7 +423,7 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
     ray_address = ""
     if todo:
         temp_dir = tempfile.mkdtemp(prefix="ewip-ray-")
-        ray_address = init_ray(address, max_concurrent, temp_dir)
+        ray_address = init_ray(address, max_concurrent, temp_dir, study.num_cpus)
         task = ray.remote(num_cpus=study.num_cpus, max_retries=0)(execute_run)
         limit = max_concurrent or len(todo)
         pending = list(todo)

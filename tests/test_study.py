@@ -228,3 +228,22 @@ def test_smoke_study_end_to_end(tmp_path: Path) -> None:
         ship_median_seed(out, first, "ppo", tmp_path, which="final_model")
     with pytest.raises(ValueError, match="config paper"):
         evaluate_study(out, EvalPlan("paper", "paper", n_starts=1))
+
+
+def test_a_local_ray_has_the_cpus_of_its_concurrent_runs(tmp_path: Path) -> None:
+    """``num_cpus: 2`` with ``--max-concurrent 1`` (the jump study): the local Ray must hold 2 CPUs, or the
+    run would wait forever for resources it can never get."""
+    import shutil
+    import tempfile
+
+    import ray
+
+    from ewip_bullet.study import init_ray
+
+    temp = tempfile.mkdtemp(prefix="ewip-ray-")   # short: Ray's socket paths must fit in 107 bytes
+    init_ray(None, 1, temp, cpus_per_run=2)
+    try:
+        assert ray.cluster_resources()["CPU"] == 2
+    finally:
+        ray.shutdown()
+        shutil.rmtree(temp, ignore_errors=True)
