@@ -65,7 +65,7 @@ def test_shipped_configs_load(path):
         assert cfg.hyperparams["gamma"] != 0.99 and 1.0 <= horizon <= 5.0
     else:
         assert cfg.hyperparams["gamma"] == 0.99
-    if cfg.algo == "ddpg":
+    if cfg.algo in ("ddpg", "td3", "sac"):   # the off-policy family at the paper's DDPG period
         assert cfg.env_kwargs["control_dt"] == 0.05
         assert cfg.hyperparams["buffer_size"] == 1_000_000
     else:
