@@ -36,7 +36,7 @@ from ..task import STATE_DIM, Observation, Reward
 from ..trajectory import Trajectory
 from .disturbances import Disturbances, Episode
 
-__all__ = ["Backend", "PyBulletBackend", "AnalyticRobot", "TaskCore"]
+__all__ = ["Backend", "PyBulletBackend", "AnalyticRobot", "AnalyticBatch", "TaskCore"]
 
 
 class Backend(Protocol):
@@ -114,8 +114,9 @@ class AnalyticRobot:
         self.sim.close()
 
 
-class _Analytic:
-    """A batch on the analytic model: :class:`~ewip_bullet.analytic.AnalyticSim` is one already."""
+class AnalyticBatch:
+    """N robots on the analytic model: :class:`~ewip_bullet.analytic.AnalyticSim`'s own methods, with
+    ``model_invalid`` read as a call, as :class:`Backend` has it."""
 
     def __init__(self, sim) -> None:
         self.sim = sim
@@ -124,11 +125,6 @@ class _Analytic:
 
     def model_invalid(self) -> np.ndarray:
         return np.asarray(self.sim.model_invalid, dtype=bool)
-
-
-def batch_backend(sim) -> Backend:
-    """The :class:`Backend` of an :class:`~ewip_bullet.analytic.AnalyticSim` of N robots."""
-    return _Analytic(sim)
 
 
 class TaskCore:

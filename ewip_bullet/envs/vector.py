@@ -39,9 +39,9 @@ from .. import checks, task
 from ..params import EWIPParams
 from ..task import DEFAULT_START, STATE_DIM, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
-from .core import TaskCore, batch_backend
+from .core import AnalyticBatch, TaskCore
 from .disturbances import Episode
-from .wrappers import check_wrapper_specs
+from .wrappers import apply_wrappers, check_wrapper_specs
 
 __all__ = ["EWIPVectorEnv", "make_vector_env"]
 
@@ -92,13 +92,20 @@ class EWIPVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode {self.autoreset_mode.value!r} is not supported (next_step or same_step)")
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         # One single env checks every argument the two share, with the same messages; its spaces
-        # and action scale are this env's.
+        # and action scale are this env's. The single env's wrappers then read ``disturbances`` on it:
+        # the same checks, messages and defaults, into the same Disturbances the episodes are drawn from.
         probe = EWIPEnv(params=params, trajectory=trajectory, control_dt=control_dt, physics_dt=physics_dt,
                         error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
                         reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
                         relative_observation=relative_observation, reference_preview=reference_preview,
                         integral_error=integral_error, **reward_kwargs)
-        probe.close()
+        try:
+            specs = check_wrapper_specs(disturbances, "disturbances")
+            apply_wrappers(probe, [{name: args} for name, args in specs], "disturbances")
+        finally:
+            probe.close()
+        self._start_override: StartDistribution | None = (
+            probe.start if any(name == "start_states" for name, _ in specs) else None)
         self.num_envs = int(num_envs)
         self.params = params
         self.trajectory = trajectory
@@ -123,9 +130,9 @@ class EWIPVectorEnv(VectorEnv):
                              reward=self.reward_fn, max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
                              action_scale=self.action_scale)
         self.observation_builder = self.core.observation
-        self._parse_disturbances(disturbances)
+        self.core.disturbances = probe.disturbances
         self.sim = AnalyticSim(params, num_envs=self.num_envs, physics_dt=self.physics_dt)
-        self.core.backend = batch_backend(self.sim)
+        self.core.backend = AnalyticBatch(self.sim)
 
         n = self.num_envs
         self._rngs = [np.random.default_rng() for _ in range(n)]
@@ -134,23 +141,6 @@ class EWIPVectorEnv(VectorEnv):
         self._rows = np.arange(n)
 
     # ------------------------------------------------------------------ setup
-    def _parse_disturbances(self, disturbances: Sequence[dict[str, Any]] | None) -> None:
-        """Read ``disturbances`` as the single env's wrappers read them, on one probe env: the same checks,
-        messages and defaults, into the same :class:`Disturbances` the episodes are drawn from."""
-        from .ewip_env import EWIPEnv
-        from .wrappers import apply_wrappers
-
-        specs = check_wrapper_specs(disturbances, "disturbances")
-        probe = EWIPEnv(params=self.params, trajectory=self.trajectory, control_dt=self.control_dt,
-                        physics_dt=self.physics_dt, error_history=self.error_history, backend="analytic")
-        try:
-            apply_wrappers(probe, [{name: args} for name, args in specs], "disturbances")
-        finally:
-            probe.close()
-        self.core.disturbances = probe.disturbances
-        self._start_override: StartDistribution | None = (
-            probe.start if any(name == "start_states" for name, _ in specs) else None)
-
     @property
     def trajectories(self) -> list[Trajectory]:
         """Each robot's current reference."""
