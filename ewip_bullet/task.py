@@ -259,6 +259,40 @@ def is_success(did_fall: bool, final_error: float, tolerance: float = SUCCESS_TO
     return (not bool(did_fall)) and math.isfinite(final_error) and abs(final_error) <= tolerance
 
 
+class ActionFilter:
+    """A first-order low-pass filter on the normalised action, as upkie's ``LowPassFilterAction``:
+    the robot gets ``u_k = u_{k−1} + α·(a_k − u_{k−1})`` with ``α = control_dt / (time_constant +
+    control_dt)`` (the backward-Euler step of ``T·u̇ = a − u``) and ``u = 0`` at reset. It smooths the
+    torque a policy commands (a smoothing lever of the tracking ablation; not in the paper). It is part
+    of the controller: the env applies it where it steps the robot, and a loaded policy applies it
+    where it acts, so the two agree. The reward's action terms see ``u``, what the robot gets.
+
+    ``time_constant`` 0 is no filter (``α = 1``). Works on floats, numpy and JAX arrays alike.
+    """
+
+    def __init__(self, time_constant: float, control_dt: float) -> None:
+        self.time_constant = checks.number(time_constant, "action_filter (the filter's time constant [s])", lo=0.0)
+        self.control_dt = checks.number(control_dt, "control_dt", lo=0.0, lo_open=True)
+        self.alpha = self.control_dt / (self.time_constant + self.control_dt)
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any] | None) -> "ActionFilter | None":
+        """The filter an env's keyword arguments ask for (``action_filter``, ``control_dt``), or None."""
+        options = options or {}
+        time_constant = options.get("action_filter", 0.0)
+        if time_constant is None:
+            return None
+        flt = cls(time_constant, float(options.get("control_dt", DEFAULT_CONTROL_DT)))
+        return flt if flt.time_constant > 0 else None
+
+    def __call__(self, action, previous):
+        """The filtered action ``u_k`` from the policy's ``action`` and the last filtered ``previous``."""
+        return previous + self.alpha * (action - previous)
+
+    def __repr__(self) -> str:
+        return f"ActionFilter(time_constant={self.time_constant!r}, control_dt={self.control_dt!r})"
+
+
 class Observation:
     """The observation a policy sees: the 10-state, then ``error_history`` pairs
     ``(x_ref − x, z_ref − z)``, most recent first (the paper's eq. 28 for 6 pairs), then (an

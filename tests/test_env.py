@@ -459,6 +459,58 @@ def test_the_integral_of_the_x_error_is_observed_last():
         EWIPEnv(integral_error="yes")
 
 
+def test_the_action_filter_is_a_first_order_low_pass_on_what_the_robot_gets():
+    """``action_filter=T``: the robot gets u_k = u_{k-1} + α·(a_k − u_{k-1}), α = dt / (T + dt), from u = 0 at
+    the reset; a constant action is approached as 1 − (1 − α)^k, and the reward's action-rate term sees u."""
+    env = EWIPEnv(backend="analytic", control_dt=0.01, action_filter=0.02, action_rate_weight=1.0)
+    alpha = 0.01 / (0.02 + 0.01)
+    a = np.array([0.3, -0.2])
+    env.reset(seed=0, options={"state": task.rest_state(env.params)})
+    for k in range(1, 6):
+        _, _, term, _, info = env.step(a.astype(np.float32))
+        u = (1 - (1 - alpha) ** k) * a.astype(np.float32)
+        np.testing.assert_allclose(info["action_physical"], u * env.action_scale, rtol=1e-6)
+        du = np.abs(u - (1 - (1 - alpha) ** (k - 1)) * a.astype(np.float32)).sum()
+        assert info["cost_action_rate"] == pytest.approx(du, rel=1e-5)
+        assert not term
+    # A reset starts the filter from rest again.
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(a.astype(np.float32))
+    np.testing.assert_allclose(info["action_physical"], alpha * a.astype(np.float32) * env.action_scale, rtol=1e-6)
+    # Off by default, and 0 is off.
+    plain = EWIPEnv(backend="analytic", action_filter=0.0)
+    assert plain.action_filter is None and EWIPEnv(backend="analytic").action_filter is None
+    for bad in (-0.1, float("nan"), "fast", True):
+        with pytest.raises(ValueError, match="action_filter"):
+            EWIPEnv(backend="analytic", action_filter=bad)
+
+
+def test_a_loaded_policy_filters_its_actions_as_its_training_env_did():
+    """A policy trained with ``action_filter`` gets the same filter back from its ``env_kwargs``: its
+    controller commands, step for step, what the env applied to the robot for the same raw actions."""
+    from ewip_bullet.controllers.policy import PolicyController
+
+    def raw(obs):   # a deterministic stand-in for an actor
+        return np.tanh([3.0 * obs[2] + 0.5 * obs[0], -2.0 * obs[4] + 0.3])
+
+    kwargs = {"control_dt": 0.01, "action_filter": 0.05}
+    env = EWIPEnv(backend="analytic", **kwargs)
+    ctrl = PolicyController(raw, {"control_dt": 0.01, "env_kwargs": {"action_filter": 0.05}, "error_history": 0},
+                            params=env.params)
+    assert ctrl.action_filter.alpha == pytest.approx(0.01 / 0.06)
+    for episode in range(2):
+        obs, info = env.reset(seed=episode)
+        ctrl.reset()
+        for k in range(50):
+            commanded = ctrl.act(info["state"], k * 0.01)
+            obs, _, term, trunc, info = env.step(np.asarray(raw(obs), dtype=np.float32))
+            np.testing.assert_allclose(commanded, info["action_physical"], rtol=1e-5, atol=1e-7,
+                                       err_msg=f"episode {episode} step {k}")
+            if term or trunc:
+                break
+        assert k > 20
+
+
 def test_the_quadratic_reward_has_a_gradient_at_every_distance():
     """``reward="quadratic"``: the LQR's kind of cost (squares, unsaturated). Twice the x error costs four
     times as much however far from the goal, where the default reward's cost saturates."""

@@ -114,13 +114,13 @@ def test_parity_float64_with_disturbances_and_options():
     assert res["ended"] >= 8 and res["pushed"] >= 1
 
 
-def test_parity_float64_with_the_integral_and_the_quadratic_reward():
-    """The ablation's levers (the x error's integral in the observation, the LQR's kind of cost) are the
-    task's definitions, so the jitted env has them too, step for step."""
+def test_parity_float64_with_the_integral_the_quadratic_reward_and_the_action_filter():
+    """The ablation's levers (the x error's integral in the observation, the LQR's kind of cost, the action's
+    low-pass filter) are the task's definitions, so the jitted env has them too, step for step."""
     with jax.enable_x64(True):
         res = _compare(8, 300, 1e-9, disturbances=DISTURBANCES, action_scale=0.15, control_dt=0.05, error_history=6,
                        relative_observation=True, reference_preview=[2, 5], integral_error=True,
-                       reward="quadratic", action_rate_weight=0.1)
+                       reward="quadratic", action_rate_weight=0.1, action_filter=0.1)
     assert res["ended"] >= 8
 
 

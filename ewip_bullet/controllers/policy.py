@@ -38,7 +38,7 @@ import numpy as np
 
 from .. import checks
 from ..params import EWIPParams
-from ..task import STATE_DIM, Observation
+from ..task import STATE_DIM, ActionFilter, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 
@@ -256,6 +256,9 @@ class PolicyController(Controller):
         self.normalization = normalization
         self._obs = _observation_builder(meta)
         self._fresh = True
+        # The training env's action filter (env_kwargs' action_filter), applied here as the env applied it.
+        self.action_filter = ActionFilter.from_options({**_env_kwargs(meta), "control_dt": meta["control_dt"]})
+        self._applied = np.zeros(2)
         self._scale = np.array([params.tau_max, params.f_in_max])
         self.terrain = None
         if meta.get("env_id") == JUMP_ID:   # EWIP-Jump-v0's policies also see the step
@@ -268,6 +271,7 @@ class PolicyController(Controller):
 
     def reset(self) -> None:
         self._fresh = True
+        self._applied = np.zeros(2)
 
     def observation(self, state: np.ndarray, t: float) -> np.ndarray:
         """The policy's observation at ``(state, t)`` (ages the error history; float32, unnormalised)."""
@@ -291,7 +295,10 @@ class PolicyController(Controller):
 
     def action(self, obs: np.ndarray) -> tuple[float, float]:
         """``(tau, f_in)`` for a raw observation (as :meth:`observation` returns it)."""
-        a = np.clip(np.asarray(self.policy(obs), dtype=float).ravel(), -1.0, 1.0) * self._scale
+        a = np.clip(np.asarray(self.policy(obs), dtype=float).ravel(), -1.0, 1.0)
+        if self.action_filter is not None:   # one call per control step, as the env filters its steps
+            a = self._applied = self.action_filter(a, self._applied)
+        a = a * self._scale
         return float(a[0]), float(a[1])
 
     def act(self, state: np.ndarray, t: float) -> tuple[float, float]:
@@ -313,9 +320,13 @@ def _observation_builder(meta: dict[str, Any]) -> Observation:
     """The training env's observation, rebuilt from ``policy.json``: ``error_history`` and the
     observation options of its ``env_kwargs`` (``relative_observation``, ``reference_preview``,
     ``integral_error``, which integrates over the policy's ``control_dt``)."""
-    env_kwargs = meta.get("env_kwargs") or {}
-    options = {**(env_kwargs if isinstance(env_kwargs, dict) else {}), "control_dt": meta["control_dt"]}
+    options = {**_env_kwargs(meta), "control_dt": meta["control_dt"]}
     return Observation.from_options(int(meta.get("error_history", 0)), options)
+
+
+def _env_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
+    env_kwargs = meta.get("env_kwargs") or {}
+    return env_kwargs if isinstance(env_kwargs, dict) else {}
 
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:

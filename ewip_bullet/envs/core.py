@@ -137,7 +137,7 @@ class TaskCore:
 
     def __init__(self, num_envs: int | None, *, trajectory: Trajectory, control_dt: float, n_substeps: int,
                  observation: Observation, reward: Reward, max_abs_theta: float, max_abs_x: float,
-                 action_scale: tuple[float, float]) -> None:
+                 action_scale: tuple[float, float], action_filter: "task.ActionFilter | None" = None) -> None:
         self.batched = num_envs is not None
         n = int(num_envs) if self.batched else 1
         self.num_envs = n
@@ -146,6 +146,7 @@ class TaskCore:
         self.observation, self.reward_fn = observation, reward
         self.max_abs_theta, self.max_abs_x = float(max_abs_theta), float(max_abs_x)
         self.scale = np.array(action_scale, dtype=float)
+        self.action_filter = action_filter   # None: the robot gets the action as given
         self.disturbances = Disturbances()   # what the wrappers (or ``disturbances=``) randomize
         self.noise_rng: np.random.Generator | None = None
         self._noisy: Observation | None = None   # the observation of the measured state, with sensor noise
@@ -265,7 +266,8 @@ class TaskCore:
     # ------------------------------------------------------------------ step
     def step(self, action: np.ndarray, skip=None):
         """One control step of every robot under the normalised, clipped ``action`` (``(…, 2)``).
-        ``skip`` (a batch's bool mask) marks robots whose step is a restart: they get no push.
+        ``skip`` (a batch's bool mask) marks robots whose step is a restart: they get no push. With an
+        :attr:`action_filter` the robot (and the reward) gets the filtered action.
 
         Returns ``(reward, terminated, truncated, info)``; ``info`` holds the reward terms, the
         tracking errors (NaN where the physics broke), ``time``, ``reference``, ``action_physical``,
@@ -280,6 +282,8 @@ class TaskCore:
                 pushed = pushed & ~skip
             if np.any(pushed):   # the episode's push, over the first physics step of this control step
                 backend.apply_impulse_to_bob(np.where(pushed, self.push_impulse, 0.0))
+        if self.action_filter is not None:   # the robot gets the filtered action; prev_action is the filter's state
+            action = self.action_filter(action, self.prev_action)
         physical = action * self.scale
         if self.batched:
             tau, f_in = physical.T

@@ -161,6 +161,10 @@ argument                   default                        meaning
 ``integral_error``         False                          append ``Σ e_x·control_dt``, the x error's
                                                           integral since the reset [m·s] (integral
                                                           action; not in the paper)
+``action_filter``          0.0                            a low-pass filter's time constant [s] on the
+                                                          action (:class:`ewip_bullet.task.ActionFilter`:
+                                                          the robot gets ``u += α·(a − u)``, α =
+                                                          dt / (T + dt); 0 is none; not in the paper)
 =========================  =============================  ======================================
 
 With the two observation options (see :class:`ewip_bullet.task.Observation`) the observation has
@@ -224,6 +228,7 @@ class EWIPEnv(gym.Env):
         relative_observation: bool = False,
         reference_preview: tuple = (),
         integral_error: bool = False,
+        action_filter: float = 0.0,
         **reward_terms: Any,
     ) -> None:
         # --- validate everything before a physics client is opened ----------
@@ -258,6 +263,7 @@ class EWIPEnv(gym.Env):
                                                preview=reference_preview or (),
                                                integral_dt=float(control_dt) if integral_error else None)
         self.reward_fn = Reward.from_spec(reward, **reward_terms)
+        self.action_filter = task.ActionFilter.from_options({"action_filter": action_filter, "control_dt": control_dt})
 
         self.params = params
         self.control_dt = float(control_dt)
@@ -284,7 +290,7 @@ class EWIPEnv(gym.Env):
         self.core = TaskCore(None, trajectory=trajectory, control_dt=self.control_dt, n_substeps=self.n_substeps,
                              observation=self.observation_builder, reward=self.reward_fn,
                              max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
-                             action_scale=self.action_scale)
+                             action_scale=self.action_scale, action_filter=self.action_filter)
 
         self._sim = None
         self._renderer = None

@@ -113,6 +113,7 @@ class JaxEWIPEnv:
         self.observation_dim = self.observation_builder.dim
         self.single_observation_space, self.single_action_space = probe.single_observation_space, probe.single_action_space
         self.action_scale = probe.action_scale
+        self.action_filter = probe.action_filter
         self.start = (probe._start_override or probe.start).scaled(probe.reset_noise_scale)
         d = probe.core.disturbances   # the disturbances, as the single env's wrappers read them
         self.push = ({"impulse": d.push_impulse, "time": d.push_time, "probability": d.push_probability}
@@ -254,6 +255,8 @@ class JaxEWIPEnv:
         import jax.numpy as jnp
 
         a = jnp.clip(action.astype(s.state.dtype), -1.0, 1.0)
+        if self.action_filter is not None:   # as the numpy core: the robot gets the filtered action
+            a = self.action_filter(a, s.prev_action)
         c = {k: v[s.robot] for k, v in self._bank_c.items()}
         pv = tuple(self._bank_pv[:, s.robot])
         physical = a * self._scale

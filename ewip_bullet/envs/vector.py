@@ -71,6 +71,7 @@ class EWIPVectorEnv(VectorEnv):
         relative_observation: bool = False,
         reference_preview: Sequence[int] = (),
         integral_error: bool = False,
+        action_filter: float = 0.0,
         **reward_kwargs: Any,
     ) -> None:
         from ..analytic import AnalyticSim
@@ -98,7 +99,7 @@ class EWIPVectorEnv(VectorEnv):
                         error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
                         reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
                         relative_observation=relative_observation, reference_preview=reference_preview,
-                        integral_error=integral_error, **reward_kwargs)
+                        integral_error=integral_error, action_filter=action_filter, **reward_kwargs)
         try:
             specs = check_wrapper_specs(disturbances, "disturbances")
             apply_wrappers(probe, [{name: args} for name, args in specs], "disturbances")
@@ -113,6 +114,7 @@ class EWIPVectorEnv(VectorEnv):
         self.error_history = probe.error_history
         self.relative_observation, self.reference_preview = probe.relative_observation, probe.reference_preview
         self.integral_error = probe.integral_error
+        self.action_filter = probe.action_filter
         self.reset_noise_scale = probe.reset_noise_scale
         self.start = start
         self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x
@@ -128,7 +130,7 @@ class EWIPVectorEnv(VectorEnv):
         self.core = TaskCore(self.num_envs, trajectory=trajectory, control_dt=self.control_dt,
                              n_substeps=self.n_substeps, observation=probe.observation_builder,
                              reward=self.reward_fn, max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
-                             action_scale=self.action_scale)
+                             action_scale=self.action_scale, action_filter=self.action_filter)
         self.observation_builder = self.core.observation
         self.core.disturbances = probe.disturbances
         self.sim = AnalyticSim(params, num_envs=self.num_envs, physics_dt=self.physics_dt)

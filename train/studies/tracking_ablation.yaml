@@ -9,10 +9,11 @@
 #   observation integral_error (the x error's integral: integral action), a longer preview (to 3 s)
 #   algorithm   DDPG, TD3, SAC at the DDPG tracking config's 0.5 M steps, and PPO (ppo_base)
 #   combined    quadratic + integral (the brief's trial: 0.145 m RMS at 12 M steps)
-# Smoothing is the reward's action_rate_weight (0.2 PPO, 0.1 DDPG) in every variant; an action filter is not
-# a lever here yet.
+#   smoothing   an action low-pass filter (env option action_filter: time constant 0.03 s, so alpha = 0.25 at
+#               PPO's 0.01 s, 0.625 at DDPG's 0.05 s; the loaded policy applies it as the env did), on top
+#               of the reward's action_rate_weight (0.2 PPO, 0.1 DDPG) that every variant has
 name: tracking_ablation
-description: tracking levers (budget, reward shape, integral, preview, algorithm), 3 seeds each
+description: tracking levers (budget, reward shape, integral, preview, algorithm, action filter), 3 seeds each
 seeds: 3
 variants:
   ppo_base:
@@ -35,6 +36,12 @@ variants:
     config: ../configs/td3_eh_tracking_fast.yaml
   sac:
     config: ../configs/sac_eh_tracking_fast.yaml
+  ppo_filter:
+    config: ../configs/ppo_eh_tracking_fast.yaml
+    overrides: {ppo: {env_kwargs: {action_filter: 0.03}}}
+  ddpg_filter:
+    config: ../configs/ddpg_eh_tracking_fast.yaml
+    overrides: {ddpg: {env_kwargs: {action_filter: 0.03}}}
   ppo_budget4:
     config: ../configs/ppo_eh_tracking_fast.yaml
     overrides: {ppo: {n_timesteps: 48000000, eval_freq: 4000000, checkpoint_freq: 4000000}}
