@@ -150,3 +150,34 @@ def test_one_seed_against_several_pools_the_episodes():
     assert p > 0.95 and lo <= p <= hi
     with pytest.raises(ValueError, match="equal tasks"):
         st.probability_of_improvement(rng.normal(size=(3, 4)), rng.normal(size=(3, 8)), reps=200)
+
+
+def test_improvement_table_and_cli_compare_each_variant_with_its_bases(tmp_path, capsys):
+    """``--improvement CSV --over BASE``: P(variant better than base) per metric and evaluation; a better lever
+    gets P near 1 on the RMS error (lower is better) and on success (higher is better), a worse one near 0."""
+    rows = (_rows("base", 0.3, seeds=3, success=0) + _rows("better", 0.1, seeds=3, success=1)
+            + _rows("worse", 0.6, seeds=3, success=0))
+    table = st.improvement_table(rows, ["base"], reps=200)
+    assert {r["variant"] for r in table} == {"better", "worse"}   # the base is not compared with itself
+    p = {(r["variant"], r["metric"]): r["probability"] for r in table}
+    assert p[("better", "rms_x_error")] == pytest.approx(1.0) and p[("worse", "rms_x_error")] == pytest.approx(0.0)
+    assert p[("better", "success_rate")] == pytest.approx(1.0)
+    assert p[("better", "energy")] == pytest.approx(0.5)   # the same energy: a tie
+    with pytest.raises(ValueError, match="no episodes of base variant"):
+        st.improvement_table(rows, ["ppo_base"], reps=200)
+
+    path = tmp_path / "episodes.csv"
+    st.write_table(rows, path, st.EPISODE_FIELDS)
+    out, fig, imp = tmp_path / "stats.csv", tmp_path / "stats.png", tmp_path / "improvement.csv"
+    assert stats_main([str(path), "--out", str(out), "--figure", str(fig), "--reps", "200",
+                       "--improvement", str(imp), "--over", "base", "--figure-protocols", "paper"]) == 0
+    with open(imp) as f:
+        written = list(csv.DictReader(f))
+    assert list(written[0]) == list(st.IMPROVEMENT_FIELDS) and len(written) == len(table)
+    assert "[improvement] paper better over base" in capsys.readouterr().out
+    # Both or neither; a figure protocol with no rows is named.
+    with pytest.raises(SystemExit):
+        stats_main([str(path), "--out", str(out), "--figure", str(fig), "--improvement", str(imp), "--force"])
+    assert stats_main([str(path), "--out", str(tmp_path / "s2.csv"), "--figure", str(tmp_path / "f2.png"),
+                       "--figure-protocols", "ablation"]) == 2
+    assert "no rows of these protocols" in capsys.readouterr().err

@@ -10,11 +10,13 @@ from pathlib import Path
 from ..statistics import (
     EPISODE_FIELDS,
     HELD_OUT_EVALUATION,
+    IMPROVEMENT_FIELDS,
     STAT_FIELDS,
     TARGET_FIELDS,
     EvalPlan,
     evaluate_controllers,
     evaluate_study,
+    improvement_table,
     median_seed,
     plot_statistics,
     ranking_evaluation,
@@ -58,10 +60,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--targets", default=None, metavar="CSV",
                    help="also write the tracking targets of every tracking-protocol variant (all seeds and its "
                         "median seed; needs LQR and MPC (preview) held-out episodes) to this CSV")
+    p.add_argument("--improvement", default=None, metavar="CSV",
+                   help="also write P(improvement) with its 95 %% CI of every variant against each --over variant "
+                        "(same protocol, config and evaluation) to this CSV")
+    p.add_argument("--over", nargs="+", default=(), metavar="BASE",
+                   help="the base variants of --improvement (e.g. ppo_base ddpg_base)")
+    p.add_argument("--figure-protocols", nargs="+", default=None, metavar="PROTOCOL",
+                   help="draw only these protocols' rows in --figure (default: every row)")
     p.add_argument("--force", action="store_true",
                    help="replace existing output files (--out, --figure, --targets, the --evaluate episode table)")
     args = p.parse_args(argv)
-    outputs = [args.out, args.figure] + ([args.targets] if args.targets else []) + (
+    if bool(args.improvement) != bool(args.over):
+        p.error("--improvement and --over go together: the CSV to write and the base variants to compare against")
+    extra = [o for o in (args.targets, args.improvement) if o]
+    outputs = [args.out, args.figure] + extra + (
         [args.episodes[0]] if (args.evaluate or args.evaluate_config) and args.episodes else [])
     if not (args.evaluate or args.evaluate_config):  # the inputs first: a bad table is the error to name
         try:
@@ -70,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ewip stats: {err}", file=sys.stderr)
             return 2
     inputs = {Path(e).resolve() for e in args.episodes} if not (args.evaluate or args.evaluate_config) else set()
-    written = [Path(o).resolve() for o in [args.out, args.figure] + ([args.targets] if args.targets else [])]
+    written = [Path(o).resolve() for o in [args.out, args.figure] + extra]
     clash = [str(o) for o in written if o in inputs or written.count(o) > 1]
     if clash:
         print(f"ewip stats: {', '.join(sorted(set(clash)))} would be both read and written (or written twice); "
@@ -124,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[stats] {len(rows)} episodes -> {args.episodes[0]}")
         episodes = read_episodes(args.episodes)
         stats = statistics_table(episodes, reps=args.reps)
+        improvement = improvement_table(episodes, args.over, reps=args.reps) if args.over else []
+        drawn = stats
+        if args.figure_protocols:
+            drawn = [r for r in stats if r["protocol"] in args.figure_protocols]
+            if not drawn:
+                raise ValueError(f"--figure-protocols {' '.join(args.figure_protocols)}: no rows of these "
+                                 f"protocols (the tables have {', '.join(sorted({r['protocol'] for r in stats}))})")
         targets = []
         if args.targets is not None:
             for variant, config in sorted({(r["variant"], r["config"]) for r in episodes
@@ -135,7 +154,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip stats: {err}", file=sys.stderr)
         return 2
     write_table(stats, Path(args.out), STAT_FIELDS)
-    plot_statistics(stats, Path(args.figure))
+    plot_statistics(drawn, Path(args.figure))
+    if args.improvement:
+        write_table(improvement, Path(args.improvement), IMPROVEMENT_FIELDS)
+        for r in improvement:
+            print(f"[improvement] {r['protocol']} {r['variant']} over {r['base']} ({r['evaluation']}, {r['metric']}): "
+                  f"P = {r['probability']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]")
     for r in stats:
         print(f"{r['protocol']:8s} {r['config']:6s} {r['variant']:18s} {r['evaluation']:16s} {r['metric']:14s} "
               f"n={r['n_seeds']:2d} "

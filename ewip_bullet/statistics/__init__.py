@@ -16,7 +16,8 @@ rate itself). Lower is better for every metric except ``success_rate``.
 =============  ==========================================================================
 module         job
 =============  ==========================================================================
-``aggregate``  score matrices, IQM / mean with stratified-bootstrap CIs, P(improvement)
+``aggregate``  score matrices, IQM / mean with stratified-bootstrap CIs, P(improvement) (a table of
+               each variant against base variants)
 ``tables``     episode tables: their columns, reading them checked as data, atomic writes
 ``figures``    the statistics figure: IQM with its 95 % CI per variant and metric
 ``seeds``      a variant's seeds ranked, its median seed, and shipping that seed's policy
@@ -28,8 +29,10 @@ module         job
 from .aggregate import (
     AGGREGATE,
     HIGHER_IS_BETTER,
+    IMPROVEMENT_FIELDS,
     METRICS,
     STAT_FIELDS,
+    improvement_table,
     interval_estimate,
     probability_of_improvement,
     score_matrix,
@@ -57,9 +60,9 @@ from .targets import TARGET_FIELDS, TRACKING_TARGETS, tracking_targets
 
 __all__ = [
     "AGGREGATE", "EPISODE_FIELDS", "EVALUATION_VERSION", "EvalPlan", "HELD_OUT_EVALUATION",
-    "HIGHER_IS_BETTER", "METRICS", "OPTIONAL_FIELDS", "PAPER_EVALUATION", "STAT_FIELDS", "TARGET_FIELDS",
+    "HIGHER_IS_BETTER", "IMPROVEMENT_FIELDS", "METRICS", "OPTIONAL_FIELDS", "PAPER_EVALUATION", "STAT_FIELDS", "TARGET_FIELDS",
     "TRACKING_TARGETS", "evaluate_controllers", "evaluate_policy", "evaluate_study", "held_out_references",
-    "interval_estimate", "median_seed", "plot_statistics", "probability_of_improvement",
+    "improvement_table", "interval_estimate", "median_seed", "plot_statistics", "probability_of_improvement",
     "ranking_evaluation", "read_episodes", "score_matrix", "seed_ranking", "ship_median_seed",
     "statistics_table", "tracking_targets", "write_table",
 ]

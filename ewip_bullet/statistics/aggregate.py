@@ -21,6 +21,9 @@ AGGREGATE = {"success_rate": "mean"}
 
 STAT_FIELDS = ("protocol", "config", "variant", "evaluation", "metric", "n_seeds", "n_episodes", "iqm", "ci_low",
                "ci_high")
+#: The columns of :func:`improvement_table`: P(variant better than base) per evaluation and metric.
+IMPROVEMENT_FIELDS = ("protocol", "config", "variant", "base", "evaluation", "metric", "n_seeds", "n_base_seeds",
+                      "probability", "ci_low", "ci_high")
 
 
 def score_matrix(rows: Sequence[dict[str, Any]], metric: str) -> np.ndarray:
@@ -106,4 +109,36 @@ def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[d
                         "metric": metric,
                         "n_seeds": len({r["seed"] for r in group}), "n_episodes": int(len(group)), "iqm": iqm,
                         "ci_low": lo, "ci_high": hi})
+    return out
+
+
+def improvement_table(rows: Sequence[dict[str, Any]], bases: Sequence[str], reps: int = 2000) -> list[dict[str, Any]]:
+    """P(variant better than base) with its 95 % CI, for every variant against every base variant in
+    ``bases`` of the same protocol, config and evaluation (the ablation's levers against today's
+    configuration), per metric. Lower is better except for ``success_rate``.
+
+    Every base must have rows; a variant is not compared with itself, nor with a base it shares no
+    evaluation with."""
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
+        groups.setdefault(key, []).append(r)
+    variants = {v for (_, _, v, _) in groups}
+    missing = [b for b in bases if b not in variants]
+    if missing:
+        raise ValueError(f"improvement: no episodes of base variant(s) {', '.join(missing)} "
+                         f"(the variants here: {', '.join(sorted(variants))})")
+    out = []
+    for (protocol, config, variant, evaluation), group in sorted(groups.items()):
+        for base in bases:
+            other = groups.get((protocol, config, base, evaluation))
+            if base == variant or other is None:
+                continue
+            for metric in METRICS:
+                p, lo, hi = probability_of_improvement(score_matrix(group, metric), score_matrix(other, metric),
+                                                       higher_is_better=metric in HIGHER_IS_BETTER, reps=reps)
+                out.append({"protocol": protocol, "config": config, "variant": variant, "base": base,
+                            "evaluation": evaluation, "metric": metric, "n_seeds": len({r["seed"] for r in group}),
+                            "n_base_seeds": len({r["seed"] for r in other}), "probability": p, "ci_low": lo,
+                            "ci_high": hi})
     return out
