@@ -181,3 +181,27 @@ def test_improvement_table_and_cli_compare_each_variant_with_its_bases(tmp_path,
     assert stats_main([str(path), "--out", str(tmp_path / "s2.csv"), "--figure", str(tmp_path / "f2.png"),
                        "--figure-protocols", "ablation"]) == 2
     assert "no rows of these protocols" in capsys.readouterr().err
+
+
+def test_figure_metrics_are_checked_and_a_wide_span_is_drawn_on_a_log_axis(tmp_path, monkeypatch, capsys):
+    from ewip_bullet.statistics import figures
+
+    rows = _rows("near", 0.01, seeds=3) + _rows("far", 2.0, seeds=3)
+    path = tmp_path / "episodes.csv"
+    st.write_table(rows, path, st.EPISODE_FIELDS)
+    with pytest.raises(SystemExit):
+        stats_main([str(path), "--out", str(tmp_path / "s.csv"), "--figure", str(tmp_path / "f.png"),
+                    "--figure-metrics", "rms", "--reps", "200"])
+    assert "unknown metric(s) rms" in capsys.readouterr().err
+    scales = {}
+    real = figures.save_figure
+
+    def spy(fig, p):
+        for ax in fig.axes:
+            scales[ax.get_title().split(" ")[0]] = ax.get_xscale()
+        return real(fig, p)
+
+    monkeypatch.setattr(figures, "save_figure", spy)
+    assert stats_main([str(path), "--out", str(tmp_path / "s.csv"), "--figure", str(tmp_path / "f.png"),
+                       "--figure-metrics", "rms_x_error", "success_rate", "energy", "--reps", "200"]) == 0
+    assert scales == {"rms_x_error": "log", "success_rate": "linear", "energy": "linear"}

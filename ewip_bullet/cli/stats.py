@@ -11,6 +11,7 @@ from ..statistics import (
     EPISODE_FIELDS,
     HELD_OUT_EVALUATION,
     IMPROVEMENT_FIELDS,
+    METRICS,
     STAT_FIELDS,
     TARGET_FIELDS,
     EvalPlan,
@@ -67,9 +68,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="the base variants of --improvement (e.g. ppo_base ddpg_base)")
     p.add_argument("--figure-protocols", nargs="+", default=None, metavar="PROTOCOL",
                    help="draw only these protocols' rows in --figure (default: every row)")
+    p.add_argument("--figure-metrics", nargs="+", default=None, metavar="METRIC",
+                   help=f"the metrics of --figure (default rms_x_error final_x_error success_rate energy; any of "
+                        f"{' '.join(METRICS)})")
     p.add_argument("--force", action="store_true",
                    help="replace existing output files (--out, --figure, --targets, the --evaluate episode table)")
     args = p.parse_args(argv)
+    bad = [m for m in args.figure_metrics or () if m not in METRICS]
+    if bad:
+        p.error(f"--figure-metrics: unknown metric(s) {' '.join(bad)}; choose from {' '.join(METRICS)}")
     if bool(args.improvement) != bool(args.over):
         p.error("--improvement and --over go together: the CSV to write and the base variants to compare against")
     extra = [o for o in (args.targets, args.improvement) if o]
@@ -154,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip stats: {err}", file=sys.stderr)
         return 2
     write_table(stats, Path(args.out), STAT_FIELDS)
-    plot_statistics(drawn, Path(args.figure))
+    plot_statistics(drawn, Path(args.figure), **({"metrics": args.figure_metrics} if args.figure_metrics else {}))
     if args.improvement:
         write_table(improvement, Path(args.improvement), IMPROVEMENT_FIELDS)
         for r in improvement:

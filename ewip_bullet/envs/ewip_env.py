@@ -180,7 +180,8 @@ wrapper rebuilds it (with the options) from the noisy measurement.
 
 - v0: first version (PyBullet physics; the paper's eq. 28–32 as read in ``docs/paper-notes.md``).
   Later additions keep its default behaviour: ``reward="paper"``, ``start``,
-  ``backend="analytic"``, ``info["model_invalid"]``, ``relative_observation``, ``reference_preview``.
+  ``backend="analytic"``, ``info["model_invalid"]``, ``relative_observation``, ``reference_preview``,
+  ``integral_error``, ``reward="quadratic"``, ``action_filter``.
 """
 
 from __future__ import annotations

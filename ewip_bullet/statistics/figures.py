@@ -6,7 +6,10 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..plotting import pyplot, save_figure
-from .aggregate import AGGREGATE
+from .aggregate import AGGREGATE, HIGHER_IS_BETTER
+
+#: A metric whose intervals span more than this factor is drawn on a log axis.
+LOG_SPAN = 30.0
 from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
 
@@ -14,7 +17,9 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
                     "final_x_error", "success_rate", "energy"),
                     evaluations: Sequence[str] = (PAPER_EVALUATION, HELD_OUT_EVALUATION)) -> Path:
     """IQM with 95 % CI bars per variant and metric, the way rliable draws aggregate metrics (the
-    ``evaluations`` given: by default the paper trajectory and the held-out references)."""
+    ``evaluations`` given: by default the paper trajectory and the held-out references). A metric whose
+    intervals span more than a factor :data:`LOG_SPAN` is drawn on a log axis, so that the small values
+    stay readable beside the failures."""
 
     plt = pyplot()
     stats = [r for r in stats if r["evaluation"] in evaluations] or list(stats)
@@ -29,6 +34,11 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
         ax.set_yticks(range(len(labels)))
         ax.set_yticklabels([f"{v} ({p}, {c}; {e.replace('_', ' ')})" for p, c, v, e in labels]
                            if ax is axes[0][0] else [])
+        drawn = [s for s in stats if s["metric"] == metric and (s["protocol"], s["config"], s["variant"],
+                                                                 s["evaluation"]) in labels]
+        low, high = min(s["ci_low"] for s in drawn), max(s["ci_high"] for s in drawn)
+        if metric not in HIGHER_IS_BETTER and low > 0 and high / low > LOG_SPAN:
+            ax.set_xscale("log")
         ax.set_title(f"{metric} ({'mean' if AGGREGATE.get(metric) == 'mean' else 'IQM'}, 95 % CI)")
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
