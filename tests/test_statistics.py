@@ -107,20 +107,23 @@ def test_median_seed_is_the_middle_of_the_ranking_not_the_best():
 
 
 def test_tracking_targets_against_the_baselines():
-    def rows(variant, rms, energy, success=1, evaluation="held_out", seeds=3, config="tuned"):
+    def rows(variant, rms, energy, success=1, evaluation="held_out", seeds=3, config="tuned", smoothness=0.01):
         return [dict(r, protocol="tracking", config=config, evaluation=evaluation, energy=energy,
-                     abs_theta_last_second=0.01) for r in _rows(variant, rms, seeds=seeds, success=success)]
+                     abs_theta_last_second=0.01, smoothness=smoothness)
+                for r in _rows(variant, rms, seeds=seeds, success=success)]
 
-    episodes = (rows("PPO-EH-T", 0.05, 0.5) + rows("PPO-EH-T", 0.03, 0.5, evaluation="paper_trajectory")
+    episodes = (rows("PPO-EH-T", 0.05, 0.5, smoothness=0.004) + rows("PPO-EH-T", 0.03, 0.5, evaluation="paper_trajectory")
                 + rows("PPO-EH-T", 0.05, 0.5, evaluation="push", success=0)
-                + rows("LQR", 0.07, 0.8, seeds=1, config="baseline") + rows("MPC (preview)", 0.01, 0.2, seeds=1,
-                                                                            config="baseline"))
+                + rows("LQR", 0.07, 0.8, seeds=1, config="baseline", smoothness=0.002)
+                + rows("MPC (preview)", 0.01, 0.2, seeds=1, config="baseline"))
     t = {r["target"]: r for r in st.tracking_targets(episodes, "PPO-EH-T")}
     assert t["held-out success"]["met"] and t["held-out success"]["value"] == 1.0
     assert t["held-out median RMS x error / LQR's"]["value"] == pytest.approx(0.05 / 0.07, rel=0.2)
     assert t["paper trajectory median RMS x error [m]"]["met"]
     assert not t["worst robustness-scenario success"]["met"]  # every push run failed
     assert t["held-out median energy / MPC's"]["value"] == pytest.approx(2.5) and t["held-out median energy / MPC's"]["met"]
+    smooth = t["held-out median smoothness (mean |dtau| per step) / LQR's"]
+    assert smooth["value"] == pytest.approx(2.0) and not smooth["met"]   # twice the LQR's torque steps
     with pytest.raises(ValueError, match="held-out episodes"):
         st.tracking_targets(episodes, "nobody")
     other = [dict(r, reference="held_out_99") if r["variant"] == "LQR" else r for r in episodes]

@@ -9,7 +9,8 @@ import numpy as np
 
 from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
-#: The tracking protocol's targets for a shipped policy (issue: "RL controllers that track any reference").
+#: The tracking protocol's targets for a shipped policy (issue: "RL controllers that track any reference";
+#: the smoothness target from "The paper at its own budgets, and RL trackers at the LQR's level").
 TRACKING_TARGETS = (
     ("held-out success", ">=", 0.95),
     ("held-out median RMS x error / LQR's", "<=", 1.0),
@@ -17,6 +18,7 @@ TRACKING_TARGETS = (
     ("worst robustness-scenario success", ">=", 0.90),
     ("final hold median |theta|, last second, runs that did not fall [rad]", "<=", 0.03),
     ("held-out median energy / MPC's", "<=", 3.0),
+    ("held-out median smoothness (mean |dtau| per step) / LQR's", "<=", 1.0),
 )
 
 
@@ -24,7 +26,8 @@ def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | N
                      lqr: str = "LQR", mpc: str = "MPC (preview)", config: str = "tuned") -> list[dict[str, Any]]:
     """The tracking targets of one tracking-protocol variant (one ``seed``, or all its seeds), each with
     its value and whether it is met; the LQR and MPC rows (same held-out references and starts) are
-    the baselines. Also reported, without a target: the smoothness (mean |Δτ| per step)."""
+    the baselines. Also reported, without a target: each scenario's success, the medians the ratios are
+    made of, the whole final hold's max |θ| and the falls."""
     def pick(v, ev, sd=None, cfg=None):
         return [r for r in rows if r["variant"] == v and r["evaluation"] == ev and (sd is None or int(r["seed"]) == sd)
                 and (cfg is None or r["config"] == cfg) and r["protocol"] == "tracking"]
@@ -55,6 +58,7 @@ def tracking_targets(rows: Sequence[dict[str, Any]], variant: str, seed: int | N
         min(scen.values()) if scen else math.nan,
         med(held + paper, "abs_theta_last_second", skip_nan=True),
         med(held, "energy") / med(mpc_held, "energy"),
+        med(held, "smoothness") / med(lqr_held, "smoothness"),
     )
     out = []
     for (name, op, target), value in zip(TRACKING_TARGETS, values):
