@@ -34,13 +34,14 @@ def test_policy_metadata(variant):
     assert meta["format_version"] == 1
     assert meta["algo"] == variant.split("_")[0]
     assert meta["error_history"] == (6 if "_eh" in variant else 0)
-    assert meta["control_dt"] == (0.05 if variant.startswith("ddpg") else 0.01)
+    off_policy = meta["algo"] in ("ddpg", "td3", "sac")   # the DDPG configs' 0.05 s and tanh actor
+    assert meta["control_dt"] == (0.05 if off_policy else 0.01)
     preview = meta["env_kwargs"].get("reference_preview") or []
     assert meta["actor"]["layers"][0] == 10 + 2 * meta["error_history"] + len(preview)
     assert bool(preview) == (variant in TRACKING)  # the tracking policies see the reference ahead
     assert not meta["commit"].endswith("+dirty"), f"policies/{variant} was trained from an uncommitted tree"
     assert meta["selection"]["seed"] == meta["seed"]
-    assert meta["actor"]["output"] == ("tanh" if variant.startswith("ddpg") else "clip")
+    assert meta["actor"]["output"] == ("tanh" if off_policy else "clip")
     size = sum(p.stat().st_size for p in folder.iterdir())
     assert size < 2_000_000, f"policies/{variant} is {size} bytes"
 

@@ -11,7 +11,8 @@
 #   combined    quadratic + integral (the brief's trial: 0.145 m RMS at 12 M steps)
 #   smoothing   an action low-pass filter (env option action_filter: time constant 0.03 s, so alpha = 0.25 at
 #               PPO's 0.01 s, 0.625 at DDPG's 0.05 s; the loaded policy applies it as the env did), on top
-#               of the reward's action_rate_weight (0.2 PPO, 0.1 DDPG) that every variant has
+#               of the reward's action_rate_weight (0.2 PPO, 0.1 DDPG) that every variant has; on PPO, DDPG
+#               and (added once SAC led the algorithm lever, its torque steps at 1.2x the LQR's) SAC
 name: tracking_ablation
 description: tracking levers (budget, reward shape, integral, preview, algorithm, action filter), 3 seeds each
 seeds: 3
@@ -42,6 +43,9 @@ variants:
   ddpg_filter:
     config: ../configs/ddpg_eh_tracking_fast.yaml
     overrides: {ddpg: {env_kwargs: {action_filter: 0.03}}}
+  sac_filter:
+    config: ../configs/sac_eh_tracking_fast.yaml
+    overrides: {sac: {env_kwargs: {action_filter: 0.03}}}
   ppo_budget4:
     config: ../configs/ppo_eh_tracking_fast.yaml
     overrides: {ppo: {n_timesteps: 48000000, eval_freq: 4000000, checkpoint_freq: 4000000}}
