@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh")          # the paper protocol's median seeds
-TRACKING = ("ppo_eh_tracking", "ddpg_eh_tracking")       # the tracking protocol's
+TRACKING = ("ppo_eh_tracking", "ddpg_eh_tracking", "sac_eh_tracking")   # the tracking protocol's (SAC: the ablation's)
 DATA_FILES = ["actor.safetensors", "policy.json", "policy.onnx"]
 
 

@@ -23,7 +23,7 @@ import pytest
 from ewip_bullet.controllers.policy import PickleRefusedError, load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh", "ppo_eh_tracking", "ddpg_eh_tracking")
+VARIANTS = ("ddpg", "ddpg_eh", "ppo", "ppo_eh", "ppo_eh_tracking", "ddpg_eh_tracking")   # the SB3-layout round trips (DDPG, PPO)
 
 
 def _shipped(variant: str) -> Path:
