@@ -208,3 +208,22 @@ def test_figure_metrics_are_checked_and_a_wide_span_is_drawn_on_a_log_axis(tmp_p
     assert stats_main([str(path), "--out", str(tmp_path / "s.csv"), "--figure", str(tmp_path / "f.png"),
                        "--figure-metrics", "rms_x_error", "success_rate", "energy", "--reps", "200"]) == 0
     assert scales == {"rms_x_error": "log", "success_rate": "linear", "energy": "linear"}
+
+
+def test_probability_of_improvement_is_rlibles_metric_with_its_bootstrap():
+    """The vectorized estimate is rliable's metric exactly, and its CI agrees with rliable's own bootstrap
+    (different draws, so within a few hundredths)."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.0, 1.0, (3, 12))
+    y = rng.normal(0.4, 1.0, (3, 12))
+    y[:, 0] = x[:, 0]   # a tied task counts 1/2
+    p, lo, hi = st.probability_of_improvement(x, y, higher_is_better=True, reps=2000)
+    assert p == pytest.approx(metrics.probability_of_improvement(x, y), abs=1e-12)
+    np.random.seed(0)
+    _, interval = rly.get_interval_estimates({"p": (x, y)}, metrics.probability_of_improvement, reps=500)
+    assert lo == pytest.approx(interval["p"][0], abs=0.05) and hi == pytest.approx(interval["p"][1], abs=0.05)
+    with pytest.raises(ValueError, match="finite"):
+        st.probability_of_improvement(np.full((2, 2), np.nan), np.zeros((2, 2)))

@@ -70,28 +70,45 @@ def interval_estimate(scores: np.ndarray, reps: int = 2000, seed: int = 0, aggre
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """rliable's probability of improvement of (…, runs × tasks) ``x`` over ``y``: per task the
+    Mann–Whitney U of ``x > y`` (ties count ½) over the run pairs, averaged over tasks."""
+    d = x[..., :, None, :] - y[..., None, :, :]
+    return ((d > 0) + 0.5 * (d == 0)).mean(axis=(-3, -2)).mean(axis=-1)
+
+
 def probability_of_improvement(x: np.ndarray, y: np.ndarray, higher_is_better: bool = False, reps: int = 2000,
                                seed: int = 0) -> tuple[float, float, float]:
-    """P(X better than Y) over runs × tasks (rliable), with its 95 % stratified bootstrap CI.
+    """P(X better than Y) over runs × tasks, with its 95 % stratified bootstrap CI.
+
+    rliable's metric and its bootstrap (``StratifiedIndependentBootstrap``: each matrix's runs resampled
+    with replacement within each task, independently; percentile interval), vectorized in numpy: rliable
+    loops over tasks and replications in Python, ~40 s for a 3 × 24 comparison at 2,000 replications,
+    which an ablation makes by the hundred. The point estimate is rliable's exactly.
 
     ``x`` and ``y`` must have the same number of tasks (columns). A one-seed variant's ``n × 1`` matrix
     against a multi-seed one's: both are read as episodes of one task (the seeds' episodes pooled), the
     only comparison one seed allows."""
-    from rliable import library as rly
-    from rliable import metrics
-
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if x.ndim == 2 and y.ndim == 2 and x.shape[1] != y.shape[1] and 1 in (x.shape[1], y.shape[1]):
         x, y = x.reshape(-1, 1), y.reshape(-1, 1)
-    if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1]:
+    if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1] or 0 in x.shape or 0 in y.shape:
         raise ValueError(f"probability_of_improvement: need (runs × tasks) matrices with equal tasks, "
                          f"got {x.shape} and {y.shape}")
-    sign = 1.0 if higher_is_better else -1.0
-    np.random.seed(seed)
-    point, interval = rly.get_interval_estimates({"p": (sign * x, sign * y)}, metrics.probability_of_improvement,
-                                                 reps=reps)
-    lo, hi = np.ravel(interval["p"])
-    return float(point["p"]), float(lo), float(hi)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise ValueError("probability_of_improvement: the scores must be finite")
+    if not higher_is_better:
+        x, y = -x, -y
+    rng = np.random.default_rng(seed)
+    tasks = np.arange(x.shape[1])
+    boot = []
+    for start in range(0, reps, 250):   # in blocks: (block, runs_x, runs_y, tasks) stays small
+        n = min(250, reps - start)
+        xb = x[rng.integers(0, x.shape[0], (n, x.shape[0], x.shape[1])), tasks]
+        yb = y[rng.integers(0, y.shape[0], (n, y.shape[0], y.shape[1])), tasks]
+        boot.append(_improvement(xb, yb))
+    lo, hi = np.percentile(np.concatenate(boot), [2.5, 97.5])
+    return float(_improvement(x, y)), float(lo), float(hi)
 
 
 def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
