@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"the metrics of --figure (default rms_x_error final_x_error success_rate energy; any of "
                         f"{' '.join(METRICS)})")
     p.add_argument("--force", action="store_true",
-                   help="replace existing output files (--out, --figure, --targets, the --evaluate episode table)")
+                   help="replace existing output files (--out, --figure, --targets, --improvement, the --evaluate episode table)")
     args = p.parse_args(argv)
     bad = [m for m in args.figure_metrics or () if m not in METRICS]
     if bad:
