@@ -111,12 +111,18 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, higher_is_better: b
     return float(_improvement(x, y)), float(lo), float(hi)
 
 
-def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
-    """One row per protocol × config × variant × evaluation × metric: IQM and 95 % CI."""
+def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str, str], list[dict[str, Any]]]:
+    """Episode rows by (protocol, config, variant, evaluation): what one statistics row aggregates."""
     groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
         key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
         groups.setdefault(key, []).append(r)
+    return groups
+
+
+def statistics_table(rows: Sequence[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """One row per protocol × config × variant × evaluation × metric: IQM and 95 % CI."""
+    groups = _groups(rows)
     out = []
     for (protocol, config, variant, evaluation), group in sorted(groups.items()):
         for metric in METRICS:
@@ -136,10 +142,7 @@ def improvement_table(rows: Sequence[dict[str, Any]], bases: Sequence[str], reps
 
     Every base must have rows; a variant is not compared with itself, nor with a base it shares no
     evaluation with."""
-    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
-    for r in rows:
-        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
-        groups.setdefault(key, []).append(r)
+    groups = _groups(rows)
     variants = {v for (_, _, v, _) in groups}
     missing = [b for b in bases if b not in variants]
     if missing:
