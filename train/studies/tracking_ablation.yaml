@@ -12,7 +12,9 @@
 #   smoothing   an action low-pass filter (env option action_filter: time constant 0.03 s, so alpha = 0.25 at
 #               PPO's 0.01 s, 0.625 at DDPG's 0.05 s; the loaded policy applies it as the env did), on top
 #               of the reward's action_rate_weight (0.2 PPO, 0.1 DDPG) that every variant has; on PPO, DDPG
-#               and (added once SAC led the algorithm lever, its torque steps at 1.2x the LQR's) SAC
+#               and (added once SAC led the algorithm lever, its torque steps at 1.2x the LQR's) SAC;
+#               and a rate weight on SAC (sac_rate: action_rate_weight 0.3, 3x the base's), since the
+#               filter on SAC doubled its torque steps instead of halving them
 name: tracking_ablation
 description: tracking levers (budget, reward shape, integral, preview, algorithm, action filter), 3 seeds each
 seeds: 3
@@ -46,6 +48,9 @@ variants:
   sac_filter:
     config: ../configs/sac_eh_tracking_fast.yaml
     overrides: {sac: {env_kwargs: {action_filter: 0.03}}}
+  sac_rate:
+    config: ../configs/sac_eh_tracking_fast.yaml
+    overrides: {sac: {env_kwargs: {action_rate_weight: 0.3}}}
   ppo_budget4:
     config: ../configs/ppo_eh_tracking_fast.yaml
     overrides: {ppo: {n_timesteps: 48000000, eval_freq: 4000000, checkpoint_freq: 4000000}}
