@@ -9,7 +9,7 @@ controllers:
   - {name: LQR, kind: lqr}
   - {name: PPO-EH tracking, kind: policy, path: policies/ppo_eh_tracking}
   - {name: DDPG-EH tracking, kind: policy, path: policies/ddpg_eh_tracking}
-  - {name: SAC-EH tracking, kind: policy, path: policies/sac_eh_tracking}   # the tracking ablation's SAC (its median seed)
+  - {name: SAC-EH tracking, kind: policy, path: policies/sac_eh_tracking}   # the tracking ablation's SAC with a 3x action-rate weight (sac_rate: its median seed)
 video: {enabled: true, fps: 30, width: 640, height: 480, workers: 2}
 heatmaps: {enabled: false}
 robustness:
