@@ -7,10 +7,10 @@ from typing import Any, Sequence
 
 from ..plotting import pyplot, save_figure
 from .aggregate import AGGREGATE, HIGHER_IS_BETTER
+from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
 #: A metric whose intervals span more than this factor is drawn on a log axis.
 LOG_SPAN = 30.0
-from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
 
 def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequence[str] = ("rms_x_error",
@@ -22,6 +22,8 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
     stay readable beside the failures."""
 
     plt = pyplot()
+    from matplotlib.ticker import LogLocator, NullFormatter
+
     stats = [r for r in stats if r["evaluation"] in evaluations] or list(stats)
     labels = sorted({(r["protocol"], r["config"], r["variant"], r["evaluation"]) for r in stats})
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 0.45 * len(labels) + 1.6), squeeze=False)
@@ -39,6 +41,9 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
         low, high = min(s["ci_low"] for s in drawn), max(s["ci_high"] for s in drawn)
         if metric not in HIGHER_IS_BETTER and low > 0 and high / low > LOG_SPAN:
             ax.set_xscale("log")
+            # labels at 1, 2 and 5 per decade: matplotlib's minor labels overlap within a decade or two
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(f"{metric} ({'mean' if AGGREGATE.get(metric) == 'mean' else 'IQM'}, 95 % CI)")
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
