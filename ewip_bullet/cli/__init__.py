@@ -17,6 +17,7 @@ COMMANDS = {
     "mpc": ("ewip_bullet.cli.mpc", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.cli.train", "main", "train an RL agent from a YAML config; export or report runs"),
     "study": ("ewip_bullet.cli.study", "main", "run a grid of training runs (variants x seeds) on Ray"),
+    "tune": ("ewip_bullet.cli.tune", "main", "search hyperparameters on Ray Tune (TPE + ASHA); rerun to resume"),
     "stats": ("ewip_bullet.cli.stats", "main", "IQM and bootstrap CIs over seeds from a study's evaluations"),
     "claims": ("ewip_bullet.cli.claims", "main", "the paper's claims table from the committed results"),
     "urdf": ("ewip_bullet.cli.urdf", "main", "generate the URDF from the default parameters"),
