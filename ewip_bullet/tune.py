@@ -146,8 +146,11 @@ def parse_space(data: Any, where: str) -> tuple[str, tuple[Dimension, ...]]:
             continue
         if not isinstance(args, list) or len(args) != 2:
             raise TuneError(f"{at}: {kind} takes [low, high], got {args!r}")
-        low, high = (number(v, f"{at}.{kind}", integer=kind == "int", lo=0 if kind == "log_uniform" else None,
-                            lo_open=kind == "log_uniform") for v in args)
+        try:
+            low, high = (number(v, f"{at}.{kind}", integer=kind == "int", lo=0 if kind == "log_uniform" else None,
+                                lo_open=kind == "log_uniform") for v in args)
+        except ValueError as err:
+            raise TuneError(str(err)) from None
         if not low < high:
             raise TuneError(f"{at}: {kind} needs low < high, got {args!r}")
         dims.append(Dimension(key, kind, float(low), float(high)))
