@@ -185,7 +185,7 @@ def run_episode(
             (``[{"push": {...}}, {"observation_noise": {}}]``) or callables ``env -> env``.
         seed: seeds the env (the start draw and every wrapper's draws).
         stop_on_fall: stop at the first row with |θ| > :data:`FALL_ANGLE` (``fell`` is set either way).
-        backend: the env's physics, ``"pybullet"`` or ``"analytic"``.
+        backend: the env's physics, ``"pybullet"``, ``"mujoco"`` or ``"analytic"``.
         terrain: a :class:`~ewip_bullet.envs.jump.StepTerrain` (or a mapping of its fields): run in
             ``EWIP-Jump-v0``'s world, a step up across the path; the run also ends if the wheel stalls at
             the step's face (``info["stalled"]``).

@@ -36,7 +36,7 @@ from ..task import STATE_DIM, Observation, Reward
 from ..trajectory import Trajectory
 from .disturbances import Disturbances, Episode
 
-__all__ = ["Backend", "PyBulletBackend", "AnalyticRobot", "AnalyticBatch", "TaskCore"]
+__all__ = ["Backend", "PyBulletBackend", "MuJoCoBackend", "AnalyticRobot", "AnalyticBatch", "TaskCore"]
 
 
 class Backend(Protocol):
@@ -84,6 +84,14 @@ class PyBulletBackend:
 
     def close(self) -> None:
         self.sim.close()
+
+
+class MuJoCoBackend(PyBulletBackend):
+    """One robot in MuJoCo: a :class:`~ewip_bullet.mujoco_sim.MuJoCoSim` (the same URDF, the same
+    interface as :class:`~ewip_bullet.sim.EWIPSim`) behind :class:`Backend`."""
+
+    def model_invalid(self) -> bool:
+        return False   # MuJoCo simulates contact itself, as PyBullet does
 
 
 class AnalyticRobot:

@@ -149,8 +149,10 @@ argument                   default                        meaning
                                                           ``reward={"x_error_weight": 1.0}``
 ``max_abs_theta``          π/4                            fall threshold [rad]
 ``max_abs_x``              4.0                            bounds on x [m]
-``backend``                ``"pybullet"``                 ``"pybullet"`` or ``"analytic"`` (the
-                                                          no-slip model, :mod:`ewip_bullet.analytic`)
+``backend``                ``"pybullet"``                 ``"pybullet"``, ``"mujoco"`` (the same URDF
+                                                          in MuJoCo, :mod:`ewip_bullet.mujoco_sim`)
+                                                          or ``"analytic"`` (the no-slip model,
+                                                          :mod:`ewip_bullet.analytic`)
 ``relative_observation``   False                          observe ``x − x_ref`` in place of ``x``
                                                           and 0 in place of ``φ`` (not in the paper:
                                                           the dynamics depend on neither)
@@ -197,7 +199,7 @@ import pybullet
 from gymnasium import spaces
 
 from .. import checks, task
-from .core import AnalyticRobot, PyBulletBackend, TaskCore
+from .core import AnalyticRobot, MuJoCoBackend, PyBulletBackend, TaskCore
 from .disturbances import Disturbances
 from ..params import EWIPParams
 from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
@@ -205,6 +207,10 @@ from ..task import DEFAULT_START, Observation, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 
 __all__ = ["EWIPEnv"]
+
+
+#: The physics an env can run: PyBullet (the default), MuJoCo (the same URDF), the analytic model.
+BACKENDS = ("pybullet", "mujoco", "analytic")
 
 
 class EWIPEnv(gym.Env):
@@ -239,8 +245,11 @@ class EWIPEnv(gym.Env):
             raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
         if not isinstance(start, StartDistribution):
             raise TypeError(f"start must be a StartDistribution, got {type(start).__name__}")
-        if backend not in ("pybullet", "analytic"):
-            raise ValueError(f"backend must be 'pybullet' or 'analytic', got {backend!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "mujoco" and render_mode == "human":
+            raise ValueError("render_mode='human' is PyBullet's GUI; with backend='mujoco' use 'rgb_array' "
+                             "(frames of the MuJoCo state through the project's renderer)")
         if not (_is_real(physics_dt) and 0 < physics_dt <= 0.05):
             raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
         if not (_is_real(control_dt) and control_dt > 0):
@@ -336,11 +345,16 @@ class EWIPEnv(gym.Env):
             from ..analytic import AnalyticSim
 
             return AnalyticSim(self.params, num_envs=1, physics_dt=self.physics_dt)
+        if self.backend == "mujoco":
+            from ..mujoco_sim import MuJoCoSim
+
+            return MuJoCoSim(self.params, physics_dt=self.physics_dt)
         return EWIPSim(self.params, physics_dt=self.physics_dt, gui=self.render_mode == "human")
 
     def _set_sim(self, sim) -> None:
         self._sim = sim
-        self.core.backend = AnalyticRobot(sim) if self.backend == "analytic" else PyBulletBackend(sim)
+        kind = {"analytic": AnalyticRobot, "mujoco": MuJoCoBackend}.get(self.backend, PyBulletBackend)
+        self.core.backend = kind(sim)
 
     @property
     def sim(self):
@@ -460,8 +474,12 @@ class EWIPEnv(gym.Env):
         if self._renderer is None:
             from ..render import Renderer  # lazy: only when a frame is asked for
 
-            self._renderer = Renderer(self.sim)
+            self._renderer = Renderer(self._drawn_sim())
+        self._drawn_sim()   # MuJoCo: its PyBullet mirror set to this step's state
         return self._renderer.render(reference_x=float(self.core.reference_at(self.core.k)[0][0]))
+
+    def _drawn_sim(self):
+        return self.sim.mirror() if self.backend == "mujoco" else self.sim
 
     def _render_human(self) -> None:
         """GUI mode: keep the camera on the robot and pace the simulation at real time."""
