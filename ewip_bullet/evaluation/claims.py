@@ -25,6 +25,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..csvtable import read_table
 from ..statistics import interval_estimate, probability_of_improvement, score_matrix
 
 __all__ = ["claims_table", "write_claims", "evidence_basis", "read_csv"]
@@ -36,10 +37,8 @@ MPC_PAPER, MPC_PREVIEW, LQR = "MPC (paper)", "MPC (preview)", "LQR"
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
-    if not path.is_file():
-        raise FileNotFoundError(f"not found: {path}")
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+    """A committed table's rows, read strictly (:func:`ewip_bullet.csvtable.read_table`)."""
+    return [row for _, row in read_table(path)[1]]
 
 
 class Evidence:

@@ -1,4 +1,5 @@
-"""Episode tables on disk: their columns, reading them checked as data, and atomic writing."""
+"""Episode tables on disk: their columns, reading them checked as data (through :mod:`ewip_bullet.csvtable`),
+and atomic writing."""
 
 from __future__ import annotations
 
@@ -7,6 +8,9 @@ import math
 import os
 from pathlib import Path
 from typing import Any, Iterable, Sequence
+
+from ..csvtable import read_table
+from ..task import SUCCESS_TOLERANCE
 
 EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "evaluation", "reference", "rms_x_error",
                   "final_x_error", "success", "fell", "energy", "smoothness", "max_abs_theta_final_hold",
@@ -27,27 +31,23 @@ def read_episodes(paths: Iterable[str | Path]) -> list[dict[str, str]]:
     seen: dict[tuple, str] = {}  # across the tables: an episode read twice would count twice
     for path in paths:
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"episode table not found: {path}")
-        with open(path, newline="") as f:
-            reader = csv.DictReader(f)
-            missing = set(EPISODE_FIELDS) - set(reader.fieldnames or ()) - set(OPTIONAL_FIELDS)
-            if missing:
-                raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
-            before = len(rows)
-            for line, r in enumerate(reader, start=2):
-                for key, default in OPTIONAL_FIELDS.items():
-                    if r.get(key) in (None, ""):
-                        r[key] = default if default is not None else _evaluation_of(r["reference"])
-                _check_episode_row(r, f"{path}, line {line}")
-                key = tuple(r[k] for k in ("protocol", "config", "variant", "seed", "evaluation", "reference", "episode"))
-                if key in seen:
-                    raise ValueError(f"{path}, line {line}: the same episode as {seen[key]} "
-                                     f"(protocol, config, variant, seed, evaluation, reference, episode = {key})")
-                seen[key] = f"{path}, line {line}"
-                rows.append(r)
-            if len(rows) == before:
-                raise ValueError(f"{path}: no episodes (a header only)")
+        header, table = read_table(path, "episode table")
+        missing = set(EPISODE_FIELDS) - set(header) - set(OPTIONAL_FIELDS)
+        if missing:
+            raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
+        if not table:
+            raise ValueError(f"{path}: no episodes (a header only)")
+        for line, r in table:
+            for key, default in OPTIONAL_FIELDS.items():
+                if r.get(key) in (None, ""):
+                    r[key] = default if default is not None else _evaluation_of(r["reference"])
+            _check_episode_row(r, f"{path}, line {line}")
+            key = tuple(r[k] for k in ("protocol", "config", "variant", "seed", "evaluation", "reference", "episode"))
+            if key in seen:
+                raise ValueError(f"{path}, line {line}: the same episode as {seen[key]} "
+                                 f"(protocol, config, variant, seed, evaluation, reference, episode = {key})")
+            seen[key] = f"{path}, line {line}"
+            rows.append(r)
     return rows
 
 
@@ -71,6 +71,11 @@ def _check_episode_row(r: dict[str, str], where: str) -> None:
         raise ValueError(f"{where}: success 1 with fell 1: an episode that fell is no success")
     for key in ("rms_x_error", "final_x_error", "energy", "smoothness"):
         num(key)
+    # A success ends within the tolerance (task.is_success); a failure may have other causes (the jump's
+    # upper level), so only this direction is checked.
+    if r["success"] == "1" and float(r["final_x_error"]) > SUCCESS_TOLERANCE:
+        raise ValueError(f"{where}: success 1 with final_x_error {r['final_x_error']} m: a success ends within "
+                         f"{SUCCESS_TOLERANCE} m of the goal")
     for key in ("max_abs_theta_final_hold", "abs_theta_last_second", "max_x_dot", "settle_time"):
         num(key, allow_nan=True)  # nan: not defined for that episode (it fell, or never settled)
     if r["seed"] != "all":
