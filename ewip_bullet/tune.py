@@ -646,25 +646,18 @@ def run_tune(tune: Tune, only: list[str] | None = None, address: str | None = No
             shutil.rmtree(temp, ignore_errors=True)
         failed |= any(r["status"] == "error" for r in table.of(variant.name))
     write_report(tune)
-    lock.close()
+    lock.release()
     return 1 if failed else 0
 
 
 def _lock_folder(folder: Path):
     """One ``ewip tune`` per folder: an OS lock on ``folder/.lock``, naming the holder when taken."""
-    f = open(folder / ".lock", "a+")
+    from .folder_lock import FolderBusyError, lock_folder
+
     try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.seek(0)
-        holder = f.read().strip() or "another process"
-        f.close()
-        raise TuneError(f"{folder} is in use by {holder}; wait for it or use another --out") from None
-    f.seek(0)
-    f.truncate()
-    f.write(f"ewip tune (pid {os.getpid()}, started {_now()})")
-    f.flush()
-    return f
+        return lock_folder(folder, "ewip tune")
+    except FolderBusyError as err:
+        raise TuneError(str(err)) from None
 
 
 def _record(tune: Tune, address: str | None, max_concurrent: int, only: list[str] | None) -> None:

@@ -308,13 +308,17 @@ def test_weights_or_onnx_of_another_policy_are_named(ddpg_eh):
     with pytest.raises(ValueError, match=r"actor\.safetensors: its SHA-256 differs"):
         load_policy(ddpg_eh)
     meta = json.loads((ddpg_eh / "policy.json").read_text())
-    del meta["files"]  # a folder from before the hashes: the shapes still catch it
+    del meta["files"], meta["settings_sha256"]  # a folder without hashes: refused unless opted in; shapes still checked
     (ddpg_eh / "policy.json").write_text(json.dumps(meta))
-    with pytest.raises(ValueError, match=r"actor\.safetensors: does not match"):
+    with pytest.raises(ValueError, match=r"does not record the SHA-256.*ewip policy rehash"):
         load_policy(ddpg_eh)
+    with pytest.raises(ValueError, match=r"actor\.safetensors: does not match"):
+        load_policy(ddpg_eh, allow_unhashed=True)
+    shutil.copy(_shipped("ddpg_eh") / "actor.safetensors", ddpg_eh)
     shutil.copy(_shipped("ddpg") / "policy.onnx", ddpg_eh)
-    with pytest.raises(ValueError, match=r"policy\.onnx: observation-size mismatch"):
-        load_policy(ddpg_eh, backend="onnx")
+    for backend in ("torch", "onnx"):   # the folder as a whole, whatever the backend
+        with pytest.raises(ValueError, match=r"policy\.onnx: observation-size mismatch"):
+            load_policy(ddpg_eh, backend=backend, allow_unhashed=True)
 
 
 def test_an_onnx_graph_of_another_policy_with_the_same_inputs_is_refused(tmp_path):
@@ -345,10 +349,10 @@ def test_links_out_of_the_folder_and_non_finite_weights_are_refused(tmp_path):
     tensors["0.weight"][0, 0] = float("nan")
     safetensors.torch.save_file(tensors, str(folder / "actor.safetensors"))
     meta = json.loads((folder / "policy.json").read_text())
-    del meta["files"]
+    del meta["files"], meta["settings_sha256"]
     (folder / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="non-finite weights"):
-        load_policy(folder)
+        load_policy(folder, allow_unhashed=True)
     assert torch.isnan(tensors["0.weight"][0, 0])
 
 

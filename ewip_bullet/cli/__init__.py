@@ -22,6 +22,7 @@ COMMANDS = {
     "claims": ("ewip_bullet.cli.claims", "main", "the paper's claims table from the committed results"),
     "urdf": ("ewip_bullet.cli.urdf", "main", "generate the URDF from the default parameters"),
     "jump": ("ewip_bullet.cli.jump", "main", "the step-climbing task: tune the scripted jump, evaluate climbers"),
+    "policy": ("ewip_bullet.cli.policy", "main", "policy folders: 'rehash' records the hashes of one that has none"),
 }
 
 

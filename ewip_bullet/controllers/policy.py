@@ -37,13 +37,15 @@ from typing import Any, Protocol
 import numpy as np
 
 from .. import checks
+from ..limits import MAX_LAYER_UNITS
 from ..params import EWIPParams
 from ..task import STATE_DIM, ActionFilter, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 
 __all__ = ["PolicyController", "load_policy", "save_policy", "build_actor", "Normalization", "ActorSpec",
-           "PickleRefusedError", "FORMAT_VERSION", "BACKENDS", "TRUST_PICKLE_ENV"]
+           "PickleRefusedError", "FORMAT_VERSION", "BACKENDS", "TRUST_PICKLE_ENV", "trusted", "pickle_refused",
+           "rehash_policy"]
 
 #: Version of the data-only folder layout written by :func:`save_policy`.
 FORMAT_VERSION = 1
@@ -62,15 +64,18 @@ class PickleRefusedError(ValueError):
     """Loading a pickle-based file was refused because it was not trusted."""
 
 
-def _trusted(trust_pickle: bool) -> bool:
+def trusted(trust_pickle: bool) -> bool:
+    """Whether unpickling is allowed: ``trust_pickle`` (``--trust-pickle``) or ``EWIP_TRUST_PICKLE=1``."""
     return bool(trust_pickle) or os.environ.get(TRUST_PICKLE_ENV, "") == "1"
 
 
-def _refuse(path: Path) -> PickleRefusedError:
+def pickle_refused(path: Path, why: str = "") -> PickleRefusedError:
+    """The one refusal of every path that would unpickle ``path`` (a Stable-Baselines3 ``model.zip``, whose
+    ``data`` entry holds cloudpickled objects, or a ``.pkl``) without the opt-in; ``why``: what needs it."""
     return PickleRefusedError(
-        f"{path}: refusing to load a pickle-based file (Stable-Baselines3 model.zip / .pkl): unpickling can run "
-        f"arbitrary code from the file. Load a data-only policy folder ({META_FILE} + {WEIGHTS_FILE}) instead, "
-        f"convert this one with 'ewip train export', or, if you trust where it came from, opt in with "
+        f"{path}: refusing to load a pickle-based file (Stable-Baselines3 model.zip / .pkl){why}: unpickling can "
+        f"run arbitrary code from the file. Use a data-only policy folder ({META_FILE} + {WEIGHTS_FILE}) instead, "
+        f"or, if you trust where it came from, opt in with --trust-pickle (ewip train, ewip train export), "
         f"load_policy(..., trust_pickle=True) or {TRUST_PICKLE_ENV}=1.")
 
 
@@ -87,6 +92,8 @@ class ActorSpec:
     def __post_init__(self) -> None:
         if len(self.layers) < 2 or not all(isinstance(n, int) and n > 0 for n in self.layers):
             raise ValueError(f"actor layers must be >= 2 positive integers, got {self.layers!r}")
+        if max(self.layers) > MAX_LAYER_UNITS:   # before any weight is read or allocated
+            raise ValueError(f"actor layers: a layer of {max(self.layers)} units is over the limit of {MAX_LAYER_UNITS}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"actor activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.output not in OUTPUTS:
@@ -347,7 +354,8 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
 
 
 def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
-                backend: str = "torch", trust_pickle: bool = False, terrain=None) -> PolicyController:
+                backend: str = "torch", trust_pickle: bool = False, terrain=None,
+                allow_unhashed: bool = False) -> PolicyController:
     """Load a policy folder as a controller.
 
     Args:
@@ -360,6 +368,8 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
         trust_pickle: allow loading a Stable-Baselines3 ``model.zip`` + ``vecnormalize.pkl`` (pickles: they
             can run code) when the folder has no data-only actor, or when ``path`` names such a file.
             ``EWIP_TRUST_PICKLE=1`` does the same.
+        allow_unhashed: load a folder whose ``policy.json`` records no SHA-256 of its files (``'files'``), which
+            is otherwise refused; ``ewip policy rehash`` records them once the folder is known to be good.
     Raises:
         FileNotFoundError: a file the format needs is missing.
         PickleRefusedError: only pickle-based files are there (or named) and they are not trusted.
@@ -373,8 +383,8 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     folder = path.parent if path.is_file() else path
     named_pickle = path.is_file() and path.suffix in (".zip", ".pkl")
     if named_pickle or (not (folder / WEIGHTS_FILE).exists() and (folder / "model.zip").exists()):
-        if not _trusted(trust_pickle):
-            raise _refuse(path if named_pickle else folder / "model.zip")
+        if not trusted(trust_pickle):
+            raise pickle_refused(path if named_pickle else folder / "model.zip")
         if backend != "torch":
             raise ValueError(f"{folder}: backend {backend!r} needs a data-only folder ({ONNX_FILE}); "
                              f"convert it with 'ewip train export'")
@@ -402,17 +412,35 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     if "observation_dim" in meta and meta["observation_dim"] != spec.layers[0]:
         raise ValueError(f"{meta_path}: observation_dim {meta['observation_dim']!r} disagrees with the actor's "
                          f"{spec.layers[0]} inputs")
-    _check_folder(folder, meta, meta_path)
+    _check_folder(folder, meta, meta_path, allow_unhashed)
 
-    if backend == "onnx":
-        onnx_path = folder / ONNX_FILE
-        if not onnx_path.is_file():
-            raise FileNotFoundError(f"{onnx_path}: no such file (backend='onnx' runs it)")
-        policy: Policy = OnnxPolicy(onnx_path, dim)
-    else:
-        policy = TorchPolicy(_load_weights(folder / WEIGHTS_FILE, spec), norm)
+    onnx_path = folder / ONNX_FILE
+    if backend == "onnx" and not onnx_path.is_file():
+        raise FileNotFoundError(f"{onnx_path}: no such file (backend='onnx' runs it)")
+    torch_policy = TorchPolicy(_load_weights(folder / WEIGHTS_FILE, spec), norm)
+    if onnx_path.is_file():
+        onnx_policy = OnnxPolicy(onnx_path, dim)
+        _check_backends_agree(torch_policy, onnx_policy, norm, dim, folder)
+    policy: Policy = onnx_policy if backend == "onnx" else torch_policy
     return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend,
                             terrain=terrain)
+
+
+#: Largest difference of the two backends' actions (in [-1, 1]) on the same observation: float32 rounding.
+BACKEND_TOLERANCE = 1e-4
+
+
+def _check_backends_agree(torch_policy: "TorchPolicy", onnx_policy: "OnnxPolicy", norm: "Normalization | None",
+                          dim: int, folder: Path) -> None:
+    """Torch and ONNX act alike on a few observations (at the normalisation's mean and a spread about it),
+    so a folder mixing one policy's weights with another's graph is refused however it was assembled."""
+    rng = np.random.default_rng(0)
+    centre, scale = (np.zeros(dim), np.ones(dim)) if norm is None else (norm.mean, np.sqrt(norm.var + norm.epsilon))
+    obs = (centre + scale * np.vstack([np.zeros(dim), rng.normal(size=(7, dim))])).astype(np.float32)
+    gap = float(np.max(np.abs(torch_policy(obs) - onnx_policy(obs))))
+    if not gap <= BACKEND_TOLERANCE:
+        raise ValueError(f"{folder}: {WEIGHTS_FILE} and {ONNX_FILE} disagree (actions differ by up to {gap:.3g} on "
+                         "the same observations): the two files are not the same policy")
 
 
 def file_sha256(path: Path) -> str:
@@ -436,31 +464,66 @@ def settings_sha256(meta: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(settings, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path) -> None:
-    """The folder as a whole: no file that is a link out of it, and (where ``policy.json`` records them,
-    as every folder written by :func:`save_policy` does) each file's SHA-256 as recorded, so an actor
-    and an ONNX graph from different policies cannot be mixed."""
+def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path, allow_unhashed: bool = False) -> None:
+    """The folder as a whole: no file that is a link out of it, each file's SHA-256 as ``policy.json`` records
+    it and its settings as ``settings_sha256`` records them (as every folder written by :func:`save_policy`
+    does), so an actor and an ONNX graph from different policies cannot be mixed. A folder that records no
+    hashes is refused unless ``allow_unhashed``."""
     root = folder.resolve()
     for name in (META_FILE, WEIGHTS_FILE, ONNX_FILE):
         f = folder / name
         if f.is_symlink() and root not in f.resolve().parents:
             raise ValueError(f"{f}: a link leading out of the policy folder ({f.resolve()}); refusing it")
-    files = meta.get("files")
-    if files is None:
-        return  # a folder written before the hashes were recorded
-    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
-        raise ValueError(f"{meta_path}: 'files' must map file names to SHA-256 hex digests")
-    for name, digest in files.items():
-        f = folder / name
-        if name not in (WEIGHTS_FILE, ONNX_FILE):
-            raise ValueError(f"{meta_path}: 'files' names {name!r}, which is not part of a policy folder")
-        if f.is_file() and file_sha256(f) != digest:
-            raise ValueError(f"{f}: its SHA-256 differs from the one {META_FILE} records: the file is not the one "
-                             "this policy was saved with (from another policy, or changed since)")
-    digest = meta.get("settings_sha256")
+    files, digest = meta.get("files"), meta.get("settings_sha256")
+    present = [name for name in (WEIGHTS_FILE, ONNX_FILE) if (folder / name).is_file()]
+    unhashed = (digest is None or not isinstance(files, dict)
+                or any(name not in files for name in present))
+    if unhashed and not allow_unhashed:
+        raise ValueError(f"{meta_path}: does not record the SHA-256 of each of its files ('files') and of its "
+                         "settings ('settings_sha256'), so nothing shows they belong together; if you trust the "
+                         f"folder, record them with 'ewip policy rehash {folder}', or load it with "
+                         "allow_unhashed=True")
+    if files is not None:
+        if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+            raise ValueError(f"{meta_path}: 'files' must map file names to SHA-256 hex digests")
+        for name, sha in files.items():
+            f = folder / name
+            if name not in (WEIGHTS_FILE, ONNX_FILE):
+                raise ValueError(f"{meta_path}: 'files' names {name!r}, which is not part of a policy folder")
+            if f.is_file() and file_sha256(f) != sha:
+                raise ValueError(f"{f}: its SHA-256 differs from the one {META_FILE} records: the file is not the "
+                                 "one this policy was saved with (from another policy, or changed since)")
     if digest is not None and digest != settings_sha256(meta):
         raise ValueError(f"{meta_path}: its settings ({', '.join(SETTINGS_KEYS[:-1])}) differ from those it was "
                          "saved with (settings_sha256): edited since, so the torch and ONNX backends would disagree")
+
+
+def rehash_policy(path: str | Path) -> list[str]:
+    """Record the SHA-256 of a policy folder's files and settings in its ``policy.json``, for a folder that
+    records none (written before they were recorded, or edited by hand). Every other check of
+    :func:`load_policy` runs first, the two backends' agreement included, and hashes it records already must
+    match (a mismatch means a file changed since: rehashing would hide it). Returns
+    the lines that say what is now trusted."""
+    folder = Path(path)
+    folder = folder.parent if folder.is_file() else folder
+    meta_path = folder / META_FILE
+    meta = _read_meta(meta_path)
+    # Every check but the missing hashes; hashes it does record must still match (a changed file is named).
+    load_policy(folder, allow_unhashed=True)
+    names = [n for n in (WEIGHTS_FILE, ONNX_FILE) if (folder / n).is_file()]
+    if isinstance(meta.get("files"), dict) and all(n in meta["files"] for n in names) and meta.get("settings_sha256"):
+        raise ValueError(f"{meta_path}: already records its hashes, and its files match them: nothing to rehash")
+    meta["files"] = {n: file_sha256(folder / n) for n in names}
+    meta["settings_sha256"] = settings_sha256(meta)
+    tmp = folder / (META_FILE + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2) + "\n")
+    tmp.replace(meta_path)
+    lines = [f"{n}: sha256 {meta['files'][n]}" for n in names]
+    lines.append(f"{META_FILE}: its settings ({', '.join(SETTINGS_KEYS[:-1])}) as they are now")
+    if ONNX_FILE in names:
+        lines.append(f"checked: {WEIGHTS_FILE} and {ONNX_FILE} act alike (within {BACKEND_TOLERANCE:g}) on 8 "
+                     "observations")
+    return lines
 
 
 def _load_weights(weights_path: Path, spec: ActorSpec):
