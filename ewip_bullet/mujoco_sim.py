@@ -16,11 +16,15 @@ ground                  a plane, friction ``params.ground_friction`` (0.6): MuJo
 contacts                robot geoms touch the ground only (``contype``/``conaffinity``), as PyBullet
                         loads the URDF without self-collision; ``condim`` 3: sliding friction, no rolling
                         or torsional friction (PyBullet's are 0)
-contact softness        ``solref = (CONTACT_TIMECONST, 1)``, ``solimp = CONTACT_SOLIMP``: stiffer than
-                        MuJoCo's default (20 ms), so the wheel rests 0.06 mm deep instead of 0.3 mm and z
-                        moves by micrometres, as PyBullet's hard contact keeps z at the wheel radius; 5
-                        physics steps is the stiffest MuJoCo's docs advise (2 steps is the stability limit)
-step                    ``physics_dt`` (1 ms), the semi-implicit Euler integrator, as PyBullet's
+contact softness        ``solref = (CONTACT_TIMECONST, 1)``, ``solimp = CONTACT_SOLIMP``, for the ground
+                        contact and the joint limits: 2 ms, the stiffest MuJoCo allows at a 1 ms step (two
+                        steps), against its default 20 ms. The default lets the wheel sink 0.3 mm and
+                        bounce (ż up to 0.7 m/s under the paper policies); this keeps z within 0.02 mm
+                        of the wheel radius, as PyBullet's hard contact does, and brings the θ agreement
+                        with the model (``ewip validate``) from 3.7e-3 to 1.9e-3 rad (PyBullet: 1.8e-3)
+step                    ``physics_dt`` (1 ms), semi-implicit Euler, PyBullet's kind of integrator;
+                        ``integrator="rk4"`` agrees with the model ten times closer (θ 1.4e-4 rad) for
+                        about four times the cost
 inputs                  ``+tau`` on the wheel's dof and ``−tau`` on the pitch dof (the motor between them),
                         ``f_in`` on the extension, through ``qfrc_applied``; a push through
                         ``xfrc_applied`` on the bob, over one step
@@ -41,12 +45,14 @@ from .params import EWIPParams
 from .sim import ACTION_NAMES, STATE_DIM, STATE_NAMES
 from .urdf import JOINT_NAMES, build_urdf
 
-__all__ = ["MuJoCoSim", "CONTACT_TIMECONST", "CONTACT_SOLIMP", "ACTION_NAMES"]
+__all__ = ["MuJoCoSim", "CONTACT_TIMECONST", "CONTACT_SOLIMP", "INTEGRATORS", "ACTION_NAMES"]
 
 #: The contact's time constant [s] (``solref[0]``): 5 physics steps at 1 kHz (see the module table).
-CONTACT_TIMECONST = 0.005
-#: ``solimp``: the impedance from 0.95 to 0.99 over 1 mm of penetration (MuJoCo's default shape, narrower).
-CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+CONTACT_TIMECONST = 0.002
+#: ``solimp``: the impedance from 0.99 to 0.999 over 0.5 mm of penetration (MuJoCo's default shape, harder).
+CONTACT_SOLIMP = (0.99, 0.999, 0.0005, 0.5, 2.0)
+#: The integrators :class:`MuJoCoSim` takes: semi-implicit Euler (PyBullet's kind, the default) or RK4.
+INTEGRATORS = ("euler", "rk4")
 
 
 def build_model(params: EWIPParams, physics_dt: float):
@@ -80,18 +86,23 @@ class MuJoCoSim:
     Args:
         params: the robot; its URDF is generated from these values.
         physics_dt: the physics step [s] (1 kHz by default).
+        integrator: ``"euler"`` (semi-implicit, as PyBullet) or ``"rk4"``.
     """
 
-    def __init__(self, params: EWIPParams = EWIPParams(), physics_dt: float = 1e-3) -> None:
+    def __init__(self, params: EWIPParams = EWIPParams(), physics_dt: float = 1e-3, integrator: str = "euler") -> None:
         import mujoco
 
         if not isinstance(params, EWIPParams):
             raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
         if not (np.isfinite(physics_dt) and 0 < physics_dt <= 0.05):
             raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
         self._mj = mujoco
         self.params, self.physics_dt = params, float(physics_dt)
         self.model = build_model(params, self.physics_dt)
+        if integrator == "rk4":
+            self.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
         self.data = mujoco.MjData(self.model)
         joints = [self.model.joint(name) for name in JOINT_NAMES]   # order: x, z, theta, phi, l
         self._qpos = np.array([int(j.qposadr[0]) for j in joints])

@@ -1,9 +1,10 @@
-"""Agreement between the PyBullet simulation and the analytic model.
+"""Agreement of the three: the PyBullet simulation, the MuJoCo simulation and the analytic model.
 
 Each :class:`AgreementCase` is an initial 10-state and a piecewise-constant input
-sequence. The case is run open-loop in :class:`~ewip_bullet.sim.EWIPSim` and
-integrated with :func:`ewip_bullet.model.simulate` (DOP853, rtol 1e-10); the
-largest differences in x, θ and l over the run are reported.
+sequence. The case is run open-loop in :class:`~ewip_bullet.sim.EWIPSim`, in
+:class:`~ewip_bullet.mujoco_sim.MuJoCoSim` (the same URDF) and integrated with
+:func:`ewip_bullet.model.simulate` (DOP853, rtol 1e-10); the largest differences of each
+engine from the model in x, θ and l over the run are reported.
 
 Two kinds of input sequence:
 
@@ -32,6 +33,9 @@ from . import model
 from .params import EWIPParams
 from .plotting import pyplot, save_figure
 from .sim import EWIPSim
+
+#: The engines each case runs in, against the model.
+ENGINES = ("pybullet", "mujoco")
 
 #: Bounds of the agreement required at a 1 kHz physics rate.
 TOLERANCE = {"x": 1e-3, "theta": 2e-3, "l": 1e-3}
@@ -115,25 +119,43 @@ class AgreementResult:
     bullet: np.ndarray  # (N, 10)
     analytic: np.ndarray  # (N, 10)
     friction_ratio: float  # max |F_x| / (μ N) along the model trajectory
+    mujoco: np.ndarray | None = None  # (N, 10)
 
-    def max_error(self, name: str) -> float:
+    def max_error(self, name: str, engine: str = "pybullet") -> float:
+        """The largest difference in ``name`` (x, theta or l) between ``engine`` and the model."""
         i = _INDEX[name]
-        return float(np.max(np.abs(self.bullet[:, i] - self.analytic[:, i])))
+        run = self.bullet if engine == "pybullet" else self.mujoco
+        if run is None:
+            raise ValueError(f"{self.case.name}: not run in {engine}")
+        return float(np.max(np.abs(run[:, i] - self.analytic[:, i])))
 
 
-def run_case(case: AgreementCase, physics_dt: float = 1e-3, params: EWIPParams = EWIPParams()) -> AgreementResult:
-    """Run one case in PyBullet and in the model, sampled at every physics step."""
-    per_segment = int(round(case.segment / physics_dt))
-    if not np.isclose(per_segment * physics_dt, case.segment):
-        raise ValueError(f"segment {case.segment} s is not a multiple of physics_dt {physics_dt} s")
-    with EWIPSim(params, physics_dt=physics_dt) as sim:
+def _replay(sim, case: AgreementCase, per_segment: int) -> np.ndarray:
+    with sim:
         sim.reset(case.state0)
         rows = [sim.state()]
         for u in case.inputs:
             for _ in range(per_segment):
                 sim.step(u[0], u[1])
                 rows.append(sim.state())
-    bullet = np.array(rows)
+    return np.array(rows)
+
+
+def run_case(case: AgreementCase, physics_dt: float = 1e-3, params: EWIPParams = EWIPParams(),
+             engines: tuple[str, ...] = ENGINES) -> AgreementResult:
+    """Run one case open-loop in each of ``engines`` and in the model, sampled at every physics step."""
+    per_segment = int(round(case.segment / physics_dt))
+    if not np.isclose(per_segment * physics_dt, case.segment):
+        raise ValueError(f"segment {case.segment} s is not a multiple of physics_dt {physics_dt} s")
+    unknown = set(engines) - set(ENGINES)
+    if unknown or "pybullet" not in engines:
+        raise ValueError(f"engines must include pybullet and be among {ENGINES}, got {engines!r}")
+    bullet = _replay(EWIPSim(params, physics_dt=physics_dt), case, per_segment)
+    mujoco = None
+    if "mujoco" in engines:
+        from .mujoco_sim import MuJoCoSim
+
+        mujoco = _replay(MuJoCoSim(params, physics_dt=physics_dt), case, per_segment)
     t = np.arange(len(bullet)) * physics_dt
     breaks = case.segment * np.arange(1, len(case.inputs))
     _, analytic = model.simulate(case.state0, case.input_at, case.duration, params, t_eval=t, breakpoints=breaks)
@@ -141,21 +163,28 @@ def run_case(case: AgreementCase, physics_dt: float = 1e-3, params: EWIPParams =
     for k in range(0, len(t), max(1, len(t) // 100)):
         friction, normal = model.contact_forces(analytic[k], case.input_at(t[k]), params)
         ratio = max(ratio, abs(friction) / (params.ground_friction * normal))
-    return AgreementResult(case, physics_dt, t, bullet, analytic, ratio)
+    return AgreementResult(case, physics_dt, t, bullet, analytic, ratio, mujoco)
+
+
+def engines_of(results: list[AgreementResult]) -> tuple[str, ...]:
+    return ("pybullet", "mujoco") if all(r.mujoco is not None for r in results) else ("pybullet",)
 
 
 def error_table(results: list[AgreementResult]) -> str:
-    """A Markdown table of the largest differences per case and physics step."""
-    lines = ["| case | physics dt [s] | max |Δx| [m] | max |Δθ| [rad] | max |Δl| [m] | max |F_x|/(μN) |",
-             "|---|---|---|---|---|---|"]
+    """A Markdown table of each engine's largest differences from the model, per case and physics step."""
+    engines = engines_of(results)
+    names = {"pybullet": "PyBullet", "mujoco": "MuJoCo"}
+    head = [f"max |Δ{q}| {names[e]} {unit}" for q, unit in (("x", "[m]"), ("θ", "[rad]"), ("l", "[m]")) for e in engines]
+    lines = ["| case | physics dt [s] | " + " | ".join(head) + " | max |F_x|/(μN) |",
+             "|---|---|" + "---|" * len(head) + "---|"]
     for r in results:
-        lines.append(f"| {r.case.name} | {r.physics_dt:g} | {r.max_error('x'):.2e} | {r.max_error('theta'):.2e} | "
-                     f"{r.max_error('l'):.2e} | {r.friction_ratio:.2f} |")
+        cells = [f"{r.max_error(q, e):.2e}" for q in ("x", "theta", "l") for e in engines]
+        lines.append(f"| {r.case.name} | {r.physics_dt:g} | " + " | ".join(cells) + f" | {r.friction_ratio:.2f} |")
     return "\n".join(lines)
 
 
 def plot(results: list[AgreementResult], path: str | Path) -> Path:
-    """Overlay PyBullet (solid) and model (dashed) trajectories of x, θ and l per case."""
+    """Overlay PyBullet (solid), MuJoCo (dotted, where run) and model (dashed) trajectories of x, θ and l."""
     plt = pyplot()
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
@@ -166,9 +195,12 @@ def plot(results: list[AgreementResult], path: str | Path) -> Path:
         for ax, (name, ylabel) in zip(axes, labels):
             i = _INDEX[name]
             ax.plot(r.t, r.bullet[:, i], color=c, lw=1.5, label=r.case.name if name == "x" else None)
+            if r.mujoco is not None:
+                ax.plot(r.t, r.mujoco[:, i], color=c, lw=2.5, ls=":", alpha=0.9)
             ax.plot(r.t, r.analytic[:, i], color="k", lw=0.8, ls="--")
             ax.set_ylabel(ylabel)
-    axes[0].set_title(f"PyBullet (solid, physics dt {results[0].physics_dt:g} s) vs analytic model (dashed)")
+    mj = " and MuJoCo (dotted)" if "mujoco" in engines_of(results) else ""
+    axes[0].set_title(f"PyBullet (solid){mj}, physics dt {results[0].physics_dt:g} s, vs the analytic model (dashed)")
     axes[0].legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()

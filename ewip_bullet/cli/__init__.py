@@ -14,6 +14,7 @@ import sys
 COMMANDS = {
     "eval": ("ewip_bullet.cli.eval", "main", "run the paper's comparison: metrics, figures, MP4 videos"),
     "validate": ("ewip_bullet.cli.validate", "main", "compare PyBullet with the analytic model (table + PNG)"),
+    "sim2sim": ("ewip_bullet.cli.sim2sim", "main", "judge every controller in PyBullet and in MuJoCo from the same starts"),
     "mpc": ("ewip_bullet.cli.mpc", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.cli.train", "main", "train an RL agent from a YAML config; export or report runs"),
     "study": ("ewip_bullet.cli.study", "main", "run a grid of training runs (variants x seeds) on Ray"),

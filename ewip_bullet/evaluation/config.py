@@ -19,6 +19,7 @@ from typing import Any, Union
 
 from ..checks import check_value, load_yaml_file, parse_dataclass, require_known_keys
 from ..envs.wrappers import check_wrapper_specs
+from ..limits import MAX_VIDEO_SIDE
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
 from .robustness import RobustnessSpec, scenario
 
@@ -68,12 +69,18 @@ class EvalConfig:
     controllers: tuple[ControllerSpec, ...]
     trajectory: Trajectory = PAPER_TRAJECTORY
     physics_dt: float = 1e-3
+    #: The physics every rollout runs in: ``pybullet`` or ``mujoco`` (the same URDF; sim-to-sim).
+    engine: str = "pybullet"
     policy_root: Union[str, None] = None
     video: VideoSpec = VideoSpec()
     heatmaps: HeatmapSpec = HeatmapSpec()
     robustness: RobustnessSpec = RobustnessSpec()
     #: ``EWIP-Jump-v0``'s step (a :class:`~ewip_bullet.envs.jump.StepTerrain`): every rollout runs in that world.
     terrain: Any = None
+
+
+#: The engines an evaluation can run in.
+ENGINES = ("pybullet", "mujoco")
 
 
 # ------------------------------------------------------------------------------ checking
@@ -156,6 +163,10 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
         raise ValueError(f"{path}: a 'jump' controller needs a terrain (terrain: {{height: 0.04, edge_x: 1.0}})")
     if "physics_dt" in data:
         kwargs["physics_dt"] = check_value(data["physics_dt"], float, f"{path}: physics_dt")
+    if "engine" in data:
+        kwargs["engine"] = check_value(data["engine"], str, f"{path}: engine", {"choices": ENGINES})
+    if kwargs.get("engine", "pybullet") != "pybullet" and "terrain" in kwargs:
+        raise ValueError(f"{path}: the step task (terrain) runs in PyBullet only, not engine {kwargs['engine']!r}")
     for key, cls in (("video", VideoSpec), ("heatmaps", HeatmapSpec), ("robustness", RobustnessSpec)):
         if key in data:
             kwargs[key] = parse_dataclass(cls, data[key] or {}, f"{path}: {key}")
@@ -171,6 +182,9 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     v = kwargs.get("video", VideoSpec())
     if v.fps <= 0 or v.width < 16 or v.height < 16 or v.workers < 1:
         raise ValueError(f"{path}: video needs fps > 0, width and height >= 16 and workers >= 1, got {v}")
+    for side in ("width", "height"):
+        if getattr(v, side) > MAX_VIDEO_SIDE:
+            raise ValueError(f"{path}: video.{side} {getattr(v, side)} is over the limit of {MAX_VIDEO_SIDE} pixels")
     return EvalConfig(**kwargs)
 
 

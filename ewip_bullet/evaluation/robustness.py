@@ -84,8 +84,9 @@ def scenario_wrappers(sc: Scenario, spec: RobustnessSpec, trajectory: Trajectory
 
 def robustness(controllers: Sequence[Any], spec: RobustnessSpec, trajectory: Trajectory = PAPER_TRAJECTORY,
                params: EWIPParams = EWIPParams(), physics_dt: float = 1e-3,
-               progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
-    """Each controller under each scenario over ``spec.seeds`` seeds: success rate and RMS error."""
+               progress: Callable[[str], None] | None = None, backend: str = "pybullet") -> list[dict[str, Any]]:
+    """Each controller under each scenario over ``spec.seeds`` seeds (in ``backend``'s physics): success
+    rate and RMS error."""
     rows = []
     for entry in spec.scenarios:
         sc = scenario(entry)
@@ -94,7 +95,7 @@ def robustness(controllers: Sequence[Any], spec: RobustnessSpec, trajectory: Tra
             if progress is not None:
                 progress(f"{sc.name}: {c.name}")
             logs = [run_episode(c, trajectory, params, physics_dt, initial_state=DEFAULT_START, wrappers=wrappers,
-                                seed=seed) for seed in range(spec.seeds)]
+                                seed=seed, backend=backend) for seed in range(spec.seeds)]
             rms = [log.rms_x_error for log in logs if not log.fell]
             rows.append({
                 "scenario": sc.name, "controller": c.name, "seeds": spec.seeds,
