@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import shutil
@@ -46,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="robustness scenario (repeatable): push, noise, bob_mass±N%%, friction±N%%, or 'all' "
                              "for the config's list")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per robustness scenario (with --scenario)")
+    parser.add_argument("--engine", choices=("pybullet", "mujoco"), default=None,
+                        help="run every rollout in this engine (default: the config's engine, else pybullet); "
+                             "mujoco: the same URDF in MuJoCo, for a sim-to-sim check")
     parser.add_argument("--policy-root", default=None,
                         help="folder that relative policy paths resolve against (default: the config's "
                              "policy_root, else the current directory)")
@@ -73,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         config = ev.load_eval_config(args.config, policy_root=args.policy_root)
+        if args.engine is not None:
+            if args.engine != "pybullet" and config.terrain is not None:
+                raise ValueError(f"{args.config}: the step task (terrain) runs in PyBullet only, not --engine {args.engine}")
+            config = dataclasses.replace(config, engine=args.engine)
         controllers = ev.build_controllers(config)
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
@@ -161,8 +169,11 @@ def _replace_folder(new: Path, final: Path) -> None:
 def _run(args, config, controllers, out: Path, params: EWIPParams, start: float, pool) -> int:
     n = len(controllers)
     counter = iter(range(1, n + 1))
+    if config.engine != "pybullet":
+        _say(f"engine: {config.engine} (the same URDF; every rollout and robustness scenario runs there)")
     logs = ev.compare(controllers, config.trajectory, params, config.physics_dt, duration=args.duration,
-                      progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"), terrain=config.terrain)
+                      progress=lambda name: _say(f"rollout {next(counter)}/{n}: {name}"), terrain=config.terrain,
+                      backend=config.engine)
     (out / "logs").mkdir(exist_ok=True)
     for log in logs:
         log.save(out / "logs" / f"{slugify(log.controller_name).lower()}.npz")  # the videos' file-safe names
@@ -216,7 +227,7 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
             print(f"ewip eval: {err}", file=sys.stderr)
             return 2
         robust = ev.robustness(controllers, spec, config.trajectory, params, config.physics_dt,
-                               progress=lambda s: _say(f"robustness {s}"))
+                               progress=lambda s: _say(f"robustness {s}"), backend=config.engine)
         print(ev.write_robustness(robust, out))
 
     print()
