@@ -645,7 +645,8 @@ def run_tune(tune: Tune, only: list[str] | None = None, address: str | None = No
             ray.shutdown()
             shutil.rmtree(temp, ignore_errors=True)
         failed |= any(r["status"] == "error" for r in table.of(variant.name))
-    write_report(tune)
+    page = write_report(tune)[2]
+    print(f"[tune] results: {page}", flush=True)
     lock.release()
     return 1 if failed else 0
 
@@ -734,20 +735,25 @@ def write_best(tune: Tune, folder: Path, force: bool = False) -> list[Path]:
     return written
 
 
-def write_report(tune: Tune) -> tuple[Path, list[Path]]:
-    """``DIR/summary.csv`` and one figure per variant (``DIR/<variant>.png``): the best judged score against
-    trials, and the settings' importances (Optuna's fANOVA) over the trials that ended."""
+def write_report(tune: Tune) -> tuple[Path, list[Path], Path]:
+    """``DIR/summary.csv``, one figure per variant (``DIR/<variant>.png``): the best judged score against
+    trials, and the settings' importances (Optuna's fANOVA) over the trials that ended; and the page of
+    both with the winning settings, ``DIR/index.html``."""
+    from .pages import write_tune_page
     from .statistics.tables import write_table
 
     rows = read_trials(tune.out / "trials.csv")
     summary = tune.out / "summary.csv"
-    write_table(summary_rows(tune, rows), summary, SUMMARY_FIELDS)
-    figures = []
+    table = summary_rows(tune, rows)
+    write_table(table, summary, SUMMARY_FIELDS)
+    figures = {}
     for v in tune.variants:
         mine = sorted((r for r in rows if r["variant"] == v.name), key=lambda r: r["trial"])
         if mine:
-            figures.append(tuning_figure(v, mine, tune.out / f"{v.name}.png"))
-    return summary, figures
+            figures[v.name] = tuning_figure(v, mine, tune.out / f"{v.name}.png")
+    page = write_tune_page(tune.out, tune.name, table, figures,
+                           metric="success rate − mean RMS x error [m] − 2 × fall rate (higher is better)")
+    return summary, list(figures.values()), page
 
 
 def importances(variant: Variant, rows: list[dict[str, Any]]) -> dict[str, float]:

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from .. import evaluation as ev
+from ..pages.eval_page import PAGE_NAME, write_eval_page
 from ..params import EWIPParams
 from ..video import slugify
 
@@ -115,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
             (out / MARKER).write_text(json.dumps({"config": str(Path(args.config).resolve()),
                                                   "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
             _replace_folder(out, final)
-            _say(f"done in {time.perf_counter() - start:.0f} s; results in {final}")
+            _say(f"done in {time.perf_counter() - start:.0f} s; results in {final}; open {final / PAGE_NAME}")
         return rc
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -214,6 +215,7 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
                                       terrain=config.terrain)
         _say(f"videos ({result.codec}) written")
 
+    spec = None
     if args.scenario:
         names = list(config.robustness.scenarios) if "all" in args.scenario else args.scenario
         spec = ev.RobustnessSpec(**{**{f: getattr(config.robustness, f) for f in
@@ -230,6 +232,7 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
                                progress=lambda s: _say(f"robustness {s}"), backend=config.engine)
         print(ev.write_robustness(robust, out))
 
+    write_eval_page(out, config, args.config, duration=args.duration, robustness=spec)
     print()
     print(table)
     return 0

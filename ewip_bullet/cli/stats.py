@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..pages import write_stats_page
 from ..statistics import (
     EPISODE_FIELDS,
     HELD_OUT_EVALUATION,
@@ -71,15 +72,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figure-metrics", nargs="+", default=None, metavar="METRIC",
                    help=f"the metrics of --figure (default rms_x_error final_x_error success_rate energy; any of "
                         f"{' '.join(METRICS)})")
+    p.add_argument("--page", default=None, metavar="HTML",
+                   help="also write a page of the results (the figure, the table, P(improvement)) to this .html file")
     p.add_argument("--force", action="store_true",
-                   help="replace existing output files (--out, --figure, --targets, --improvement, the --evaluate episode table)")
+                   help="replace existing output files (--out, --figure, --targets, --improvement, --page, the --evaluate episode table)")
     args = p.parse_args(argv)
     bad = [m for m in args.figure_metrics or () if m not in METRICS]
     if bad:
         p.error(f"--figure-metrics: unknown metric(s) {' '.join(bad)}; choose from {' '.join(METRICS)}")
     if bool(args.improvement) != bool(args.over):
         p.error("--improvement and --over go together: the CSV to write and the base variants to compare against")
-    extra = [o for o in (args.targets, args.improvement) if o]
+    if args.page is not None and Path(args.page).suffix.lower() != ".html":
+        p.error(f"--page must name an .html file, got {args.page}")
+    extra = [o for o in (args.targets, args.improvement, args.page) if o]
     outputs = [args.out, args.figure] + extra + (
         [args.episodes[0]] if (args.evaluate or args.evaluate_config) and args.episodes else [])
     if not (args.evaluate or args.evaluate_config):  # the inputs first: a bad table is the error to name
@@ -185,4 +190,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[targets] {t['variant']} seed {t['seed']}: {t['target']} = {t['value']:.4g} {t['goal']}"
                   + ("" if t["met"] == "" else (" met" if t["met"] else " NOT met")))
     print(f"[stats] {args.out}, {args.figure}")
+    if args.page is not None:
+        print(f"[stats] page: {write_stats_page(args.page, stats, improvement, args.figure, args.episodes)}")
     return 0

@@ -44,10 +44,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.report or args.write_best:
             if not (tune.out / "trials.csv").is_file():
                 raise TuneError(f"{tune.out / 'trials.csv'} not found: run the tune first")
-            summary, figures = write_report(tune)
+            summary, figures, page = write_report(tune)
             print(f"[tune] {summary}" + "".join(f"\n[tune] {f}" for f in figures))
             for path in write_best(tune, Path(args.write_best), args.force) if args.write_best else ():
                 print(f"[tune] best config: {path}")
+            print(f"[tune] results: {page}")
             return 0
         return run_tune(tune, only=args.only, address=args.address, max_concurrent=args.max_concurrent,
                         history=Path(args.history) if args.history else None)
