@@ -11,6 +11,7 @@ process and one physics client each:
 - ``env``: ``EWIPEnv.step`` (error_history 0 and 6) with a constant action, resetting
   on termination/truncation (no rendering);
 - ``EWIPSim``: ``EWIPSim.step(tau, f_in, n_substeps)`` + one ``EWIPSim.state()``;
+- ``EWIP-v0 MuJoCo``: ``EWIPEnv(backend="mujoco")``, the same URDF in MuJoCo, stepped as ``env``;
 - ``bare``: the raw PyBullet calls the env step makes: per substep
   ``setJointMotorControlArray`` (torque) + ``stepSimulation``, then one
   ``getJointStates`` into a 10-vector; no env logic.
@@ -125,10 +126,12 @@ def run(rounds: int, seconds: float) -> tuple[list[dict], float | None]:
     rows = []
     clock = time.perf_counter
     for control_dt in (0.05, 0.01):
-        envs = {name: EWIPEnv(control_dt=control_dt, error_history=6 if name == "env_eh" else 0)
-                for name in ("bare", "sim", "env", "env_eh")}
+        envs = {name: EWIPEnv(control_dt=control_dt, error_history=6 if name == "env_eh" else 0,
+                              backend="mujoco" if name == "env_mujoco" else "pybullet")
+                for name in ("bare", "sim", "env", "env_eh", "env_mujoco")}
         steppers = {"bare": _bare_stepper(envs["bare"]), "sim": _sim_stepper(envs["sim"]),
-                    "env": _env_stepper(envs["env"]), "env_eh": _env_stepper(envs["env_eh"])}
+                    "env": _env_stepper(envs["env"]), "env_eh": _env_stepper(envs["env_eh"]),
+                    "env_mujoco": _env_stepper(envs["env_mujoco"])}
         steps = max(50, int(seconds * 4000 * 0.01 / control_dt))  # about `seconds` per variant and round
         times = {name: np.empty(rounds * steps) for name in steppers}
         i = 0
@@ -155,13 +158,14 @@ def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
         f"Machine: {machine('pybullet', 'numpy', 'gymnasium')}.",
         "",
         "| control_dt [s] | substeps | bare PyBullet [steps/s] | EWIPSim.step+state [steps/s] "
-        "| EWIP-v0 [steps/s] | EWIP-EH-v0 [steps/s] | env / bare |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "| EWIP-v0 [steps/s] | EWIP-EH-v0 [steps/s] | env / bare | EWIP-v0 on MuJoCo [steps/s] | MuJoCo / PyBullet env |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['control_dt']:.2f} | {r['substeps']} | {r['bare']:,.0f} | {r['sim']:,.0f} | {r['env']:,.0f} "
-            f"| {r['env_eh']:,.0f} | {r['env'] / r['bare']:.0%} / {r['env_eh'] / r['bare']:.0%} |"
+            f"| {r['env_eh']:,.0f} | {r['env'] / r['bare']:.0%} / {r['env_eh'] / r['bare']:.0%} "
+            f"| {r['env_mujoco']:,.0f} | {r['env_mujoco'] / r['env']:.2f}× |"
         )
     lines += [
         "",
