@@ -240,7 +240,8 @@ def test_export_converts_an_sb3_folder_into_the_shipped_files(variant, sb3_folde
     from ewip_bullet.cli.train import export_main as main
 
     dest = tmp_path / variant
-    assert main([str(sb3_folders[variant]), str(dest)]) == 0
+    assert main([str(sb3_folders[variant]), str(dest)]) == 2 and not dest.exists()   # pickles: only on request
+    assert main([str(sb3_folders[variant]), str(dest), "--trust-pickle"]) == 0
     assert sorted(p.name for p in dest.iterdir()) == ["actor.safetensors", "policy.json", "policy.onnx"]
     got, want = (json.loads((f / "policy.json").read_text()) for f in (dest, _shipped(variant)))
     for key in ("format_version", "actor", "normalization", "algo", "env_id", "env_kwargs", "error_history",

@@ -197,12 +197,12 @@ def _trained_run(tmp_path, **over):
 
 def test_resume_with_another_config_is_refused_before_anything_changes(tmp_path):
     cfg, out = _trained_run(tmp_path)
-    before = {p.name: _md5(p) for p in out.iterdir() if p.is_file()}
+    before = {p.name: _md5(p) for p in out.iterdir() if p.is_file() and p.name != ".lock"}   # the lock names its holder
     other = tmp_path / "other.yaml"
     other.write_text(yaml.safe_dump(_ppo(n_timesteps=128, checkpoint_freq=32, gamma=0.9)))
     with pytest.raises(ConfigError, match="another config"):
         train(other, seed=0, out=out, resume=True, total_timesteps=256, progress_bar=False, verbose=0)
-    assert {p.name: _md5(p) for p in out.iterdir() if p.is_file()} == before
+    assert {p.name: _md5(p) for p in out.iterdir() if p.is_file() and p.name != ".lock"} == before
 
 
 def test_resume_falls_back_past_a_truncated_checkpoint(tmp_path, capsys):
@@ -215,7 +215,8 @@ def test_resume_falls_back_past_a_truncated_checkpoint(tmp_path, capsys):
     newest.write_bytes(newest.read_bytes()[: len(newest.read_bytes()) // 2])  # cut short
     assert latest_checkpoint(out).name == steps[0]
     assert "falling back" in capsys.readouterr().out
-    summary = train(cfg, seed=0, out=out, resume=True, total_timesteps=192, progress_bar=False, verbose=0)
+    summary = train(cfg, seed=0, out=out, resume=True, total_timesteps=192, progress_bar=False, verbose=0,
+                    trust_pickle=True)   # an SB3 checkpoint's model.zip
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "finished" and summary["env_steps"] >= 192
     assert meta["segments"][-1]["from_steps"] == int(steps[0][len("step_"):])

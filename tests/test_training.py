@@ -152,7 +152,9 @@ def test_smoke_run_writes_logs_checkpoints_and_summary(tmp_path, algo):
     ckdir = out / "checkpoints" / ck["checkpoint"]
     assert (ckdir / "model.zip").exists() and (ckdir / "state.json").exists()
     if algo == "ddpg":
-        assert (ckdir / "replay_buffer.npz").exists() and (ckdir / "vecnormalize.pkl").exists()
+        assert (ckdir / "replay_buffer.npz").exists() and (ckdir / "normalization.json").exists()
+    # no pickle but model.zip: the statistics as data, and each saved model's actor as a data-only policy
+    assert not list(out.rglob("*.pkl")) and (out / "final_model" / "policy.json").exists()
     assert list((out / "logs").rglob("events.out.tfevents*")) and list((out / "logs").rglob("progress.csv"))
     assert (out / "summary.md").read_text().count("|") > 10
     with pytest.raises(FileExistsError):
@@ -232,7 +234,8 @@ def test_resume_after_kill_9(tmp_path):
         assert steps - 1 <= buf["observations"].shape[0] <= steps
 
     total = steps + 300
-    summary = train(cfg, seed=0, out=out, total_timesteps=total, resume=True, progress_bar=False, verbose=0)
+    summary = train(cfg, seed=0, out=out, total_timesteps=total, resume=True, progress_bar=False, verbose=0,
+                    trust_pickle=True)
     run = json.loads((out / "run.json").read_text())
     assert run["segments"][-1]["from_steps"] == steps          # lost less than one checkpoint interval
     assert run["num_timesteps"] == total and run["status"] == "finished"
@@ -315,7 +318,7 @@ def test_resume_restores_the_trained_weights_and_replay_buffer(tmp_path):
         assert any(not torch.equal(before[k], trained[k]) for k in before if k.startswith(net)), net
 
     # Resume at the checkpoint's own step count: nothing left to train, so the networks must come back exactly.
-    train(cfg, seed=0, out=out, total_timesteps=400, resume=True, progress_bar=False, verbose=0)
+    train(cfg, seed=0, out=out, total_timesteps=400, resume=True, progress_bar=False, verbose=0, trust_pickle=True)
     final = DDPG.load(out / "final_model" / "model.zip", device="cpu").policy.state_dict()
     for key, value in trained.items():
         assert torch.equal(value, final[key]), key

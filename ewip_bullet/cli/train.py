@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="start the actor (and observation statistics) from a policy folder or a run folder, "
                         "e.g. to fine-tune in PyBullet a policy trained on the analytic backend")
     p.add_argument("--max-minutes", type=float, default=None, help="stop after this much total wall-clock time")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow unpickling (can run code from the file): needed to --resume a Stable-Baselines3 run "
+                        "(its checkpoint's model.zip) or to --init-from an older run; EWIP_TRUST_PICKLE=1 does the same")
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--stop-on-success", dest="stop_on_success", action="store_true", default=None,
                       help="stop at the first evaluation that completes the paper trajectory (overrides the config)")
@@ -52,14 +55,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.max_minutes is not None and not args.max_minutes > 0:
         p.error(f"--max-minutes must be positive, got {args.max_minutes}")
 
+    from ..controllers.policy import PickleRefusedError
+    from ..folder_lock import FolderBusyError
     from ..training.config import ConfigError
     from ..training.trainer import train
 
     try:
         train(args.config, seed=args.seed, out=args.out, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
               resume=args.resume, progress_bar=args.progress_bar, max_minutes=args.max_minutes,
-              stop_on_success=args.stop_on_success, init_from=args.init_from)
-    except (ConfigError, FileExistsError) as e:
+              stop_on_success=args.stop_on_success, init_from=args.init_from, trust_pickle=args.trust_pickle)
+    except (ConfigError, FileExistsError, PickleRefusedError, FolderBusyError) as e:
         print(f"ewip train: {e}", file=sys.stderr)
         return 2
     return 0
@@ -74,6 +79,9 @@ def export_main(argv: list[str] | None = None) -> int:
     p.add_argument("--which", choices=CHOICES, default="best_success")
     p.add_argument("--fallback", action="store_true", help="try the other models when --which is missing")
     p.add_argument("--force", action="store_true", help="replace DEST if it already holds files (e.g. a shipped policy)")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow unpickling a model saved only as Stable-Baselines3 files (an older run, an old-layout "
+                        "policy folder): it can run code from the file; EWIP_TRUST_PICKLE=1 does the same")
     args = p.parse_args(argv)
     dest = Path(args.dest)
     if not Path(args.run_dir).exists():
@@ -87,7 +95,8 @@ def export_main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        out = export_policy(args.run_dir, args.dest, args.which, fallback=args.fallback)
+        out = export_policy(args.run_dir, args.dest, args.which, fallback=args.fallback,
+                            trust_pickle=args.trust_pickle)
     except (FileNotFoundError, ValueError) as e:
         print(f"export: {e}", file=sys.stderr)
         return 2

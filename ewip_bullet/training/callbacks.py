@@ -88,14 +88,16 @@ class PaperEval(BaseCallback):
     from rest and the others from the env's start noise, and success needs every one.
     Saved: ``best_model`` (highest eval return), ``first_success`` (the first
     successful evaluation) and ``best_success`` (among successful evaluations, those
-    ending within half the tolerance first, then the lowest RMS x-tracking error), each a folder with ``model.zip`` and, when used,
-    ``vecnormalize.pkl``.
+    ending within half the tolerance first, then the lowest RMS x-tracking error), each a folder with ``model.zip``,
+    ``normalization.json`` when used and, given ``policy_meta``, the actor as a data-only policy
+    (:func:`~ewip_bullet.training.checkpoint.save_model_dir`).
     """
 
     def __init__(self, eval_env_fn: Callable[[], Any], run_dir: Path, state: RunState, eval_freq: int,
                  episode_logger: EpisodeLogger | None = None, stop_on_success: bool = False,
-                 eval_episodes: int = 1, verbose: int = 1) -> None:
+                 eval_episodes: int = 1, verbose: int = 1, policy_meta: dict[str, Any] | None = None) -> None:
         super().__init__(verbose)
+        self.policy_meta = policy_meta
         self.eval_env_fn = eval_env_fn
         self.run_dir = Path(run_dir)
         self.state = state
@@ -139,7 +141,9 @@ class PaperEval(BaseCallback):
     def _save(self, name: str) -> None:
         from .checkpoint import save_model_dir
 
-        save_model_dir(self.model, self.run_dir / name)
+        meta = None if self.policy_meta is None else {**self.policy_meta, "model": name, "steps": self.num_timesteps,
+                                                      "episodes": self.state.episodes}
+        save_model_dir(self.model, self.run_dir / name, meta)
 
     def _on_step(self) -> bool:
         if self.num_timesteps < self._next:

@@ -4,7 +4,8 @@ A checkpoint is a folder ``checkpoints/step_<N>/`` holding
 
 * ``model.zip`` — the SB3 model (weights, optimiser states, counters);
 * ``replay_buffer.npz`` — the filled part of the replay buffer (off-policy only);
-* ``vecnormalize.pkl`` — the observation/return normalisation statistics (if used);
+* ``normalization.json`` — the observation/return normalisation statistics (if used), as data
+  (:mod:`.normstats`; checkpoints of older runs hold SB3's pickled ``vecnormalize.pkl``);
 * ``state.json`` — env steps, episodes, wall-clock time, best evaluations.
 
 It is written as ``step_<N>.tmp/`` and renamed into place only when complete, and
@@ -43,20 +44,32 @@ def _fsync_dir(path: Path) -> None:
 def _write_model_files(model, folder: Path) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from .normstats import NORMALIZATION_FILE, save_statistics
+
     model.save(folder / "model.zip")
     env = model.get_env()
     if isinstance(env, VecNormalize):
-        env.save(str(folder / "vecnormalize.pkl"))
+        save_statistics(env, folder / NORMALIZATION_FILE)
 
 
-def save_model_dir(model, folder: Path) -> None:
-    """Save ``model.zip`` (+ ``vecnormalize.pkl``) into ``folder``, replacing it whole."""
+def save_model_dir(model, folder: Path, policy_meta: dict[str, Any] | None = None) -> None:
+    """Save ``model.zip`` (+ ``normalization.json``) into ``folder``, replacing it whole; with ``policy_meta``
+    (algorithm, env id and kwargs, control period, …) also its deterministic actor as a data-only policy
+    (``policy.json``, ``actor.safetensors``, ``policy.onnx``), which export, ``--init-from`` and the
+    evaluations read without unpickling anything."""
     folder = Path(folder)
     tmp = folder.with_name(folder.name + ".tmp")
     old = folder.with_name(folder.name + ".old")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     _write_model_files(model, tmp)
+    if policy_meta is not None:
+        from ..controllers.policy import save_policy
+        from .export import sb3_actor
+        from .normstats import observation_normalization
+
+        spec, state_dict = sb3_actor(model)
+        save_policy(tmp, spec, state_dict, observation_normalization(model.get_env()), policy_meta)
     if folder.exists():
         shutil.rmtree(old, ignore_errors=True)
         os.replace(folder, old)

@@ -3,15 +3,18 @@
     python -m ewip_bullet.training.export RUN_DIR policies/VARIANT [--which best_success]
     ewip train export RUN_DIR policies/VARIANT [--which ...]
 
-Converts the chosen model (SB3 ``model.zip`` + ``vecnormalize.pkl``, unpickled here: it is
-the project's own run) into the data-only format of :mod:`ewip_bullet.controllers.policy`
-(``actor.safetensors``, ``policy.onnx``) and writes ``policy.json``: algorithm, env id/kwargs,
+Writes the chosen model as the data-only format of :mod:`ewip_bullet.controllers.policy`
+(``actor.safetensors``, ``policy.onnx``) and ``policy.json``: algorithm, env id/kwargs,
 control period, error-history length, the actor, the normalisation statistics, the config,
 seed, env steps / episodes / wall-clock at which that model was saved, the run's totals,
 its evaluation on the paper trajectory and the git commit.
 
-``RUN_DIR`` may also be a policy folder in the old layout (``policy.json`` + ``model.zip``
-+ ``vecnormalize.pkl``, no ``run.json``): it is converted with its ``policy.json`` kept.
+Both learners save each model as a data-only policy too; it is read back through
+:func:`~ewip_bullet.controllers.policy.load_policy`, so a file changed since the run wrote it (its
+SHA-256 recorded there) is refused before anything is written, and nothing is unpickled. A model saved
+only as SB3 files (a run from before, or a policy folder in the old layout: ``policy.json`` +
+``model.zip`` + ``vecnormalize.pkl``, no ``run.json``, converted with its ``policy.json`` kept) is
+converted from its pickles only with the opt-in (``trust_pickle``, ``EWIP_TRUST_PICKLE=1``).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers.policy import ActorSpec, Normalization, save_policy
+from ..controllers.policy import ActorSpec, Normalization, load_policy, pickle_refused, save_policy, trusted
 
 #: Models a run saves, in the order tried when the requested one is missing.
 CHOICES = ("best_success", "first_success", "best_model", "final_model", "warm_start")
@@ -31,15 +34,16 @@ _STATE_KEY = {"best_success": "best_success", "first_success": "first_success", 
 
 
 def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_success",
-                  variant: str | None = None, fallback: bool = False) -> Path:
-    """Convert model ``which`` of ``run_dir`` into the data-only folder ``dest``; returns ``dest``."""
+                  variant: str | None = None, fallback: bool = False, trust_pickle: bool = False) -> Path:
+    """Write model ``which`` of ``run_dir`` as the data-only folder ``dest``; returns ``dest``. Raises
+    ``PickleRefusedError`` where only pickles hold the model and ``trust_pickle`` is not given."""
     run_dir, dest = Path(run_dir), Path(dest)
     if not (run_dir / "run.json").exists() and (run_dir / "policy.json").exists() and (run_dir / "model.zip").exists():
         # An old-layout shipped policy folder: convert it, keeping its provenance.
         meta = json.loads((run_dir / "policy.json").read_text())
         if variant:
             meta["variant"] = variant
-        return convert_sb3(run_dir, dest, meta)
+        return convert_sb3(run_dir, dest, meta, trust_pickle)
     if which not in CHOICES:
         raise ValueError(f"which must be one of {CHOICES}, got {which!r}")
     order = [which] + ([c for c in CHOICES if c != which] if fallback else [])
@@ -67,7 +71,6 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "physics_dt": env.get("physics_dt", 1e-3),
         "error_history": env.get("error_history", 0),
         "observation_dim": env.get("observation_dim"),
-        "normalize": (run_dir / chosen / "vecnormalize.pkl").exists(),
         "learner": run.get("learner", "sb3"),
         "model": chosen,
         "seed": run["seed"],
@@ -82,42 +85,52 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
         "commit": run.get("git_commit"),
         "config": run.get("config"),
     }
-    if (run_dir / chosen / "policy.json").exists():  # the jax learner saves data-only folders
+    if (run_dir / chosen / "policy.json").exists():  # a data-only actor (both learners save one)
         return copy_policy_folder(run_dir / chosen, dest, meta)
-    return convert_sb3(run_dir / chosen, dest, meta)
+    return convert_sb3(run_dir / chosen, dest, meta, trust_pickle)
 
 
 def copy_policy_folder(src: str | Path, dest: str | Path, meta: dict[str, Any]) -> Path:
-    """Write ``dest`` from the data-only folder ``src`` (a jax-learner model) with ``meta`` as its provenance:
-    the actor and normalisation are read back and written again, so ``policy.json`` describes them."""
-    from safetensors.torch import load_file
-
-    from ..controllers.policy import META_FILE, WEIGHTS_FILE
+    """Write ``dest`` from the data-only folder ``src`` (a run's saved model) with ``meta`` as its provenance:
+    ``src`` is loaded as any policy folder (its recorded hashes checked, torch and ONNX compared), then its
+    actor and normalisation are written again, so ``policy.json`` describes them."""
+    from ..controllers.policy import META_FILE
 
     src = Path(src)
-    data = json.loads((src / META_FILE).read_text())
-    spec = ActorSpec.from_dict(data["actor"])
-    norm = Normalization.from_dict(data.get("normalization"), spec.layers[0])
-    meta = {**meta, "normalize": norm is not None}
-    return save_policy(dest, spec, load_file(str(src / WEIGHTS_FILE)), norm, meta)
+    ctrl = load_policy(src)
+    spec = ActorSpec.from_dict(json.loads((src / META_FILE).read_text())["actor"])
+    meta = {**meta, "normalize": ctrl.normalization is not None}
+    return save_policy(dest, spec, ctrl.policy.net.state_dict(), ctrl.normalization, meta)
 
 
-def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any]) -> Path:
-    """Write the data-only folder ``dest`` from the SB3 ``src/model.zip`` (+ ``src/vecnormalize.pkl``).
+def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any], trust_pickle: bool = False) -> Path:
+    """Write the data-only folder ``dest`` from the SB3 ``src/model.zip`` (+ its normalisation statistics:
+    ``normalization.json``, else an older run's ``vecnormalize.pkl``).
 
-    Unpickles both: only for the project's own, trusted files. ``meta`` (algorithm first) goes into
+    ``model.zip`` holds cloudpickled entries: it is loaded only when trusted (``trust_pickle`` or
+    ``EWIP_TRUST_PICKLE=1``), else ``PickleRefusedError``. ``meta`` (algorithm first) goes into
     ``policy.json`` with the actor and normalisation entries added. Stale SB3 files in ``dest`` are removed
     so the folder stays data only."""
     import stable_baselines3
 
+    from .normstats import NORMALIZATION_FILE
+
     src, dest = Path(src), Path(dest)
+    if not trusted(trust_pickle):
+        raise pickle_refused(src / "model.zip", " (the model holds no data-only actor to export instead)")
     cls = getattr(stable_baselines3, str(meta["algo"]).upper(), None)
     if cls is None:
         raise ValueError(f"unknown algorithm {meta['algo']!r}")
     model = cls.load(src / "model.zip", device="cpu", print_system_info=False)
     spec, state_dict = sb3_actor(model)
     norm = None
-    if (src / "vecnormalize.pkl").exists():
+    if (src / NORMALIZATION_FILE).exists():
+        data = json.loads((src / NORMALIZATION_FILE).read_text())
+        if data.get("norm_obs"):
+            norm = Normalization(np.asarray(data["obs_rms"]["mean"], dtype=np.float64),
+                                 np.asarray(data["obs_rms"]["var"], dtype=np.float64),
+                                 float(data["clip_obs"]), float(data["epsilon"]))
+    elif (src / "vecnormalize.pkl").exists():
         with open(src / "vecnormalize.pkl", "rb") as f:
             stats = pickle.load(f)
         if getattr(stats, "norm_obs", True):

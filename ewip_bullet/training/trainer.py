@@ -10,7 +10,13 @@ Run folder layout::
     evaluations.csv       one row per evaluation on the paper trajectory
     logs/segment_<k>/     SB3 progress.csv + TensorBoard events (one segment per start/resume)
     checkpoints/          atomic checkpoints (see checkpoint.py), latest.json
-    best_model/ first_success/ best_success/ final_model/   model.zip (+ vecnormalize.pkl)
+    best_model/ first_success/ best_success/ final_model/   model.zip (+ normalization.json) and the actor as a
+                          data-only policy (policy.json, actor.safetensors, policy.onnx)
+    .lock                 held while a process trains the run (one writer per run folder)
+
+Nothing here unpickles a file unless the caller opts in (``trust_pickle``, ``EWIP_TRUST_PICKLE=1``): only
+resuming a Stable-Baselines3 run needs it (its checkpoint's ``model.zip`` holds cloudpickled entries), and
+runs written before the normalisation statistics were kept as data.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
+from ..controllers.policy import PickleRefusedError, pickle_refused, trusted
+from ..folder_lock import LOCK_NAME, lock_folder
 from ..task import SUCCESS_TOLERANCE
 from .checkpoint import latest_checkpoint, load_replay_buffer
 from .config import (
@@ -41,6 +49,8 @@ from .config import (
     build_policy_kwargs,
     load_config,
 )
+from .normstats import NORMALIZATION_FILE
+from .normstats import restore as restore_normalization
 from .runlog import truncate_csv
 from .runstate import RunState, write_json_atomic
 
@@ -121,7 +131,8 @@ _OBSERVATION_OPTIONS = ("relative_observation", "reference_preview", "integral_e
 
 
 @contextlib.contextmanager
-def init_source(source: str | Path, env_kwargs: dict[str, Any] | None, control_dt: float | None):
+def init_source(source: str | Path, env_kwargs: dict[str, Any] | None, control_dt: float | None,
+                trust_pickle: bool = False):
     """``--init-from``'s source as a loaded controller (either learner): a data-only policy folder, or a run
     folder (its best_success, else final_model, else best_model, exported first: the project's own run).
     Checks what must match whatever the learner: the control period and the observation options."""
@@ -136,7 +147,10 @@ def init_source(source: str | Path, env_kwargs: dict[str, Any] | None, control_d
             choice = next((w for w in ("best_success", "final_model", "best_model") if (source / w).exists()), None)
             if choice is None:
                 raise ConfigError(f"--init-from {source}: the run has no best_success, final_model or best_model")
-            source = export_policy(source, Path(tmp) / "policy", which=choice)
+            try:
+                source = export_policy(source, Path(tmp) / "policy", which=choice, trust_pickle=trust_pickle)
+            except (OSError, ValueError) as err:  # a pickle not opted into, a changed file: named
+                raise ConfigError(f"--init-from {source}: {err}") from None
         try:
             ctrl = load_policy(source)
         except (OSError, ValueError) as err:
@@ -154,7 +168,7 @@ def init_source(source: str | Path, env_kwargs: dict[str, Any] | None, control_d
 
 
 def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any] | None = None,
-                     control_dt: float | None = None) -> dict[str, Any]:
+                     control_dt: float | None = None, trust_pickle: bool = False) -> dict[str, Any]:
     """Start ``model`` from a trained actor (:func:`init_source`): the actor's weights are copied (the
     critic starts fresh) and, with ``VecNormalize``, its observation statistics. Returns the source's
     metadata. The architectures must match."""
@@ -163,7 +177,7 @@ def init_from_policy(model, venv, source: str | Path, env_kwargs: dict[str, Any]
 
     from .export import sb3_actor
 
-    with init_source(source, env_kwargs, control_dt) as (source, ctrl):
+    with init_source(source, env_kwargs, control_dt, trust_pickle) as (source, ctrl):
         normalizes = isinstance(venv, VecNormalize) and venv.norm_obs
         if normalizes != (ctrl.normalization is not None):
             raise ConfigError(f"--init-from {source}: the policy was trained "
@@ -324,22 +338,53 @@ def _load_json(path: Path) -> dict[str, Any]:
         return {}
 
 
-def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, resume: bool):
+#: What other tools put in a run folder before its run starts: a study's log, a tune trial's lock, the lock.
+_BEFORE_THE_RUN = ("study.log", ".tune.lock", LOCK_NAME)
+
+
+def check_run_folder(out: Path, config_path: str | Path) -> None:
+    """``--out`` must be a new or empty folder, a run folder (``run.json``), or one holding only what a study
+    or a tune puts there before its run starts (the config trained among it): never a folder of other files."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a run folder")
+    if (out / "run.json").exists():
+        return
+    own = set(_BEFORE_THE_RUN)
+    if Path(config_path).resolve().parent == out.resolve():
+        own.add(Path(config_path).name)
+    others = sorted(p.name for p in out.iterdir() if p.name not in own)
+    if others:
+        raise ConfigError(f"--out {out} is not a run folder (no run.json) and holds other files "
+                          f"({', '.join(others[:5])}{', ...' if len(others) > 5 else ''}); give a new or empty folder")
+
+
+def open_run(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, resume: bool,
+             trust_pickle: bool = False):
     """Start or resume the run folder ``out`` (either learner): find the checkpoint to resume, trim the
     logs written after it, write ``run.json`` (status ``running``) and ``config.yaml``. Returns
-    ``(meta, state, ckpt, done_steps, segment, env_info)``."""
+    ``(meta, state, ckpt, done_steps, segment, env_info)``. A resume must give the run's config and seed,
+    and a Stable-Baselines3 checkpoint (a pickle) is resumed only when trusted; all checked before anything
+    in the folder changes."""
     if not resume and (out / "run.json").exists():
         raise FileExistsError(f"{out} already holds a run; use --resume to continue it or choose another --out")
     if resume and (out / "run.json").exists():
-        before = _load_json(out / "run.json").get("config")
-        if before is not None and before != cfg.to_dict():  # checked before anything in the folder changes
+        recorded = _load_json(out / "run.json")
+        before = recorded.get("config")
+        if before is not None and before != cfg.to_dict():
             raise ConfigError(f"--resume {out}: the run was trained from another config than {config_path} "
                               f"(compare {out / 'config.yaml'}); resume it with that one or choose another --out")
+        if recorded.get("seed") is not None and int(recorded["seed"]) != int(seed):
+            raise ConfigError(f"--resume {out}: the run was trained with --seed {recorded['seed']}, not {seed}; "
+                              f"resume it with --seed {recorded['seed']} or choose another --out")
     try:  # the env's own checks of env_kwargs, before the run folder exists
         env_info = _env_info(cfg.env_id, cfg.env_kwargs)
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{config_path}: {cfg.algo}: env_kwargs: {err}") from None
     ckpt = latest_checkpoint(out) if resume else None
+    if ckpt is not None and (ckpt / "model.zip").exists() and not trusted(trust_pickle):
+        raise pickle_refused(ckpt / "model.zip", " to resume a Stable-Baselines3 run (its optimiser and counters)")
     out.mkdir(parents=True, exist_ok=True)
     meta = _load_json(out / "run.json") if ckpt is not None else {}
     if ckpt is not None:
@@ -394,11 +439,13 @@ def report(summary: dict[str, Any], status: str) -> None:
 def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | None = None,
           total_timesteps: int | None = None, resume: bool = False, progress_bar: bool | None = None,
           max_minutes: float | None = None, verbose: int = 1,
-          stop_on_success: bool | None = None, init_from: str | Path | None = None) -> dict[str, Any]:
+          stop_on_success: bool | None = None, init_from: str | Path | None = None,
+          trust_pickle: bool = False) -> dict[str, Any]:
     """Train one variant; returns the run summary. See the module docstring for the outputs.
 
     A config with ``learner: jax`` trains with the jitted learner (:mod:`ewip_bullet.training.fast`)
-    into the same run folder layout."""
+    into the same run folder layout. One process at a time trains a run folder (its ``.lock``);
+    ``trust_pickle`` allows resuming a Stable-Baselines3 checkpoint and reading an older run's pickles."""
     cfg = load_config(config_path)
     if n_envs is not None:
         cfg.n_envs = int(n_envs)
@@ -407,11 +454,32 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     if stop_on_success is not None:
         cfg.stop_on_success = bool(stop_on_success)
     out = Path(out)
-    if cfg.learner == "jax":
-        from .fast.trainer import train_fast
+    check_run_folder(out, config_path)
+    fresh = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    lock = lock_folder(out, f"ewip train {out}")
+    try:
+        if cfg.learner == "jax":
+            from .fast.trainer import train_fast
 
-        return train_fast(cfg, config_path, seed, out, resume=resume, max_minutes=max_minutes, verbose=verbose,
-                          init_from=init_from)
+            return train_fast(cfg, config_path, seed, out, resume=resume, max_minutes=max_minutes, verbose=verbose,
+                              init_from=init_from, trust_pickle=trust_pickle)
+        return _train_sb3(cfg, config_path, seed, out, resume, progress_bar, max_minutes, verbose, init_from,
+                          trust_pickle)
+    except (ConfigError, PickleRefusedError):
+        if fresh:  # no half-made run folder: a corrected rerun must not need --resume
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        lock.release()
+        if fresh and out.is_dir() and [p.name for p in out.iterdir()] == [LOCK_NAME]:
+            shutil.rmtree(out, ignore_errors=True)
+
+
+def _train_sb3(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, resume: bool,
+               progress_bar: bool | None, max_minutes: float | None, verbose: int, init_from: str | Path | None,
+               trust_pickle: bool) -> dict[str, Any]:
+    """:func:`train` with Stable-Baselines3."""
     import torch
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import set_random_seed
@@ -421,8 +489,7 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
 
     if cfg.warm_start is not None and init_from is not None:
         raise ConfigError(f"{config_path}: warm_start and --init-from both set the starting policy; use one")
-    fresh_folder = not out.exists()
-    meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)
+    meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume, trust_pickle)
     torch.set_num_threads(cfg.torch_threads)
 
     # Seeds: env k of segment s gets seed + k + 1000 s, so a resumed run does not replay
@@ -431,13 +498,21 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
     set_random_seed(env_seed)
     venv = make_train_vec_env(cfg, env_seed)
     if cfg.normalize is not None:
-        if ckpt is not None and (ckpt / "vecnormalize.pkl").exists():
-            venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
+        resumed = ckpt is not None and any((ckpt / f).exists() for f in (NORMALIZATION_FILE, "vecnormalize.pkl"))
+        if resumed:
+            if (ckpt / NORMALIZATION_FILE).exists():
+                venv = restore_normalization(venv, ckpt / NORMALIZATION_FILE)
+            else:  # an older checkpoint's pickle: trusted, as its model.zip had to be (open_run)
+                venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv)
             # A warm start's frozen statistics stay frozen (warm_start.freeze_normalization).
             venv.training = not (cfg.warm_start is not None and cfg.warm_start.freeze_normalization)
         else:
             venv = VecNormalize(venv, gamma=cfg.hyperparams.get("gamma", 0.99), **cfg.normalize)
 
+    # What the data-only actor of each saved model records (as the jitted learner's).
+    policy_meta = {"algo": cfg.algo, "learner": "sb3", "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs,
+                   "control_dt": env_info.get("control_dt"), "physics_dt": env_info.get("physics_dt", 1e-3),
+                   "error_history": env_info.get("error_history", 0), "seed": int(seed)}
     algo_cls = algorithm_class(cfg.algo)
     if ckpt is not None:
         model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu", print_system_info=False)
@@ -453,16 +528,9 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
         try:
             model = algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
         except (TypeError, ValueError, AssertionError) as err:  # SB3's own checks of the settings
-            if fresh_folder:  # no half-made run folder: a corrected rerun must not need --resume
-                shutil.rmtree(out, ignore_errors=True)
             raise ConfigError(f"{config_path}: {cfg.algo}: Stable-Baselines3 refused the settings: {err}") from None
         if init_from is not None:
-            try:
-                source = init_from_policy(model, venv, init_from, cfg.env_kwargs, env_info.get("control_dt"))
-            except ConfigError:
-                if fresh_folder:  # leave no half-made run behind: a corrected rerun must not need --resume
-                    shutil.rmtree(out, ignore_errors=True)
-                raise
+            source = init_from_policy(model, venv, init_from, cfg.env_kwargs, env_info.get("control_dt"), trust_pickle)
             meta["init_from"] = {"path": str(init_from), "variant": source.get("variant"),
                                  "git_commit": source.get("git_commit")}
             print(f"[train] actor initialised from {init_from}", flush=True)
@@ -475,14 +543,14 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
             meta["warm_start"] = warm_start_ppo(
                 model, venv, cfg.warm_start, functools.partial(make_env, cfg.env_id, cfg.env_kwargs, cfg.wrappers),
                 int(seed), out=out, gamma=float(cfg.hyperparams.get("gamma", 0.99)), verbose=verbose)
-            save_model_dir(model, out / "warm_start")
+            save_model_dir(model, out / "warm_start", {**policy_meta, "model": "warm_start", "steps": 0})
             write_json_atomic(out / "run.json", meta)
     model.set_logger(configure(str(out / "logs" / f"segment_{segment}"), ["csv", "tensorboard"]))
 
     episode_logger = EpisodeLogger(out / "episodes.csv", state)
     evaluator = PaperEval(functools.partial(make_eval_env, cfg.env_id, cfg.env_kwargs), out, state,
                           cfg.eval_freq, episode_logger, stop_on_success=cfg.stop_on_success,
-                          eval_episodes=cfg.eval_episodes, verbose=verbose)
+                          eval_episodes=cfg.eval_episodes, verbose=verbose, policy_meta=policy_meta)
     checkpointer = Checkpointer(out, state, cfg.checkpoint_freq, episode_logger)
     callbacks = [episode_logger, evaluator, checkpointer]
     if max_minutes is not None:
@@ -515,7 +583,8 @@ def train(config_path: str | Path, seed: int, out: str | Path, n_envs: int | Non
             checkpointer.save()
         from .checkpoint import save_model_dir
 
-        save_model_dir(model, out / "final_model")
+        save_model_dir(model, out / "final_model", {**policy_meta, "model": "final_model",
+                                                    "steps": model.num_timesteps, "episodes": state.episodes})
         close_run(out, meta, state, model.num_timesteps, status)
         venv.close()
         if previous_handler is not None:

@@ -172,14 +172,14 @@ def load_learner_checkpoint(path: Path, template):
 
 # ----------------------------------------------------------------------------- init-from
 
-def init_actor_from(learner, st, source: Path, cfg: TrainConfig, control_dt: float | None):
+def init_actor_from(learner, st, source: Path, cfg: TrainConfig, control_dt: float | None, trust_pickle: bool = False):
     """Start the actor (and the observation statistics) from a policy folder or a run folder
     (:func:`~ewip_bullet.training.trainer.init_source`'s checks, then normalisation and layer sizes)."""
     import jax.numpy as jnp
 
     from ..trainer import init_source
 
-    with init_source(source, cfg.env_kwargs, control_dt) as (source, ctrl):
+    with init_source(source, cfg.env_kwargs, control_dt, trust_pickle) as (source, ctrl):
         meta = ctrl.meta
         if learner.s.norm_obs != (ctrl.normalization is not None):
             raise ConfigError(f"--init-from {source}: the policy was trained "
@@ -230,8 +230,11 @@ def _episode_rows(records: dict[str, Any], base_steps: int, n_envs: int, state: 
 
 
 def train_fast(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, resume: bool = False,
-               max_minutes: float | None = None, verbose: int = 1, init_from: str | Path | None = None) -> dict[str, Any]:
-    """Train ``cfg`` (``learner: jax``) into the run folder ``out``; returns the run summary."""
+               max_minutes: float | None = None, verbose: int = 1, init_from: str | Path | None = None,
+               trust_pickle: bool = False) -> dict[str, Any]:
+    """Train ``cfg`` (``learner: jax``) into the run folder ``out`` (:func:`~ewip_bullet.training.trainer.train`
+    holds its lock and removes a new folder that a refusal leaves half-made); returns the run summary.
+    ``trust_pickle``: for ``init_from`` an older SB3 run whose statistics are a pickle."""
     import jax
 
     from ..trainer import (
@@ -243,23 +246,17 @@ def train_fast(cfg: TrainConfig, config_path: str | Path, seed: int, out: Path, 
         write_summary,
     )
 
-    fresh_folder = not out.exists()
     use_compilation_cache()
     env = make_jax_env(cfg)  # everything a config can get wrong fails here, before the run folder exists
     learner = learner_for(cfg, env)
-    meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume)
+    meta, state, ckpt, done_steps, segment, env_info = open_run(cfg, config_path, seed, out, resume, trust_pickle)
     template = jax.jit(learner.init)(jax.random.key(int(seed)))  # jitted: eager init compiles op by op
     if ckpt is not None:
         st = load_learner_checkpoint(ckpt, template)
     else:
         st = template
         if init_from is not None:
-            try:
-                st, source = init_actor_from(learner, st, Path(init_from), cfg, env_info.get("control_dt"))
-            except ConfigError:
-                if fresh_folder:  # leave no half-made run behind: a corrected rerun must not need --resume
-                    shutil.rmtree(out, ignore_errors=True)
-                raise
+            st, source = init_actor_from(learner, st, Path(init_from), cfg, env_info.get("control_dt"), trust_pickle)
             meta["init_from"] = {"path": str(init_from), "variant": source.get("variant"),
                                  "git_commit": source.get("git_commit")}
             print(f"[train] actor initialised from {init_from}", flush=True)
