@@ -411,7 +411,23 @@ def run_study(study: Study, out: Path, address: str | None = None, max_concurren
     ``select_runs``); write summary.csv and study.json; 1 if any run failed."""
     import ray
 
+    from .folder_lock import FolderBusyError, lock_folder
+
     out.mkdir(parents=True, exist_ok=True)
+    try:  # one study per folder: a second would resume the first's running runs and record them failed
+        lock = lock_folder(out, f"ewip study {study.path.name}")
+    except FolderBusyError as err:
+        raise StudyError(str(err)) from None
+    try:
+        return _run_study(study, out, address, max_concurrent, only)
+    finally:
+        lock.release()
+
+
+def _run_study(study: Study, out: Path, address: str | None, max_concurrent: int | None,
+               only: list[int] | None) -> int:
+    import ray
+
     started, t0 = _now(), time.monotonic()
     order = list(range(len(study.runs))) if only is None else only
     todo = [i for i in order if study.runs[i].action != "skip"]   # indices into study.runs
