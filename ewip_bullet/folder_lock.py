@@ -45,11 +45,14 @@ class FolderLock:
         self.release()
 
 
-def lock_file(path: str | Path, holder: str, remove: bool = False) -> FolderLock:
+def lock_file(path: str | Path, holder: str, remove: bool = False, subject: str | Path | None = None) -> FolderLock:
     """Take the lock on the file ``path`` (created if missing) for ``holder`` (e.g. ``"ewip train"``), or
     raise :class:`FolderBusyError` naming the process that holds it. ``remove``: delete the file on release
-    (for a lock beside a folder rather than inside it)."""
+    (for a lock beside a folder rather than inside it); ``subject``: what the message says is in use (default:
+    the folder of a ``.lock``, else ``path``)."""
     path = Path(path)
+    if subject is None:
+        subject = path.parent if path.name == LOCK_NAME else path
     for _ in range(10):  # the file can be removed by its releasing holder between our open and our lock
         handle = open(path, "a+")
         try:
@@ -58,8 +61,7 @@ def lock_file(path: str | Path, holder: str, remove: bool = False) -> FolderLock
             handle.seek(0)
             who = handle.read().strip() or "another process"
             handle.close()
-            raise FolderBusyError(f"{path.parent if path.name == LOCK_NAME else path} is in use by {who}; "
-                                  "wait for it to end, or use another folder") from None
+            raise FolderBusyError(f"{subject} is in use by {who}; wait for it to end, or use another folder") from None
         try:
             same = os.path.samestat(os.fstat(handle.fileno()), os.stat(path))
         except FileNotFoundError:

@@ -115,16 +115,14 @@ def test_ewip_train_warm_starts_and_exports_the_warm_started_policy(tmp_path):
     from ewip_bullet.training import train
     from ewip_bullet.training.export import export_policy
 
-    import pickle
-
     cfg = tmp_path / "bc.yaml"
     cfg.write_text(yaml.safe_dump(_config(freeze_normalization=True)))
     out = tmp_path / "run"
     train(cfg, seed=0, out=out, progress_bar=False, verbose=0)
     # freeze_normalization: PPO's steps left the statistics the warm start set.
-    stats = [pickle.load(open(out / w / "vecnormalize.pkl", "rb")) for w in ("warm_start", "final_model")]
-    np.testing.assert_array_equal(stats[0].obs_rms.mean, stats[1].obs_rms.mean)
-    np.testing.assert_array_equal(stats[0].ret_rms.var, stats[1].ret_rms.var)
+    stats = [json.loads((out / w / "normalization.json").read_text()) for w in ("warm_start", "final_model")]
+    np.testing.assert_array_equal(stats[0]["obs_rms"]["mean"], stats[1]["obs_rms"]["mean"])
+    np.testing.assert_array_equal(stats[0]["ret_rms"]["var"], stats[1]["ret_rms"]["var"])
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "finished" and [r["round"] for r in meta["warm_start"]["rounds"]] == [0, 1]
     assert (out / "warm_start" / "model.zip").exists() and (out / "warm_start.csv").exists()

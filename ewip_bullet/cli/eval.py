@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import os
 import shutil
 import signal
@@ -20,6 +19,8 @@ import time
 from pathlib import Path
 
 from .. import evaluation as ev
+from ..folder_lock import FolderBusyError, lock_file
+from ..manifest import files_in, foreign_files, write_manifest
 from ..pages.eval_page import PAGE_NAME, write_eval_page
 from ..params import EWIPParams
 from ..video import slugify
@@ -92,13 +93,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     # The run writes into a fresh sibling folder that replaces --out only once complete: a failed or
     # interrupted run leaves the earlier results whole, and a replaced run leaves no stale files behind.
+    lock = None
     try:  # before any rollout: a folder that cannot be written fails now, in one line
         final.parent.mkdir(parents=True, exist_ok=True)
-        for stale in final.parent.glob(f"{_TEMP_PREFIX}{final.name}.*"):  # what a killed run left
+        # One ewip eval per --out (a lock beside it: the folder itself is replaced), then what a killed run left.
+        lock = lock_file(final.parent / f".{final.name}{_LOCK_SUFFIX}", f"ewip eval --out {final}", remove=True,
+                         subject=final)
+        for stale in final.parent.glob(f"{_TEMP_PREFIX}{final.name}.*"):
             shutil.rmtree(stale, ignore_errors=True)
         out = Path(tempfile.mkdtemp(prefix=f"{_TEMP_PREFIX}{final.name}.", dir=final.parent))
-    except OSError as err:
-        print(f"ewip eval: cannot write the results folder {final}: {err.strerror or err}", file=sys.stderr)
+    except (OSError, FolderBusyError) as err:
+        if lock is not None:
+            lock.release()
+        busy = isinstance(err, FolderBusyError)
+        print(f"ewip eval: {err if busy else f'cannot write the results folder {final}: {err.strerror or err}'}",
+              file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, _terminate)   # a kill (SIGTERM) cleans up as Ctrl-C does
     params = EWIPParams()
@@ -113,19 +122,22 @@ def main(argv: list[str] | None = None) -> int:
                 pool = stack.enter_context(RenderPool(config.video.workers)).start()
             rc = _run(args, config, controllers, out, params, start, pool)
         if rc == 0:
-            (out / MARKER).write_text(json.dumps({"config": str(Path(args.config).resolve()),
-                                                  "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
+            write_manifest(out, MARKER, files_in(out), {"config": str(Path(args.config).resolve()),
+                                                        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
             _replace_folder(out, final)
             _say(f"done in {time.perf_counter() - start:.0f} s; results in {final}; open {final / PAGE_NAME}")
         return rc
     finally:
         shutil.rmtree(out, ignore_errors=True)
+        lock.release()
 
 
-#: Where a run writes until it is complete (a hidden sibling of --out), and the file that marks a results
-#: folder as ``ewip eval``'s, so that ``--force`` never replaces a folder of anything else.
+#: Where a run writes until it is complete (a hidden sibling of --out), the file that marks a results
+#: folder as ``ewip eval``'s and lists the files it wrote (``--force`` replaces a folder holding only
+#: those), and the lock beside --out that one run at a time holds.
 _TEMP_PREFIX = ".ewip-eval-"
 MARKER = ".ewip_eval"
+_LOCK_SUFFIX = ".ewip-eval.lock"
 
 
 def _terminate(signum, frame):
@@ -149,9 +161,15 @@ def _results_folder(out: str, force: bool) -> tuple[Path, str]:
     if final.is_dir() and any(final.iterdir()):
         if not force:
             return final, f"{given} holds earlier results; pass --force to replace them, or another --out"
-        if not ((final / MARKER).exists() or (final / "metrics.csv").exists()):
-            return final, (f"{given} holds files that are not ewip eval results (no {MARKER} or metrics.csv); "
-                           "refusing to replace it, even with --force")
+        foreign = foreign_files(final, MARKER)
+        if foreign is None:
+            return final, (f"{given} holds files that are not ewip eval results (no {MARKER} listing the files "
+                           "ewip eval wrote there); refusing to replace it, even with --force: remove it yourself "
+                           "or give another --out")
+        if foreign:
+            return final, (f"{given} holds files ewip eval did not write ({', '.join(foreign[:5])}"
+                           f"{', ...' if len(foreign) > 5 else ''}); --force replaces only its own results: move "
+                           "them out, or give another --out")
     return final, ""
 
 

@@ -22,8 +22,8 @@ _SETTINGS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "eps
 def save_statistics(venv, path: Path) -> None:
     """Write a ``VecNormalize``'s statistics and settings to ``path`` as JSON."""
     def rms(r) -> dict[str, Any]:
-        return {"mean": np.asarray(r.mean, dtype=np.float64).tolist(), "var": np.asarray(r.var, dtype=np.float64).tolist(),
-                "count": float(r.count)}
+        return {"mean": np.asarray(r.mean, dtype=np.float64).tolist(),
+                "var": np.asarray(r.var, dtype=np.float64).tolist(), "count": float(r.count)}
 
     write_json_atomic(Path(path), {**{k: getattr(venv, k) for k in _SETTINGS}, "training": bool(venv.training),
                                    "obs_rms": rms(venv.obs_rms), "ret_rms": rms(venv.ret_rms)})
@@ -53,5 +53,5 @@ def observation_normalization(venv) -> Normalization | None:
     (None when it does not normalise observations)."""
     if not getattr(venv, "norm_obs", False):
         return None
-    return Normalization(np.asarray(venv.obs_rms.mean, dtype=np.float64), np.asarray(venv.obs_rms.var, dtype=np.float64),
-                         float(venv.clip_obs), float(venv.epsilon))
+    return Normalization(np.asarray(venv.obs_rms.mean, dtype=np.float64),
+                         np.asarray(venv.obs_rms.var, dtype=np.float64), float(venv.clip_obs), float(venv.epsilon))
