@@ -4,12 +4,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# check_urdf (URDF validation in the tests) comes from Debian's liburdfdom-tools.
-if ! command -v check_urdf >/dev/null 2>&1; then
+# Debian packages the tests use: check_urdf (URDF validation) from liburdfdom-tools, and chromium, the
+# headless browser that loads the results pages (driven by Playwright, a test extra; nothing downloaded).
+apt=()
+command -v check_urdf >/dev/null 2>&1 || apt+=(liburdfdom-tools)
+command -v chromium >/dev/null 2>&1 || apt+=(chromium)
+if [ ${#apt[@]} -gt 0 ]; then
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools >/dev/null
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${apt[@]}" >/dev/null
   else
-    echo "note: check_urdf not found and cannot apt-get install liburdfdom-tools; its test will be skipped" >&2
+    echo "note: cannot apt-get install ${apt[*]} (not root, or no apt-get); the tests that need them will be skipped" >&2
   fi
 fi
 

@@ -71,7 +71,7 @@ _SCRIPT = """
 function compareCells(a, b, ascending) {
   if (a === "" || b === "") return (a === "") - (b === "");
   const x = Number(a), y = Number(b);
-  const d = (isNaN(x) || isNaN(y)) ? a.localeCompare(b) : x - y;
+  const d = (isNaN(x) || isNaN(y)) ? (a < b ? -1 : a > b ? 1 : 0) : x - y;
   return ascending ? d : -d;
 }
 for (const table of document.querySelectorAll("table.sortable")) {
@@ -101,7 +101,7 @@ if (synced.length) {
     }
   };
   lead.addEventListener("play", follow);
-  lead.addEventListener("pause", () => rest.forEach(v => v.pause()));
+  lead.addEventListener("pause", () => { if (!lead.ended) rest.forEach(v => v.pause()); });  // the rest end on their own
   lead.addEventListener("seeked", follow);
   lead.addEventListener("timeupdate", follow);
   lead.addEventListener("ratechange", () => rest.forEach(v => { v.playbackRate = lead.playbackRate; }));
