@@ -160,6 +160,28 @@ def substep(xp, fns: dict[str, Callable], pv: tuple, c: dict, q: tuple, tau, f_i
     return (x + dt * xd, th + dt * thd, l + dt * ld, xd, thd, ld), invalid
 
 
+#: How far a start may be from rolling on the ground and still count as rolling: |z − R_w| [m], |ż| [m/s],
+#: |φ̇ − ẋ / R_w| [rad/s].
+ROLLING_TOLERANCE = 1e-3
+
+
+def check_rolling(state, wheel_radius: float, where: str) -> None:
+    """Refuse a 10-state that does not roll on the ground (z = R_w, ż = 0, φ̇ = ẋ / R_w), naming ``where`` and
+    the value. :meth:`AnalyticSim.reset` imposes that constraint on whatever it is given; the envs refuse a
+    start that breaks it, so the analytic backend never silently starts from another state than PyBullet would
+    (which keeps a slipping φ̇ = 0 at ẋ = 1 m/s as given)."""
+    s = np.asarray(state, dtype=float)
+    x_dot, phi_dot = float(s[5]), float(s[8])
+    if abs(s[1] - wheel_radius) > ROLLING_TOLERANCE or abs(s[6]) > ROLLING_TOLERANCE:
+        raise ValueError(f"{where}: z={float(s[1])}, z_dot={float(s[6])}: the analytic model's wheel rolls on the "
+                         f"ground (z = wheel_radius = {wheel_radius} m, z_dot = 0); an airborne start needs "
+                         "backend='pybullet'")
+    if abs(phi_dot - x_dot / wheel_radius) > ROLLING_TOLERANCE:
+        raise ValueError(f"{where}: phi_dot={phi_dot} with x_dot={x_dot}: the analytic model's wheel rolls without "
+                         f"slipping (phi_dot = x_dot / wheel_radius = {x_dot / wheel_radius:.6g} rad/s); give that "
+                         "phi_dot, or a slipping start with backend='pybullet'")
+
+
 def _rows(value: float | np.ndarray, idx: np.ndarray) -> float | np.ndarray:
     """Rows ``idx`` of a per-robot constant (a float while all robots share it)."""
     return value[idx] if isinstance(value, np.ndarray) else value

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tempfile
 from typing import Sequence
 
@@ -47,7 +48,8 @@ class EWIPSim:
     Args:
         params: the robot; its URDF is generated from these values.
         physics_dt: the physics step [s] (1 kHz by default).
-        gui: open PyBullet's GUI instead of the headless DIRECT client.
+        gui: open PyBullet's GUI instead of the headless DIRECT client (a ``RuntimeError`` on Linux without
+            ``DISPLAY``: PyBullet would end the process).
 
     Each instance owns one physics client; call :meth:`close` or use it as a
     context manager to release it.
@@ -58,6 +60,10 @@ class EWIPSim:
             raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
         if not (np.isfinite(physics_dt) and 0 < physics_dt <= 0.05):
             raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI client exits the whole process (no exception) when it finds no X display.
+            raise RuntimeError("PyBullet's GUI (render_mode='human') needs a display and DISPLAY is not set (a "
+                               "headless machine?); use render_mode='rgb_array' for frames")
         self.params = params
         self.physics_dt = float(physics_dt)
         self._cid: int | None = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)

@@ -38,6 +38,7 @@ import math
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -55,7 +56,10 @@ from .training.runstate import write_json_atomic
 DONE_STATUSES = ("finished", "stopped")
 
 ALGORITHMS = ("ddpg", "ppo")
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+#: A variant name: a run folder name, so a letter or digit first (never "." or ".."), at most 64 characters.
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+#: How long a Ray address is given to answer before the study gives up [s] (Ray itself retries for minutes).
+ADDRESS_TIMEOUT_S = 10.0
 
 SUMMARY_FIELDS = ("variant", "seed", "config", "overrides", "status", "action", "env_steps", "episodes",
                   "minutes", "success", "rms_x_error", "final_x_error", "return", "first_success_steps",
@@ -193,7 +197,8 @@ def load_study(path: str | Path, out: str | Path) -> Study:
     for name, var in parsed.variants.items():
         where = f"{path}: variants.{name}"
         if not isinstance(name, str) or not _NAME.match(name):
-            raise StudyError(f"{path}: variant name {name!r} must be letters, digits, '_', '.' or '-'")
+            raise StudyError(f"{path}: variant name {name!r} must be 1-64 letters, digits, '_', '.' or '-', "
+                             "starting with a letter or digit (it names the run folders)")
         if name == "config":  # the trainer writes config.yaml into the run folder itself
             raise StudyError(f"{path}: variant name 'config' is reserved")
         config_path = (path.parent / var.config).resolve()
@@ -270,7 +275,7 @@ def plan_action(run: Run) -> str:
     if not meta:
         return "new"
     if run.merged_path.exists():
-        previous = yaml.safe_load(run.merged_path.read_text())
+        previous = _load_yaml(run.merged_path, "run config")
         if previous != run.merged:
             raise StudyError(f"{run.run_dir} was trained from a different config than the study now gives "
                              f"(compare {run.merged_path}); use another --out or remove that folder")
@@ -397,12 +402,29 @@ def init_ray(address: str | None, max_concurrent: int | None, temp_dir: str, cpu
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     quiet = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
     if address:
-        ray.init(address=address, **quiet)
+        if address != "auto":
+            check_address(address)
+        try:
+            ray.init(address=address, **quiet)
+        except ConnectionError as err:
+            raise StudyError(f"--address {address}: no Ray cluster to connect to ({err})") from None
     else:
         need = math.ceil(cpus_per_run)
         cpus = math.ceil(max_concurrent * cpus_per_run) if max_concurrent else max(os.cpu_count() or 1, need)
         ray.init(num_cpus=max(cpus, need), _temp_dir=temp_dir, **quiet)
     return ray.get_runtime_context().gcs_address
+
+
+def check_address(address: str, timeout: float = ADDRESS_TIMEOUT_S) -> None:
+    """Refuse ``address`` (``host:port`` or ``ray://host:port``) unless something accepts a connection there
+    within ``timeout`` seconds: Ray retries a dead address for minutes without a word."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise StudyError(f"--address {address!r}: give 'auto' or host:port (e.g. 10.0.0.5:6379)")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise StudyError(f"--address {address}: no Ray cluster answers there within {timeout:g} s ({err})") from None
 
 
 def run_study(study: Study, out: Path, address: str | None = None, max_concurrent: int | None = None,
@@ -438,13 +460,13 @@ def _run_study(study: Study, out: Path, address: str | None, max_concurrent: int
     results: dict[int, dict[str, Any]] = {}
     ray_address = ""
     if todo:
-        temp_dir = tempfile.mkdtemp(prefix="ewip-ray-")
-        ray_address = init_ray(address, max_concurrent, temp_dir, study.num_cpus)
-        task = ray.remote(num_cpus=study.num_cpus, max_retries=0)(execute_run)
+        temp_dir = None if address else tempfile.mkdtemp(prefix="ewip-ray-")   # a local Ray's files
         limit = max_concurrent or len(todo)
         pending = list(todo)
         in_flight: dict[Any, int] = {}
         try:
+            ray_address = init_ray(address, max_concurrent, temp_dir, study.num_cpus)
+            task = ray.remote(num_cpus=study.num_cpus, max_retries=0)(execute_run)
             while pending or in_flight:
                 while pending and len(in_flight) < limit:  # keep at most ``limit`` runs in flight
                     i = pending.pop(0)
@@ -464,7 +486,8 @@ def _run_study(study: Study, out: Path, address: str | None, max_concurrent: int
             raise
         finally:
             ray.shutdown()
-            shutil.rmtree(temp_dir, ignore_errors=True)  # Ray's session logs; the runs log to study.log
+            if temp_dir:
+                shutil.rmtree(temp_dir, ignore_errors=True)  # Ray's session logs; the runs log to study.log
 
     rows = [summary_row(r, results.get(i)) for i, r in enumerate(study.runs)]
     write_summary_csv(out / "summary.csv", rows)

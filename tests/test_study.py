@@ -232,18 +232,22 @@ def test_smoke_study_end_to_end(tmp_path: Path) -> None:
 
 def test_a_local_ray_has_the_cpus_of_its_concurrent_runs(tmp_path: Path) -> None:
     """``num_cpus: 2`` with ``--max-concurrent 1`` (the jump study): the local Ray must hold 2 CPUs, or the
-    run would wait forever for resources it can never get."""
-    import shutil
-    import tempfile
+    run would wait forever for resources it can never get.
 
-    import ray
+    In a fresh interpreter: Ray forks its processes, and a fork of this one, where JAX's threads may already
+    run (another test's), can deadlock."""
+    import subprocess
+    import sys
 
-    from ewip_bullet.study import init_ray
-
-    temp = tempfile.mkdtemp(prefix="ewip-ray-")   # short: Ray's socket paths must fit in 107 bytes
-    init_ray(None, 1, temp, cpus_per_run=2)
-    try:
-        assert ray.cluster_resources()["CPU"] == 2
-    finally:
-        ray.shutdown()
-        shutil.rmtree(temp, ignore_errors=True)
+    script = ("import shutil, tempfile, ray\n"
+              "from ewip_bullet.study import init_ray\n"
+              "temp = tempfile.mkdtemp(prefix='ewip-ray-')\n"   # short: Ray's socket paths must fit in 107 bytes
+              "init_ray(None, 1, temp, cpus_per_run=2)\n"
+              "try:\n"
+              "    print('CPU', ray.cluster_resources()['CPU'])\n"
+              "finally:\n"
+              "    ray.shutdown()\n"
+              "    shutil.rmtree(temp, ignore_errors=True)\n")
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "CPU 2.0" in res.stdout

@@ -17,6 +17,7 @@ from ..evaluation.claims import (
     read_csv,
     write_claims,
 )
+from ..limits import MAX_BOOTSTRAP_REPS
 from ..statistics import read_episodes
 
 
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.reps < 100:
         p.error(f"--reps must be >= 100 (bootstrap replications), got {args.reps}")
+    if args.reps > MAX_BOOTSTRAP_REPS:
+        p.error(f"--reps {args.reps} is over the limit of {MAX_BOOTSTRAP_REPS} bootstrap replications")
     try:
         episodes = read_episodes([args.episodes])
         if args.rl_episodes is not None:

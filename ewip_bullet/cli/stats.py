@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..limits import MAX_BOOTSTRAP_REPS
 from ..pages import write_stats_page
 from ..statistics import (
     EPISODE_FIELDS,
@@ -77,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true",
                    help="replace existing output files (--out, --figure, --targets, --improvement, --page, the --evaluate episode table)")
     args = p.parse_args(argv)
+    if args.reps > MAX_BOOTSTRAP_REPS:
+        p.error(f"--reps {args.reps} is over the limit of {MAX_BOOTSTRAP_REPS} bootstrap replications")
     bad = [m for m in args.figure_metrics or () if m not in METRICS]
     if bad:
         p.error(f"--figure-metrics: unknown metric(s) {' '.join(bad)}; choose from {' '.join(METRICS)}")

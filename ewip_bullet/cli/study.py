@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..study import StudyError, load_study, print_plan, run_study, select_runs
+from ..study import StudyError, check_address, load_study, print_plan, run_study, select_runs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,11 +27,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         study = load_study(args.study, args.out)
         only = select_runs(study, args.only) if args.only else None
+        if args.address not in (None, "auto") and not args.dry_run:
+            check_address(args.address)   # before the study folder is made
     except StudyError as e:
         print(f"ewip study: {e}", file=sys.stderr)
         return 2
     if args.dry_run:
         print_plan(study, only)
         return 0
-    return run_study(study, Path(args.out).resolve(), address=args.address, max_concurrent=args.max_concurrent,
-                     only=only)
+    try:
+        return run_study(study, Path(args.out).resolve(), address=args.address, max_concurrent=args.max_concurrent,
+                         only=only)
+    except StudyError as e:   # a Ray address that does not answer
+        print(f"ewip study: {e}", file=sys.stderr)
+        return 2

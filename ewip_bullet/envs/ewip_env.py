@@ -107,7 +107,9 @@ perturbations θ ± 0.02 rad, θ̇ ± 0.05 rad/s, x ± 0.01 m (φ = x / R_w, rol
 amplitude times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the exact 10-state
 ``s`` instead (shape (10,), finite, within the joint limits: |θ| ≤ π/2 and l in
 [link_length_min, link_length_max], the wheel not below the ground (z ≥ wheel_radius − 1 mm) and
-speeds within :data:`ewip_bullet.task.MAX_SPEED`; ``ValueError`` otherwise).
+speeds within :data:`ewip_bullet.task.MAX_SPEED`; ``ValueError`` otherwise). With ``backend="analytic"`` it must
+also roll on the ground (z = R_w, ż = 0, φ̇ = ẋ / R_w: :func:`ewip_bullet.analytic.check_rolling`): the no-slip
+model cannot hold a slipping or airborne start, and refuses it rather than change it (PyBullet keeps it as given).
 
 ## Episode End
 
@@ -422,6 +424,10 @@ class EWIPEnv(gym.Env):
         if self.backend == "analytic" and abs(s[1] - p.wheel_radius) > 1e-3:
             raise ValueError(f"options['state']: z={float(s[1])}: the analytic model's wheel rolls on the ground "
                              f"(z = wheel_radius = {p.wheel_radius} m); an airborne start needs backend='pybullet'")
+        if self.backend == "analytic":   # refused, not changed: PyBullet would keep a slipping start as given
+            from ..analytic import check_rolling
+
+            check_rolling(s, p.wheel_radius, "options['state']")
         if task.diverged(s):
             raise ValueError(f"options['state']: speeds beyond what the robot can reach (|linear| <= "
                              f"{task.MAX_SPEED['linear']} m/s, |angular| <= {task.MAX_SPEED['angular']} rad/s): {s[5:]}")

@@ -42,6 +42,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from .. import checks, task
+from ..limits import MAX_BANK, MAX_ROBOTS
 from ..analytic import _THETA_LIMIT, _compiled, substep
 from ..model import _param_values
 from ..params import EWIPParams
@@ -99,12 +100,11 @@ class JaxEWIPEnv:
 
         from .vector import EWIPVectorEnv
 
-        bank_size = checks.number(bank_size, "bank_size", integer=True, lo=1)
+        bank_size = checks.number(bank_size, "bank_size", integer=True, lo=1, hi=MAX_BANK)
+        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)   # 2.7 robots: refused
         # The numpy vector env checks every argument, with its messages, and parses the disturbances.
         probe = EWIPVectorEnv(1, params=params, trajectory=trajectory, disturbances=disturbances, **kwargs)
-        self.num_envs = int(num_envs)
-        if self.num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = num_envs
         self.params, self.trajectory = params, trajectory
         self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
         self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x

@@ -32,6 +32,9 @@ index  meaning
   within 45° of horizontal) at |ẋ| < ``stall_speed`` for ``stall_time`` seconds (``info["stalled"]``);
 - the end of the trajectory (truncation).
 
+A start with the wheel inside the step (its edge behind or under the start) is refused by ``reset``
+(``ValueError``), not resolved by the contact solver, which would throw the robot up.
+
 ``info["is_success"]`` (Gymnasium's and SB3's key) is given at the episode's end: true when the robot
 did not fall, stands on the upper level and ends within :data:`ewip_bullet.task.SUCCESS_TOLERANCE`
 of the goal. ``info["on_upper_level"]`` and ``info["clearance"]`` are given every step.
@@ -56,6 +59,7 @@ Randomizing the step (``h`` within 2–5 cm, the edge ±0.2 m) is the ``step_ran
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -181,6 +185,17 @@ class EWIPJumpEnv(EWIPEnv):
                              f"at least {floor:.4g} m high at x={s[0]:.4g})")
         return s
 
+    def _refuse_a_start_inside_the_step(self, state: np.ndarray) -> None:
+        """A wheel that starts overlapping the step (its edge behind or under the start) would be thrown out
+        of it by the contact solver (to z = 0.4 m): refuse the episode instead."""
+        t, radius = self.terrain, self.params.wheel_radius
+        x, z = float(state[0]), float(state[1])
+        nearest_x, nearest_z = max(x, t.edge_x), min(max(z, 0.0), t.height)   # the step's nearest point
+        if t.height > 0 and math.hypot(x - nearest_x, z - nearest_z) < radius - 1e-3:
+            raise ValueError(f"EWIPJumpEnv.reset: the wheel starts inside the step (x={x:.4g} m, z={z:.4g} m; the "
+                             f"step rises {t.height:g} m at edge_x={t.edge_x:g} m): put the edge ahead of the start "
+                             f"(edge_x > x + wheel_radius = {x + radius:.4g} m) or start on top of the step")
+
     def _extras(self, state: np.ndarray) -> np.ndarray:
         return step_observation(state, self.terrain, self.params.wheel_radius)
 
@@ -200,6 +215,7 @@ class EWIPJumpEnv(EWIPEnv):
             self._build_terrain(self.sim)
             self._terrain_dirty = False
         obs, info = super().reset(seed=seed, options=options)
+        self._refuse_a_start_inside_the_step(info["state"])
         self._stalled_for = 0.0
         extras = self._extras(info["state"])
         info.update(on_upper_level=self._on_upper_level(info["state"]), clearance=float(extras[2]))

@@ -36,6 +36,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .. import checks, task
+from ..limits import MAX_ROBOTS
 from ..params import EWIPParams
 from ..task import DEFAULT_START, STATE_DIM, Reward, StartDistribution
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
@@ -82,7 +83,7 @@ class EWIPVectorEnv(VectorEnv):
                              "for PyBullet use vectorization_mode='sync' or 'async'")
         if render_mode is not None:
             raise ValueError("the vectorized analytic env does not render; use EWIPEnv (backend='pybullet')")
-        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1)
+        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)
         aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         try:
             self.autoreset_mode = AutoresetMode(aliases.get(autoreset_mode, autoreset_mode))
@@ -159,11 +160,18 @@ class EWIPVectorEnv(VectorEnv):
         replaces the start draw (``options["state"]``)."""
         dist = (self._start_override or self.start).scaled(self.reset_noise_scale)
         episodes = {int(i): self._draw(int(i), dist, None if starts is None else starts[i]) for i in rows}
+        if starts is not None:   # a given start is refused, not changed, where the no-slip model cannot hold it
+            from ..analytic import check_rolling
+
+            for i, ep in episodes.items():
+                check_rolling(ep.start, ep.params.wheel_radius, f"options['state'] (robot {i})")
         if self.core.disturbances.robot_ranges:   # one call: each set_params re-derives the batch's arrays
             self.sim.set_params(list(episodes), [ep.params for ep in episodes.values()])
         self.core.begin(episodes)
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
+        if self.closed:
+            raise RuntimeError("EWIPVectorEnv.reset: the env is closed")
         if options:
             unknown = set(options) - {"state"}
             if unknown:
@@ -196,6 +204,8 @@ class EWIPVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------- step
     def step(self, actions):
+        if self.closed:
+            raise RuntimeError("EWIPVectorEnv.step: the env is closed")
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"EWIPVectorEnv.step: actions must have shape ({self.num_envs}, 2), got {a.shape}")

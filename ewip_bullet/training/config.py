@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import checks
+from ..limits import MAX_ROBOTS
 from ..envs.wrappers import check_wrapper_specs
 
 #: Settings of the run itself (not passed to the SB3 constructor), with their defaults.
@@ -196,7 +197,8 @@ def parse_config(data: Any, source: str = "<config>") -> TrainConfig:
     need(run["n_timesteps"] is not None, "n_timesteps is required")
     for k in ("n_timesteps", "n_envs", "eval_freq", "checkpoint_freq", "torch_threads", "eval_episodes"):
         try:
-            run[k] = checks.number(run[k], f"{source}: {algo}: {k}", integer=True, lo=1)
+            run[k] = checks.number(run[k], f"{source}: {algo}: {k}", integer=True, lo=1,
+                                   hi=MAX_ROBOTS if k == "n_envs" else None)
         except ValueError as err:
             raise ConfigError(str(err)) from None
     need(run["vec_env"] in ("subproc", "dummy"), f"vec_env must be 'subproc' or 'dummy', got {run['vec_env']!r}")

@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 from ... import checks
+from ...limits import MAX_LAYER_UNITS
 from .offpolicy import OffPolicySettings
 from .ppo import PPOSettings
 
@@ -70,6 +71,8 @@ class _Checker:
         if not isinstance(v, (list, tuple)) or not v or not all(
                 isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in v):
             self.fail(key, f"must be a non-empty list of positive layer sizes, got {v!r}")
+        if max(v) > MAX_LAYER_UNITS:
+            self.fail(key, f"a layer of {max(v)} units is over the limit of {MAX_LAYER_UNITS}")
         return tuple(int(n) for n in v)
 
 
