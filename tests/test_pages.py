@@ -331,6 +331,9 @@ def test_a_full_eval_page_works_in_chromium(chromium):
     seen = check_page(chromium, page, Path(shot) if shot else None)
     print(_report(page, seen))
     _assert_page_works(page, seen, videos=len(list((page.parent / "videos").glob("*.mp4"))))
+    size = page.stat().st_size + sum((page.parent / src).stat().st_size for src, _, _ in seen["images"])
+    print(f"{page}: {size / 1e6:.2f} MB without the videos")
+    assert size <= 2e6
 
 
 def _report(page: Path, seen: dict) -> str:

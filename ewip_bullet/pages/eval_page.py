@@ -8,7 +8,6 @@ the torque maps' similarity), every figure, and the configuration that produced 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import html
 import json
 import math
@@ -108,7 +107,7 @@ def _configuration(config, config_path: Path, duration: float | None, robustness
              ("duration", f"{traj.duration:g} s" if duration is None else f"the first {duration:g} s of {traj.duration:g} s"),
              ("engine", f"{_engine(config)}, physics step {config.physics_dt * 1e3:g} ms")]
     if config.terrain is not None:
-        items.append(("terrain", ", ".join(f"{k} {v}" for k, v in dataclasses.asdict(config.terrain).items())))
+        items.append(("terrain", f"a step {config.terrain.height * 100:g} cm high at x = {config.terrain.edge_x:g} m"))
     v = config.video
     items.append(("videos", f"{v.width}×{v.height} at {v.fps:g} fps" if v.enabled else "off"))
     if robustness is not None:

@@ -6,7 +6,6 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..statistics.aggregate import AGGREGATE, HIGHER_IS_BETTER
 from .layout import document, figure, fmt, section, table, write_page
 
 __all__ = ["write_stats_page", "UNITS"]
@@ -27,6 +26,8 @@ def write_stats_page(path: str | os.PathLike, stats: Sequence[dict[str, Any]],
     gives them, ``improvement`` as :func:`~ewip_bullet.statistics.improvement_table` does, the figure of
     :func:`~ewip_bullet.statistics.plot_statistics` (inlined unless it lies in the page's folder), and the
     episode tables they came from (``sources``)."""
+    from ..statistics.aggregate import AGGREGATE, HIGHER_IS_BETTER   # here: ewip eval's page needs none of it
+
     path = Path(path)
     if not stats:
         raise ValueError("no statistics to show: the episode tables gave no rows")
