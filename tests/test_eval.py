@@ -229,6 +229,10 @@ def test_earlier_results_are_replaced_only_with_force_and_only_once_complete(tmp
     assert eval_main(["--config", str(config), "--out", str(out)]) == 2   # refused, nothing touched
     assert "--force" in capsys.readouterr().err
     assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.csv").read_bytes() == first
+    assert eval_main(["--config", str(config), "--out", str(out), "--force"]) == 2   # not ewip eval's file
+    assert "did not write (notes.txt)" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.csv").read_bytes() == first
+    (out / "notes.txt").unlink()
 
     def broken(*args, **kwargs):
         raise RuntimeError("the figures broke")
@@ -237,11 +241,10 @@ def test_earlier_results_are_replaced_only_with_force_and_only_once_complete(tmp
         m.setattr(ev, "plot_paper_figures", broken)
         with pytest.raises(RuntimeError, match="figures broke"):
             eval_main(["--config", str(config), "--out", str(out), "--force"])
-    assert (out / "notes.txt").read_text() == "mine" and (out / "metrics.csv").read_bytes() == first
+    assert (out / "metrics.csv").read_bytes() == first
 
     config.write_text(config.read_text().replace("name: LQR", "name: LQR again"))
     assert eval_main(["--config", str(config), "--out", str(out), "--force"]) == 0
-    assert not (out / "notes.txt").exists()   # the folder holds this run's files alone
     assert "LQR again" in (out / "metrics.csv").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lqr.yaml", "out"]   # no temporary folders left
     (tmp_path / "file").write_text("")

@@ -338,8 +338,8 @@ def _load_json(path: Path) -> dict[str, Any]:
         return {}
 
 
-#: What other tools put in a run folder before its run starts: a study's log, a tune trial's lock, the lock.
-_BEFORE_THE_RUN = ("study.log", ".tune.lock", LOCK_NAME)
+#: What other tools put in a run folder before its run starts: a study's or a tune trial's log and lock.
+_BEFORE_THE_RUN = ("study.log", "tune.log", ".tune.lock", LOCK_NAME)
 
 
 def check_run_folder(out: Path, config_path: str | Path) -> None:
