@@ -155,7 +155,7 @@ def _study_cli(*args: str) -> tuple[int, str]:
     return res.returncode, res.stdout + res.stderr
 
 
-def test_smoke_study_end_to_end(tmp_path: Path) -> None:
+def test_smoke_study_end_to_end(tmp_path: Path, monkeypatch) -> None:
     """The smoke study plus a broken variant on a local Ray (2 CPUs): the broken run fails alone and
     the study exits 1; a rerun skips the finished run and resumes the one marked killed."""
     spec = yaml.safe_load((STUDIES / "smoke.yaml").read_text())
@@ -184,6 +184,7 @@ def test_smoke_study_end_to_end(tmp_path: Path) -> None:
     meta = json.loads(meta_path.read_text())
     meta["status"] = "running"
     meta_path.write_text(json.dumps(meta))
+    monkeypatch.setenv("EWIP_TRUST_PICKLE", "1")   # resuming an SB3 run loads its checkpoint's model.zip
     rc, output = _study_cli(str(STUDIES / "smoke.yaml"), "--out", str(out), "--max-concurrent", "2")
     assert rc == 0, output
     rows = _rows(out / "summary.csv")
