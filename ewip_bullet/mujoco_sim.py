@@ -18,10 +18,11 @@ contacts                robot geoms touch the ground only (``contype``/``conaffi
                         or torsional friction (PyBullet's are 0)
 contact softness        ``solref = (CONTACT_TIMECONST, 1)``, ``solimp = CONTACT_SOLIMP``, for the ground
                         contact and the joint limits: 2 ms, the stiffest MuJoCo allows at a 1 ms step (two
-                        steps), against its default 20 ms. The default lets the wheel sink 0.3 mm and
-                        bounce (ż up to 0.7 m/s under the paper policies); this keeps z within 0.02 mm
-                        of the wheel radius, as PyBullet's hard contact does, and brings the θ agreement
-                        with the model (``ewip validate``) from 3.7e-3 to 1.9e-3 rad (PyBullet: 1.8e-3)
+                        steps), against its default 20 ms. The default lets the wheel sink 0.1 mm and
+                        bounce (ż up to 0.2 m/s under the paper policies, which then fall); this keeps z
+                        within 0.02 mm of the wheel radius, as PyBullet's hard contact does, and brings
+                        the θ agreement with the model (``ewip validate``) from 4.5e-3 to 1.9e-3 rad
+                        (PyBullet: 1.8e-3)
 step                    ``physics_dt`` (1 ms), semi-implicit Euler, PyBullet's kind of integrator;
                         ``integrator="rk4"`` agrees with the model ten times closer (θ 1.4e-4 rad) for
                         about four times the cost
