@@ -116,6 +116,19 @@ def test_the_eval_page_shows_the_tables_and_the_configuration(eval_run):
     assert os.path.getsize(out / "index.html") < 200_000
 
 
+def test_a_jump_eval_gets_the_same_page_with_the_step(tmp_path):
+    (tmp_path / "jump.yaml").write_text("trajectory: {hold: 0.3, move: 0.8, distance: 0.3}\n"
+                                        "terrain: {height: 0.03, edge_x: 0.2}\n"
+                                        "controllers:\n  - {name: LQR + jump, kind: jump}\n  - {name: LQR, kind: lqr}\n"
+                                        "heatmaps: {enabled: false}\n")
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert eval_main(["--config", str(tmp_path / "jump.yaml"), "--out", str(tmp_path / "out"), "--no-video"]) == 0
+    text = (tmp_path / "out" / "index.html").read_text()
+    for heading in ("Metrics", "The step", "Figures", "Configuration"):
+        assert f"<h2>{heading}</h2>" in text, heading
+    assert "<video" not in text and "a step 3 cm high at x = 0.2 m" in text and "peak wheel clearance [cm]" in text
+
+
 def test_a_page_for_a_folder_without_results_is_refused(tmp_path):
     from ewip_bullet.evaluation import load_eval_config
     from ewip_bullet.pages import write_eval_page
@@ -273,9 +286,11 @@ def check_page(browser, page: Path, screenshot: Path | None = None) -> dict:
                 heads.nth(col).click()
                 sorts[(i, col)] = (up, tables.nth(i).evaluate(column, col))
         played = tab.evaluate(_PLAY, 700) if tab.locator("video").count() else {"step": [], "videos": []}
-        if screenshot is not None:
+        if screenshot is not None:   # the page as it opens, its videos half-way
+            tab.reload(wait_until="load")
             tab.evaluate("() => { const v = document.querySelector('video'); if (v) v.currentTime = v.duration / 2; }")
-            tab.wait_for_timeout(1000)
+            tab.wait_for_timeout(1500)
+            tab.evaluate("window.scrollTo(0, 0)")
             tab.screenshot(path=str(screenshot))
     finally:
         ctx.close()

@@ -19,7 +19,7 @@ from typing import Any
 
 from ..evaluation.metrics import METRIC_COLUMNS
 from ..video import slugify
-from .layout import definition_list, document, figures, markdown_table, section, table, video_grid, write_page
+from .layout import definition_list, document, figures, fmt, markdown_table, section, table, video_grid, write_page
 
 __all__ = ["write_eval_page", "PAGE_NAME"]
 
@@ -133,8 +133,8 @@ def _policy_meta(path: str) -> dict[str, Any]:
         return {}
 
 
-def _count(steps) -> str:
-    return f"{int(steps):,}" if isinstance(steps, (int, float)) else ""
+def _count(steps):
+    return fmt(int(steps), ",") if isinstance(steps, (int, float)) else ""
 
 
 def _engine(config) -> str:

@@ -110,7 +110,8 @@ if (synced.length) {
 }
 """
 
-_NUMBER = re.compile(r"^[−+-]?(\d+(\.\d*)?|\.\d+)([eE][−+-]?\d+)?")
+#: A number at the start of a cell's text, ended by the text's end, a space or % (not a hash's digits).
+_NUMBER = re.compile(r"^[−+-]?(\d+(\.\d*)?|\.\d+)([eE][−+-]?\d+)?(?=$|\s|%)")
 
 
 def fmt(value: Any, spec: str = ".4g") -> Cell:
@@ -132,12 +133,13 @@ def _sort_key_of(text: str) -> str | None:
     return m.group(0).replace("−", "-") if m else text
 
 
-def _cell(cell: Cell, tag: str = "td") -> str:
+def _cell(cell: Cell) -> str:
+    """A ``<td>``: a number's cell carries its sort key (``data-sort``; empty for a blank), a text's is left-aligned."""
     text, key = cell if isinstance(cell, tuple) else (str(cell), _sort_key_of(str(cell)))
     key = "" if key is None else str(key)
     numeric = _NUMBER.match(key) is not None
     attrs = f' data-sort="{html.escape(key)}"' if numeric or key == "" else ' class="text"'
-    return f"<{tag}{attrs}>{html.escape(str(text))}</{tag}>"
+    return f"<td{attrs}>{html.escape(str(text))}</td>"
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[Cell]], sortable: bool = True) -> str:
