@@ -622,9 +622,12 @@ def run_tune(tune: Tune, only: list[str] | None = None, address: str | None = No
         if todo <= 0:
             continue
         variant.folder.mkdir(parents=True, exist_ok=True)
-        temp = tempfile.mkdtemp(prefix="ewip-tune-")
-        init_ray(address, max_concurrent, temp, tune.spec.num_cpus)
+        # Ray Tune's own files (under --out, which a cluster's nodes share) and a local Ray's session:
+        # both removed after; what lasts is trials.csv.
+        storage = tempfile.mkdtemp(prefix=".ray-", dir=tune.out)
+        temp = None if address else tempfile.mkdtemp(prefix="ewip-tune-")
         try:
+            init_ray(address, max_concurrent, temp, tune.spec.num_cpus)
             by_point = {point_hash(r["settings"]): r["trial"] for r in mine}
             trainable = rt.with_resources(
                 rt.with_parameters(run_trial, variant=variant, seed=tune.spec.train_seed, judge_spec=tune.spec.judge),
@@ -634,7 +637,7 @@ def run_tune(tune: Tune, only: list[str] | None = None, address: str | None = No
                 tune_config=rt.TuneConfig(search_alg=_searcher(tune, variant, ended, unfinished[:todo]),
                                           scheduler=_scheduler(tune, variant, ended), num_samples=todo,
                                           max_concurrent_trials=max_concurrent),
-                run_config=rt.RunConfig(name=variant.name, storage_path=temp, verbose=0,
+                run_config=rt.RunConfig(name=variant.name, storage_path=storage, verbose=0,
                                         callbacks=[_tracker(table, variant, by_point)],
                                         failure_config=rt.FailureConfig(max_failures=0)))
             tuner.fit()
@@ -643,7 +646,9 @@ def run_tune(tune: Tune, only: list[str] | None = None, address: str | None = No
             import shutil
 
             ray.shutdown()
-            shutil.rmtree(temp, ignore_errors=True)
+            shutil.rmtree(storage, ignore_errors=True)
+            if temp:
+                shutil.rmtree(temp, ignore_errors=True)
         failed |= any(r["status"] == "error" for r in table.of(variant.name))
     page = write_report(tune)[2]
     print(f"[tune] results: {page}", flush=True)

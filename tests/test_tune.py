@@ -212,3 +212,10 @@ def test_a_small_tune_runs_resumes_and_writes_its_best_config(tmp_path: Path) ->
     assert text.startswith("# The best of 2 trials") and parse_config(yaml.safe_load(text))
     refused = _cli(str(path), "--out", str(out), "--write-best", str(tmp_path / "best"), cwd=tmp_path)
     assert refused.returncode == 2 and "pass --force" in refused.stderr
+
+
+def test_a_dead_address_is_refused_naming_it_before_the_folder_is_made(tmp_path: Path) -> None:
+    path = _tune_file(tmp_path, SMALL_SPACE)
+    res = _cli(str(path), "--out", str(tmp_path / "out"), "--address", "127.0.0.1:9", cwd=tmp_path)
+    assert res.returncode == 2 and "--address 127.0.0.1:9" in res.stderr
+    assert not (tmp_path / "out").exists()

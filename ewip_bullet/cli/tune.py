@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..study import StudyError, check_address
 from ..tune import TuneError, load_tune, print_plan, run_tune, write_best, write_report
 
 
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
                             f"(its variants: {', '.join(v.name for v in tune.variants)})")
         if args.history is not None and not Path(args.history).is_file():
             raise TuneError(f"--history {args.history}: no such file")
+        if args.address and args.address != "auto" and not (args.dry_run or args.report or args.write_best):
+            check_address(args.address)   # before the tune folder is made
         if args.dry_run:
             print_plan(tune)
             return 0
@@ -52,6 +55,6 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         return run_tune(tune, only=args.only, address=args.address, max_concurrent=args.max_concurrent,
                         history=Path(args.history) if args.history else None)
-    except TuneError as e:
+    except StudyError as e:   # TuneError too: a bad tune file, space, folder or address
         print(f"ewip tune: {e}", file=sys.stderr)
         return 2
