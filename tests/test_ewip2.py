@@ -299,3 +299,87 @@ def test_construction_and_lifetime_errors():
     robot.close()
     with pytest.raises(RuntimeError, match="closed"):
         robot.state()
+
+
+# ------------------------------------------------------ the analytic model
+@pytest.fixture(scope="module")
+def equations():
+    from ewip_bullet.robots.ewip2 import model
+
+    model.equations()  # derived once per process (about 5-10 s), then shared by the tests below
+    return model
+
+
+def _bullet_run(start, inputs, segment, physics_dt=1e-3):
+    n = int(round(segment / physics_dt))
+    with EWIP2Sim(physics_dt=physics_dt) as robot:
+        rows = [robot.reset(start)]
+        for action in inputs:
+            for _ in range(n):
+                robot.step(action)
+                rows.append(robot.state())
+    return np.array(rows)
+
+
+def test_model_with_equal_legs_and_inputs_is_the_planar_model(equations, balancing_sequence):
+    from ewip_bullet import model as planar_model
+
+    start, inputs = balancing_sequence
+    t, breaks = np.linspace(0.0, 0.5, 101), 0.01 * np.arange(1, len(inputs))
+    pick = lambda s: inputs[min(int(s / 0.01 + 1e-9), len(inputs) - 1)]  # noqa: E731
+    _, planar = planar_model.simulate(start, pick, 0.5, SIDE, t_eval=t, breakpoints=breaks)
+    _, robot = equations.simulate(_as_3d(start), lambda s: np.repeat(pick(s), 2), 0.5, P, t_eval=t, breakpoints=breaks)
+    assert robot[:, [I[name] for name in COMPARED]] == pytest.approx(planar[:, [0, 2, 3, 3, 4, 4]], abs=1e-9)
+    assert np.abs(robot[:, [I["y"], I["psi"], I["roll"]]]).max() < 1e-12  # rounding only
+
+
+def test_model_agrees_with_pybullet_in_straight_motion(equations, balancing_sequence):
+    start, inputs = balancing_sequence
+    actions = np.repeat(inputs, 2, axis=1)  # (tau, tau, f_in, f_in)
+    bullet = _bullet_run(_as_3d(start), actions, 0.01)
+    t = np.arange(len(bullet)) * 1e-3
+    _, robot = equations.simulate(_as_3d(start), lambda s: actions[min(int(s / 0.01 + 1e-9), len(actions) - 1)], 0.5,
+                                  P, t_eval=t, breakpoints=0.01 * np.arange(1, len(actions)))
+    error = np.abs(robot - bullet).max(axis=0)
+    print("model vs PyBullet, straight, 0.5 s: " + ", ".join(f"{n} {error[I[n]]:.1e}" for n in ("x", "theta", "l_l", "phi_l")))
+    # The bounds (the planar validation's): the planar model and PyBullet differ by as much (1.1e-4 m,
+    # 1.1e-3 rad, 1.7e-4 m on this sequence), the engine's first-order step.
+    assert error[I["x"]] < 1e-3 and error[I["theta"]] < 2e-3 and max(error[I["l_l"]], error[I["l_r"]]) < 1e-3
+    assert max(error[I["y"]], error[I["psi"]], error[I["roll"]]) < 1e-6
+
+
+def test_model_agrees_with_pybullet_turning_in_place(equations):
+    mg = SIDE.bob_mass * SIDE.gravity
+    action = [-0.05, 0.05, mg, mg]
+    start = equations.rolling_state(P)
+    errors = []
+    for physics_dt in (1e-3, 5e-4):
+        bullet = _bullet_run(start, [action], 0.5, physics_dt)
+        _, robot = equations.simulate(start, action, 0.5, P, t_eval=np.arange(len(bullet)) * physics_dt)
+        errors.append(np.abs(robot - bullet).max(axis=0))
+    assert robot[-1, I["psi"]] > 0.5  # it turned (0.71 rad)
+    error = errors[0]
+    print(f"model vs PyBullet, turning in place, 0.5 s: psi {error[I['psi']]:.1e} rad, x {error[I['x']]:.1e} m, "
+          f"y {error[I['y']]:.1e} m, theta {error[I['theta']]:.1e} rad")
+    assert error[I["psi"]] < 2e-3 and max(error[I["x"]], error[I["y"]]) < 1e-3 and error[I["theta"]] < 2e-3
+    # What is left is the engine's step: half the step, half the yaw difference (1.4e-3 -> 7.1e-4 rad).
+    assert errors[1][I["psi"]] < 0.6 * error[I["psi"]]
+
+
+def test_model_rest_is_an_equilibrium(equations):
+    mg = SIDE.bob_mass * SIDE.gravity
+    for l_l, l_r in ((0.375, 0.375), (0.3, 0.3)):
+        rates = equations.derivatives(equations.rolling_state(P, l_l=l_l, l_r=l_r), [0.0, 0.0, mg, mg], P)
+        assert rates == pytest.approx(np.zeros(16), abs=1e-12)
+
+
+@pytest.mark.parametrize("name, change, match", [
+    ("z", 0.01, "z=.* both wheels on the ground"), ("roll", 0.05, "roll=.* both wheels on the ground"),
+    ("phi_l_dot", 1.0, "left wheel slips"), ("y_dot", 0.1, "sideways"), ("z_dot", 0.1, "z_dot"),
+])
+def test_model_refuses_states_it_cannot_hold(equations, name, change, match):
+    s = equations.rolling_state(P, v=0.3, omega=1.0, theta=0.1, l_l=0.4, l_r=0.3, l_l_dot=0.1)
+    equations.to_coordinates(s, P)  # rolls: accepted
+    s[I[name]] += change
+    with pytest.raises(ValueError, match=match):
+        equations.to_coordinates(s, P)

@@ -3,7 +3,8 @@
 * :mod:`.params`: :class:`EWIP2Params`, derived from the planar :class:`~ewip_bullet.params.EWIPParams`
   (each side's wheel, link and limits) plus the track width;
 * :mod:`.urdf`: the URDF generator (``urdf/ewip2.urdf``, ``ewip urdf --robot ewip2``);
-* :mod:`.sim`: :class:`EWIP2Sim`, the robot on a floating base in PyBullet, and the state's conventions.
+* :mod:`.sim`: :class:`EWIP2Sim`, the robot on a floating base in PyBullet, and the state's conventions;
+* :mod:`.model`: the analytic model by Kane's method (imported on demand: deriving it takes seconds).
 """
 
 from .params import EWIP2Params

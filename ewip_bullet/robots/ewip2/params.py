@@ -62,6 +62,18 @@ class EWIP2Params:
         """Body moment of inertia about its yaw axis (z) [kg·m²]: the same two spheres as the roll axis."""
         return self.body_roll_inertia
 
+    # Each side's minor moments, which the planar robot never needs (it neither yaws nor rolls).
+    @property
+    def wheel_diametral_inertia(self) -> float:
+        """Wheel moment of inertia about a diameter [kg·m²]: a solid disc of the wheel's width, m (3R² + w²)/12."""
+        p = self.side
+        return p.wheel_mass * (3 * p.wheel_radius**2 + p.wheel_width**2) / 12.0
+
+    @property
+    def rod_axial_inertia(self) -> float:
+        """Leg (rod) moment of inertia about its own axis [kg·m²]: a solid cylinder, m r²/2."""
+        return self.side.rod_mass * self.side.rod_radius**2 / 2.0
+
     @property
     def total_mass(self) -> float:
         """Mass of the whole robot [kg]: two planar robots'."""

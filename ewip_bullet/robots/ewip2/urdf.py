@@ -76,8 +76,7 @@ def build_urdf(params: EWIP2Params = EWIP2Params()) -> str:
     _visual(body, "bar", "rod", "box", size=(2 * p.rod_radius, 2 * half, 2 * p.rod_radius))
 
     r, w, m = p.wheel_radius, p.wheel_width, p.wheel_mass
-    i_wheel_minor = m * (3 * r**2 + w**2) / 12.0
-    i_rod_minor = p.rod_mass * p.rod_radius**2 / 2.0
+    i_wheel_minor, i_rod_minor = params.wheel_diametral_inertia, params.rod_axial_inertia
     for side, sign in SIDES:
         leg = ET.SubElement(robot, "link", name=f"{side}_leg")
         _inertial(leg, p.rod_mass, p.rod_inertia, p.rod_inertia, i_rod_minor, z=p.rod_length / 2)

@@ -1,0 +1,262 @@
+"""The two-wheeled robot's analytic dynamics, by Kane's method (``sympy.physics.mechanics``).
+
+The robot is :mod:`.urdf`'s: the body (the two bobs), two legs (the planar rods) sliding along the body's −z at
+±track/2, a wheel at each leg's end. Both wheels stay on flat ground, so two holonomic constraints are built into
+the coordinates: the wheel centres are at height R, which fixes
+
+    z = R   and   tan(roll) = (l_l − l_r) / track_width.
+
+Coordinates q = ``(x, y, psi, theta, alpha_l, alpha_r, l_l, l_r)``: the wheel centres' midpoint, yaw, pitch, the
+wheel joints' angles (α = φ − θ, what an encoder reads) and the legs. Speeds u, in Kane's order of independent then
+dependent, = ``(v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat)``: the midpoint's speed along
+the heading, the yaw rate ψ̇, then the wheel joints' rates and the midpoint's sideways speed, which the rolling
+constraints fix. Those nonholonomic constraints are:
+
+* each wheel rolls without slip along the heading: its material point at the contact (right below its centre, the
+  wheel being a sphere, as in the URDF) has no velocity along the heading — two constraints;
+* no sideways slip: the mean of the two contact points' sideways velocities is zero — one constraint.
+
+That leaves five degrees of freedom (θ, the two wheels, the two legs). The sideways constraint is on the mean, not
+on each wheel: with both wheels down and the body rolled, the contacts are ``track / cos(roll)`` apart, so while the
+leg difference changes they must scrub sideways, at equal and opposite rates. The model lets them, without the
+friction that resists it; straight and turning motion (equal legs) never scrubs. See :data:`VALIDITY`.
+
+Inputs ``(tau_l, tau_r, f_in_l, f_in_r)`` as in :mod:`.sim`: each motor torque between its wheel and the body, each
+leg force between its leg and the body along the leg (a force pair on the leg's axis, so it does work only through
+l). With equal legs and equal inputs the model is the planar model (``ewip_bullet.model``) of one side, exactly.
+
+States in and out are :mod:`.sim`'s 20-state; :func:`to_coordinates` refuses one the model cannot hold (a wheel off
+the ground, a roll the legs do not give, a wheel slipping) naming what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Callable, Sequence
+
+import numpy as np
+import sympy as sp
+import sympy.physics.mechanics as me
+
+from .params import EWIP2Params
+from .sim import STATE_DIM
+
+__all__ = ["equations", "to_coordinates", "from_coordinates", "rolling_state", "derivatives", "simulate",
+           "Q_NAMES", "U_NAMES", "VALIDITY"]
+
+Q_NAMES = ("x", "y", "psi", "theta", "alpha_l", "alpha_r", "l_l", "l_r")
+U_NAMES = ("v", "omega", "theta_dot", "l_l_dot", "l_r_dot", "alpha_l_dot", "alpha_r_dot", "v_lat")
+_N_INDEPENDENT = 5
+
+#: Where the model holds, in words (the module docstring says why).
+VALIDITY = ("both wheels on the ground without slip; exact for equal legs (straight motion, turning); while the leg "
+            "difference changes under roll the wheels scrub sideways and the model neglects that friction")
+
+#: Largest mismatch [m, rad, m/s, rad/s] :func:`to_coordinates` accepts between a state and the constraints.
+CONSTRAINT_TOLERANCE = 1e-9
+
+
+@lru_cache(maxsize=1)
+def equations() -> dict:
+    """Derive the equations of motion once; returns the sympy objects and their compiled functions.
+
+    Keys: ``kane`` (the ``KanesMethod``), ``q``, ``u`` (its dynamic symbols, u in Kane's order), ``params`` (the
+    constants' symbols, in :func:`_param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
+    ``forcing_full(q, u, a, p)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; ``constraints(q, u, p)`` (3×1,
+    zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients on u: it is linear in u).
+    """
+    t = me.dynamicsymbols._t
+    q = me.dynamicsymbols(" ".join(Q_NAMES))
+    u = me.dynamicsymbols(" ".join(U_NAMES))
+    x, y, psi, theta, alpha_l, alpha_r, l_l, l_r = q
+    v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat = u
+    consts = sp.symbols("m_b m_r m_w R I_w I_wd I_b I_r I_ra L w g", positive=True)
+    m_b, m_r, m_w, R, I_w, I_wd, I_b, I_r, I_ra, L, w, g = consts
+    inputs = sp.symbols("tau_l tau_r f_in_l f_in_r", real=True)
+
+    kinematics = [x.diff(t) - (v * sp.cos(psi) - v_lat * sp.sin(psi)), y.diff(t) - (v * sp.sin(psi) + v_lat * sp.cos(psi)),
+                  psi.diff(t) - omega, theta.diff(t) - theta_dot, alpha_l.diff(t) - alpha_l_dot,
+                  alpha_r.diff(t) - alpha_r_dot, l_l.diff(t) - l_l_dot, l_r.diff(t) - l_r_dot]
+    qdot = sp.solve(kinematics, [qi.diff(t) for qi in q], dict=True)[0]
+
+    # Frames: yaw, then pitch, then the roll both wheels on the ground give (Rz·Ry·Rx, as sim.py's).
+    roll = sp.atan((l_l - l_r) / w)
+    N = me.ReferenceFrame("N")
+    A = N.orientnew("A", "Axis", [psi, N.z])
+    A.set_ang_vel(N, omega * N.z)
+    P = A.orientnew("P", "Axis", [theta, A.y])
+    P.set_ang_vel(A, theta_dot * A.y)
+    B = P.orientnew("B", "Axis", [roll, P.x])
+    B.set_ang_vel(P, roll.diff(t).subs(qdot) * P.x)
+
+    origin = me.Point("O")
+    origin.set_vel(N, 0)
+    mid = origin.locatenew("M", x * N.x + y * N.y + R * N.z)
+    mid.set_vel(N, v * A.x + v_lat * A.y)
+
+    def attach(name: str, base: me.Point, offset: me.Vector) -> me.Point:
+        # A point at base + offset, offset given in the body frame B (its length may change with the legs).
+        point = base.locatenew(name, offset)
+        point.set_vel(N, base.vel(N) + offset.dt(B).subs(qdot) + B.ang_vel_in(N).cross(offset))
+        return point
+
+    mean_leg = (l_l + l_r) / 2
+    centre = attach("body", mid, mean_leg * B.z)
+    bodies = [me.RigidBody("body", centre, B, 2 * m_b,
+                           (me.inertia(B, 2 * (I_b + m_b * w**2 / 4), 2 * I_b, 2 * (I_b + m_b * w**2 / 4)), centre))]
+    loads = [(centre, -2 * m_b * g * N.z)]
+    contact_velocity = []
+    sides = (("l", 1, l_l, alpha_l, alpha_l_dot, inputs[0], inputs[2]),
+             ("r", -1, l_r, alpha_r, alpha_r_dot, inputs[1], inputs[3]))
+    for side, sign, leg, alpha, alpha_dot, tau, f_in in sides:
+        wheel_centre = attach(f"wheel_{side}", mid, sign * w / 2 * B.y + (mean_leg - leg) * B.z)
+        rod_centre = attach(f"rod_{side}", wheel_centre, L / 2 * B.z)
+        joint = attach(f"joint_{side}", centre, sign * w / 2 * B.y)  # on the leg's axis, where the leg slides
+        W = B.orientnew(f"W_{side}", "Axis", [alpha, B.y])
+        W.set_ang_vel(B, alpha_dot * B.y)
+        bodies += [me.RigidBody(f"rod_{side}", rod_centre, B, m_r, (me.inertia(B, I_r, I_r, I_ra), rod_centre)),
+                   me.RigidBody(f"wheel_{side}", wheel_centre, W, m_w, (me.inertia(W, I_wd, I_w, I_wd), wheel_centre))]
+        loads += [(rod_centre, -m_r * g * N.z), (wheel_centre, -m_w * g * N.z),
+                  (W, tau * B.y), (B, -tau * B.y),            # the motor between wheel and body
+                  (rod_centre, -f_in * B.z), (joint, f_in * B.z)]  # the leg force, > 0 extending
+        contact_velocity.append(wheel_centre.vel(N) + W.ang_vel_in(N).cross(-R * N.z))
+    constraints = [contact_velocity[0].dot(A.x), contact_velocity[1].dot(A.x),
+                   (contact_velocity[0] + contact_velocity[1]).dot(A.y) / 2]
+
+    kane = me.KanesMethod(N, q_ind=q, u_ind=u[:_N_INDEPENDENT], u_dependent=u[_N_INDEPENDENT:],
+                          kd_eqs=kinematics, velocity_constraints=constraints)
+    kane.kanes_equations(bodies, loads)
+    if list(kane.u) != list(u):
+        raise RuntimeError(f"KanesMethod ordered the speeds {kane.u}, not {u}")
+
+    q_s, u_s = sp.symbols(" ".join(Q_NAMES)), sp.symbols(" ".join(U_NAMES))
+    plain = dict(zip([*q, *u], [*q_s, *u_s]))
+    constraint_vector = me.msubs(sp.Matrix(constraints), plain)
+    compile_ = lambda args, expr: sp.lambdify(args, expr, "numpy", cse=True)  # noqa: E731
+    return {
+        "kane": kane, "q": q, "u": u, "params": consts, "inputs": inputs,
+        "mass_full": compile_([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
+        "forcing_full": compile_([q_s, u_s, inputs, consts], me.msubs(kane.forcing_full, plain)),
+        "constraints": compile_([q_s, u_s, consts], constraint_vector),
+        "constraint_matrix": compile_([q_s, consts], constraint_vector.jacobian(u_s)),
+    }
+
+
+def _param_values(params: EWIP2Params) -> tuple[float, ...]:
+    p = params.side
+    return (p.bob_mass, p.rod_mass, p.wheel_mass, p.wheel_radius, p.wheel_inertia, params.wheel_diametral_inertia,
+            p.bob_inertia, p.rod_inertia, params.rod_axial_inertia, p.rod_length, params.track_width, p.gravity)
+
+
+def from_coordinates(q: Sequence[float], u: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:
+    """The 20-state of :mod:`.sim` for coordinates ``q`` and speeds ``u`` (this module's orders)."""
+    x, y, psi, theta, alpha_l, alpha_r, l_l, l_r = (float(v) for v in q)
+    v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat = (float(v) for v in u)
+    w, diff = params.track_width, l_l - l_r
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([
+        x, y, params.side.wheel_radius, psi, theta, math.atan2(diff, w), theta + alpha_l, theta + alpha_r, l_l, l_r,
+        v * c - v_lat * s, v * s + v_lat * c, 0.0, omega, theta_dot, w * (l_l_dot - l_r_dot) / (w**2 + diff**2),
+        theta_dot + alpha_l_dot, theta_dot + alpha_r_dot, l_l_dot, l_r_dot,
+    ])
+
+
+def to_coordinates(state: Sequence[float], params: EWIP2Params = EWIP2Params(),
+                   tolerance: float = CONSTRAINT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, u)`` of a 20-state, or a ``ValueError`` naming what the model cannot hold (a wheel off the ground, a
+    roll the legs do not give, a wheel slipping), beyond ``tolerance``."""
+    from .sim import STATE_NAMES
+
+    s = np.asarray(state, dtype=float)
+    if s.shape != (STATE_DIM,):
+        raise ValueError(f"state must have shape ({STATE_DIM},), got {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError(f"state must be finite, got non-finite {[STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(s))]}")
+    psi, theta = s[3], s[4]
+    c, sn = math.cos(psi), math.sin(psi)
+    q = np.array([s[0], s[1], psi, theta, s[6] - theta, s[7] - theta, s[8], s[9]])
+    u = np.array([s[10] * c + s[11] * sn, s[13], s[14], s[18], s[19], s[16] - s[14], s[17] - s[14],
+                  -s[10] * sn + s[11] * c])
+    implied = from_coordinates(q, u, params)
+    for name in ("z", "roll", "z_dot", "roll_dot"):
+        i = STATE_NAMES.index(name)
+        if abs(s[i] - implied[i]) > tolerance:
+            raise ValueError(f"state {name}={s[i]!r} is not the {implied[i]!r} both wheels on the ground give: the "
+                             f"model holds only that ({VALIDITY})")
+    residual = np.asarray(equations()["constraints"](q, u, _param_values(params)), dtype=float).ravel()
+    for value, what in zip(residual, ("the left wheel slips along the heading", "the right wheel slips along the "
+                                      "heading", "the wheels slip sideways")):
+        if abs(value) > tolerance:
+            raise ValueError(f"state breaks the rolling constraint: {what} at {value:.3g} m/s; "
+                             "rolling_state() builds a state that rolls")
+    return q, u
+
+
+def rolling_state(params: EWIP2Params = EWIP2Params(), *, x: float = 0.0, y: float = 0.0, psi: float = 0.0,
+                  theta: float = 0.0, l_l: float | None = None, l_r: float | None = None, phi_l: float = 0.0,
+                  phi_r: float = 0.0, v: float = 0.0, omega: float = 0.0, theta_dot: float = 0.0,
+                  l_l_dot: float = 0.0, l_r_dot: float = 0.0) -> np.ndarray:
+    """The 20-state on both wheels, rolling without slip, with these positions and independent speeds (``v`` the
+    forward speed [m/s], ``omega`` the yaw rate [rad/s]); the wheels' rates and the sideways speed follow."""
+    nominal = params.side.link_length_nominal
+    l_l, l_r = (nominal if l is None else float(l) for l in (l_l, l_r))
+    q = np.array([x, y, psi, theta, phi_l - theta, phi_r - theta, l_l, l_r], dtype=float)
+    u = np.array([v, omega, theta_dot, l_l_dot, l_r_dot, 0.0, 0.0, 0.0])
+    # The constraints are linear in u: solve them for the dependent speeds.
+    matrix = np.asarray(equations()["constraint_matrix"](q, _param_values(params)), dtype=float)
+    u[_N_INDEPENDENT:] = np.linalg.solve(matrix[:, _N_INDEPENDENT:], -matrix[:, :_N_INDEPENDENT] @ u[:_N_INDEPENDENT])
+    return from_coordinates(q, u, params)
+
+
+def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...]) -> np.ndarray:
+    eq = equations()
+    q, u = y[:8], y[8:]
+    return np.linalg.solve(eq["mass_full"](q, u, values), np.ravel(eq["forcing_full"](q, u, action, values)))
+
+
+def _check_action(action: Sequence[float]) -> np.ndarray:
+    a = np.asarray(action, dtype=float)
+    if a.shape != (4,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be four finite numbers (tau_l, tau_r, f_in_l, f_in_r), got {action!r}")
+    return a
+
+
+def derivatives(state: Sequence[float], action: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:
+    """``d(q, u)/dt`` (16 entries, this module's orders) at a 20-state; ``action`` used as given (no clipping)."""
+    q, u = to_coordinates(state, params)
+    return _rates(np.concatenate([q, u]), _check_action(action), _param_values(params))
+
+
+def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[float]] | Sequence[float],
+             duration: float, params: EWIP2Params = EWIP2Params(), t_eval: np.ndarray | None = None,
+             breakpoints: Sequence[float] = (), rtol: float = 1e-10, atol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate from the 20-state ``state0`` for ``duration`` s (DOP853); returns ``(t, states)``, 20-states.
+
+    As ``ewip_bullet.model.simulate``: ``action_fn(t)`` gives ``(tau_l, tau_r, f_in_l, f_in_r)``, or pass a constant;
+    with ``breakpoints`` (the switching times of piecewise-constant inputs) the integrator restarts there and reads
+    ``action_fn`` once per segment.
+    """
+    from scipy.integrate import solve_ivp
+
+    q, u = to_coordinates(state0, params)
+    values = _param_values(params)
+    constant = None if callable(action_fn) else _check_action(action_fn)
+    edges = sorted({0.0, float(duration), *[b for b in breakpoints if 0.0 < b < duration]})
+    t_eval = np.linspace(0.0, duration, 501) if t_eval is None else np.asarray(t_eval, dtype=float)
+    out = np.full((len(t_eval), STATE_DIM), np.nan)
+    y = np.concatenate([q, u])
+    for a, b in zip(edges[:-1], edges[1:]):
+        if constant is not None or len(edges) > 2:
+            action = constant if constant is not None else _check_action(action_fn(0.5 * (a + b)))
+            rhs = lambda _t, y_, _a=action: _rates(y_, _a, values)  # noqa: E731
+        else:
+            rhs = lambda t_, y_: _rates(y_, _check_action(action_fn(t_)), values)  # noqa: E731
+        sol = solve_ivp(rhs, (a, b), y, dense_output=True, rtol=rtol, atol=atol, method="DOP853")
+        if not sol.success:
+            raise RuntimeError(f"model integration failed: {sol.message}")
+        mask = (t_eval >= a) & (t_eval <= b)
+        for k, y_k in zip(np.flatnonzero(mask), sol.sol(t_eval[mask]).T):
+            out[k] = from_coordinates(y_k[:8], y_k[8:], params)
+        y = sol.y[:, -1]
+    return t_eval, out
