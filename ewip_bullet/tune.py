@@ -742,7 +742,7 @@ def write_best(tune: Tune, folder: Path, force: bool = False) -> list[Path]:
 
 def write_report(tune: Tune) -> tuple[Path, list[Path], Path]:
     """``DIR/summary.csv``, one figure per variant (``DIR/<variant>.png``): the best judged score against
-    trials, and the settings' importances (Optuna's fANOVA) over the trials that ended; and the page of
+    trials, and the settings' importances (Optuna's PED-ANOVA) over the trials that ended; and the page of
     both with the winning settings, ``DIR/index.html``."""
     from .pages import write_tune_page
     from .statistics.tables import write_table
@@ -762,7 +762,8 @@ def write_report(tune: Tune) -> tuple[Path, list[Path], Path]:
 
 
 def importances(variant: Variant, rows: list[dict[str, Any]]) -> dict[str, float]:
-    """fANOVA importances of the searched settings for the ended trials' scores (empty under 4 trials)."""
+    """PED-ANOVA importances (Optuna's own, no scikit-learn as its fANOVA needs) of the searched settings
+    for the ended trials' scores (empty under 4 trials)."""
     import optuna
 
     ended = [r for r in rows if r["status"] in ("complete", "pruned") and r["score"] is not None]
@@ -775,7 +776,7 @@ def importances(variant: Variant, rows: list[dict[str, Any]]) -> dict[str, float
         study.add_trial(optuna.trial.create_trial(params=r["settings"], distributions=dists, value=r["score"]))
     try:
         return optuna.importance.get_param_importances(
-            study, evaluator=optuna.importance.FanovaImportanceEvaluator(seed=0))
+            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator())
     except (RuntimeError, ValueError):
         return {}
 
@@ -807,7 +808,7 @@ def tuning_figure(variant: Variant, rows: list[dict[str, Any]], path: Path) -> P
     if imp:
         keys = list(imp)[::-1]
         b.barh(keys, [imp[k] for k in keys], color="tab:blue")
-        b.set(xlabel="importance (fANOVA)", title="settings' importances")
+        b.set(xlabel="importance (PED-ANOVA)", title="settings' importances")
     else:
         b.text(0.5, 0.5, "importances need 4 ended trials", ha="center", va="center")
         b.set_axis_off()

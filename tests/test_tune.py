@@ -219,3 +219,18 @@ def test_a_dead_address_is_refused_naming_it_before_the_folder_is_made(tmp_path:
     res = _cli(str(path), "--out", str(tmp_path / "out"), "--address", "127.0.0.1:9", cwd=tmp_path)
     assert res.returncode == 2 and "--address 127.0.0.1:9" in res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_importances_and_the_figure_come_from_the_ended_trials(tmp_path: Path) -> None:
+    from ewip_bullet.tune import importances, tuning_figure
+
+    path = _tune_file(tmp_path, SMALL_SPACE, trials=6)
+    variant = load_tune(path, tmp_path / "out").variants[0]
+    rows = [_row(k, "complete" if k % 2 else "pruned", float(k), [(100, float(k))],
+                 {"learning_rate": 1e-4 * (k + 1), "n_epochs": str(1 + k % 2), "policy_kwargs.net_arch": "tiny",
+                  "env_kwargs.saturate_cost": "true"}) for k in range(6)]
+    imp = importances(variant, rows)
+    assert set(imp) == {d.key for d in variant.dims} and sum(imp.values()) == pytest.approx(1.0)
+    assert imp["learning_rate"] == max(imp.values())       # the score rises with it alone
+    assert importances(variant, rows[:3]) == {}             # too few to say
+    assert tuning_figure(variant, rows, tmp_path / "f.png").stat().st_size > 10_000
