@@ -54,5 +54,6 @@ def write_stats_page(path: str | os.PathLike, stats: Sequence[dict[str, Any]],
                                 "P(a run of the variant scores better than a run of the base), with its 95 % CI; "
                                 "0.5 is no difference."))
     variants = sorted({r["variant"] for r in stats})
-    subtitle = (f"{len(variants)} variants from {', '.join(Path(s).name for s in sources) or 'the episode tables'}")
+    subtitle = (f"{len(variants)} variant{'' if len(variants) == 1 else 's'} from "
+                f"{', '.join(Path(s).name for s in sources) or 'the episode tables'}")
     return write_page(path, document("ewip stats", subtitle, sections))

@@ -39,7 +39,7 @@ def write_tune_page(folder: str | os.PathLike, name: str, summary: Sequence[dict
                      + table(["setting", "value"], [[k, _value(x)] for k, x in sorted(settings.items())]))
         sections.append(section(f"variant-{v}", v, body, "The best judged result against trials (left) and the "
                                 "settings' importances (right)."))
-    return write_page(folder / "index.html", document(f"ewip tune: {name}", f"{len(summary)} variants", sections))
+    return write_page(folder / "index.html", document(f"ewip tune: {name}", f"{len(summary)} variant{'' if len(summary) == 1 else 's'}", sections))
 
 
 def _value(x: Any):
