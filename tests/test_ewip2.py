@@ -383,3 +383,50 @@ def test_model_refuses_states_it_cannot_hold(equations, name, change, match):
     s[I[name]] += change
     with pytest.raises(ValueError, match=match):
         equations.to_coordinates(s, P)
+
+
+def _linear_rates(equations, z, action):
+    """d/dt of :data:`LINEAR_STATE_NAMES`' 13 entries from the model's own derivatives (the rolling state of z)."""
+    x, y, psi, theta, alpha_l, alpha_r, l_l, l_r, v, omega, theta_dot, l_l_dot, l_r_dot = z
+    s = equations.rolling_state(P, x=x, y=y, psi=psi, theta=theta, l_l=l_l, l_r=l_r, phi_l=alpha_l + theta,
+                                phi_r=alpha_r + theta, v=v, omega=omega, theta_dot=theta_dot, l_l_dot=l_l_dot,
+                                l_r_dot=l_r_dot)
+    rates = equations.derivatives(s, action, P)
+    return np.concatenate([rates[:8], rates[8:13]])
+
+
+def test_linearize_matches_finite_differences_at_any_height(equations):
+    a0 = equations.equilibrium_action(P)
+    h = 1e-6
+    for height in (SIDE.link_length_min, 0.375, SIDE.link_length_max):
+        A, B = equations.linearize(P, height)
+        z0 = np.zeros(13)
+        z0[[6, 7]] = height
+        assert _linear_rates(equations, z0, a0) == pytest.approx(np.zeros(13), abs=1e-12)  # an equilibrium
+        A_fd = np.column_stack([(_linear_rates(equations, z0 + h * e, a0) - _linear_rates(equations, z0 - h * e, a0))
+                                / (2 * h) for e in np.eye(13)])
+        B_fd = np.column_stack([(_linear_rates(equations, z0, a0 + h * e) - _linear_rates(equations, z0, a0 - h * e))
+                                / (2 * h) for e in np.eye(4)])
+        assert np.abs(A - A_fd).max() < 1e-6 and np.abs(B - B_fd).max() < 1e-6, (height, A - A_fd, B - B_fd)
+        # With equal legs and inputs it is the planar robot's linearisation (ewip_bullet.model's 10-state).
+        from ewip_bullet import model as planar_model
+
+        planar_A, planar_B = planar_model.linearize(SIDE, height)
+        for row, planar_row in ((8, 5), (10, 7)):  # v' = x'', theta''
+            assert A[row, 3] == pytest.approx(planar_A[planar_row, 2], rel=1e-9)
+            assert B[row, 0] + B[row, 1] == pytest.approx(planar_B[planar_row, 0], rel=1e-9)
+        assert B[11, 2] + B[11, 3] == pytest.approx(planar_B[9, 1], rel=1e-9)  # l'' per unit F_in on both legs
+    # Pitch tips over, harder on short legs; a leg difference rolls further
+    # (gravity); opposite torques turn, equal ones drive forward and tip the legs back.
+    names = {n: i for i, n in enumerate(equations.LINEAR_STATE_NAMES)}
+    short, tall = equations.linearize(P, SIDE.link_length_min)[0], equations.linearize(P, SIDE.link_length_max)[0]
+    assert short[names["theta_dot"], names["theta"]] > tall[names["theta_dot"], names["theta"]] > 0
+    assert A[names["l_l_dot"], names["l_l"]] > 0 > A[names["l_l_dot"], names["l_r"]]
+    assert B[names["omega"], 1] > 0 > B[names["omega"], 0]
+    assert B[names["v"], 0] > 0 > B[names["theta_dot"], 0]
+
+
+@pytest.mark.parametrize("height", [0.2, 0.51, math.nan, "0.3"])
+def test_linearize_refuses_a_height_outside_the_legs_travel(equations, height):
+    with pytest.raises(ValueError, match="height"):
+        equations.linearize(P, height)

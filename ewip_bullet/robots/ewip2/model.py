@@ -43,11 +43,13 @@ from .params import EWIP2Params
 from .sim import STATE_DIM
 
 __all__ = ["equations", "to_coordinates", "from_coordinates", "rolling_state", "derivatives", "simulate",
-           "Q_NAMES", "U_NAMES", "VALIDITY"]
+           "equilibrium_action", "linearize", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
 
 Q_NAMES = ("x", "y", "psi", "theta", "alpha_l", "alpha_r", "l_l", "l_r")
 U_NAMES = ("v", "omega", "theta_dot", "l_l_dot", "l_r_dot", "alpha_l_dot", "alpha_r_dot", "v_lat")
 _N_INDEPENDENT = 5
+#: The state of :func:`linearize`: the coordinates and the independent speeds (the dependent ones follow from them).
+LINEAR_STATE_NAMES = Q_NAMES + U_NAMES[:_N_INDEPENDENT]
 
 #: Where the model holds, in words (the module docstring says why).
 VALIDITY = ("both wheels on the ground without slip; exact for equal legs (straight motion, turning); while the leg "
@@ -207,6 +209,62 @@ def rolling_state(params: EWIP2Params = EWIP2Params(), *, x: float = 0.0, y: flo
     matrix = np.asarray(equations()["constraint_matrix"](q, _param_values(params)), dtype=float)
     u[_N_INDEPENDENT:] = np.linalg.solve(matrix[:, _N_INDEPENDENT:], -matrix[:, :_N_INDEPENDENT] @ u[:_N_INDEPENDENT])
     return from_coordinates(q, u, params)
+
+
+@lru_cache(maxsize=1)
+def _rest_jacobian() -> Callable:
+    """``J(q, a, p)``: the Jacobian of ``forcing_full`` at rest (u = 0) in ``(q, a)``, 16×12, compiled once.
+
+    At rest no term of the dynamic rows is linear in u (no damping; velocity products and the constraints'
+    derivatives are quadratic), so u = 0 is substituted before differentiating: seconds instead of a minute.
+    """
+    eq = equations()
+    kane, q, u, inputs = eq["kane"], eq["q"], eq["u"], eq["inputs"]
+    at_rest = me.msubs(kane.forcing_full, {ui: 0 for ui in u})
+    jacobian = me.msubs(sp.Matrix.hstack(at_rest.jacobian(list(q)), at_rest.jacobian(list(inputs))),
+                        dict(zip(q, sp.symbols(" ".join(Q_NAMES)))))
+    return sp.lambdify([sp.symbols(" ".join(Q_NAMES)), inputs, eq["params"]], jacobian, "numpy", cse=True)
+
+
+def equilibrium_action(params: EWIP2Params = EWIP2Params()) -> np.ndarray:
+    """The input that holds the upright rest at any height: no torques, each leg force carrying its bob's weight."""
+    weight = params.side.bob_mass * params.side.gravity
+    return np.array([0.0, 0.0, weight, weight])
+
+
+def linearize(params: EWIP2Params = EWIP2Params(), height: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time ``(A, B)`` about the upright rest with both legs at ``height`` [m] (default: the nominal).
+
+    The point is the origin facing +x (ψ = 0), all speeds zero, the input :func:`equilibrium_action`; the model is
+    ``d(δz)/dt = A δz + B δa`` with z the 13 entries of :data:`LINEAR_STATE_NAMES` (the coordinates
+    ``x, y, psi, theta, alpha_l, alpha_r, l_l, l_r`` and the independent speeds ``v, omega, theta_dot, l_l_dot,
+    l_r_dot``) and a the input ``(tau_l, tau_r, f_in_l, f_in_r)``. About another heading or position, rotate x, y
+    into this frame: the dynamics do not depend on them.
+    """
+    side = params.side
+    height = side.link_length_nominal if height is None else height
+    if not (isinstance(height, (int, float, np.floating)) and np.isfinite(height)
+            and side.link_length_min <= height <= side.link_length_max):
+        raise ValueError(f"height must lie in [{side.link_length_min}, {side.link_length_max}] m (the legs' travel), "
+                         f"got {height!r}")
+    eq, values = equations(), _param_values(params)
+    q0, u0, a0 = np.array([0, 0, 0, 0, 0, 0, height, height], dtype=float), np.zeros(8), equilibrium_action(params)
+    mass = np.asarray(eq["mass_full"](q0, u0, values), dtype=float)
+    # At rest d(q, u)/dt = 0, so its derivative is M⁻¹ times the forcing's (the M-derivative term drops out).
+    dynamics = np.linalg.solve(mass, np.asarray(_rest_jacobian()(q0, a0, values), dtype=float))  # 16 × (8 + 4)
+    # The kinematic rows are linear in u: q' = K u, with u = T u_ind from the rolling constraints.
+    constraint = np.asarray(eq["constraint_matrix"](q0, values), dtype=float)
+    T = np.vstack([np.eye(_N_INDEPENDENT),
+                   -np.linalg.solve(constraint[:, _N_INDEPENDENT:], constraint[:, :_N_INDEPENDENT])])
+    kinematics = np.column_stack([
+        np.linalg.solve(mass[:8, :8], np.asarray(eq["forcing_full"](q0, e, a0, values), dtype=float).ravel()[:8])
+        for e in np.eye(8)])  # 8 × 8: the column of q' per unit speed
+    n, independent = len(LINEAR_STATE_NAMES), slice(8, 8 + _N_INDEPENDENT)  # rows of u_ind' in d(q, u)/dt
+    A, B = np.zeros((n, n)), np.zeros((n, 4))
+    A[:8, 8:] = kinematics @ T
+    A[8:, :8] = dynamics[independent, :8]
+    B[8:] = dynamics[independent, 8:]
+    return A, B
 
 
 def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...]) -> np.ndarray:
