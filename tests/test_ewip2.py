@@ -430,3 +430,41 @@ def test_linearize_matches_finite_differences_at_any_height(equations):
 def test_linearize_refuses_a_height_outside_the_legs_travel(equations, height):
     with pytest.raises(ValueError, match="height"):
         equations.linearize(P, height)
+
+
+@pytest.fixture(scope="module")
+def agreement_cases(equations):
+    from ewip_bullet.robots.ewip2 import validation
+
+    return validation.cases(P)  # the balancing sequences, planned on the model once
+
+
+def test_model_agrees_with_pybullet_in_the_four_classes_of_motion(agreement_cases):
+    from ewip_bullet.robots.ewip2 import validation
+
+    assert [case.name for case in agreement_cases] == list(validation.CLASSES)
+    for case in agreement_cases:
+        result = validation.run_case(case, P)
+        errors = result.errors()
+        print(f"model vs PyBullet, {case.name}, 0.5 s: " + ", ".join(f"{n} {e:.1e}" for n, e in errors.items()))
+        assert result.within_tolerance(), (case.name, errors)
+        # Every class moves what it is named for (the model's run, 0.5 s).
+        moved = np.abs(result.model - result.model[0]).max(axis=0)
+        if case.name in ("roll", "combined"):
+            assert np.abs(result.model[:, I["roll"]]).max() > 0.03, case.name
+        if case.name in ("turning", "combined"):
+            assert moved[I["psi"]] > 0.4, case.name
+        if case.name in ("straight", "combined"):
+            assert moved[I["x"]] > 0.05 and moved[I["theta"]] > 0.05, case.name
+        assert np.all(np.abs(case.inputs) <= [SIDE.tau_max] * 2 + [SIDE.f_in_max] * 2)  # replayed as planned
+
+
+def test_the_scrub_friction_is_what_makes_the_roll_agree(agreement_cases):
+    from ewip_bullet.robots.ewip2 import validation
+
+    roll = next(case for case in agreement_cases if case.name == "roll")
+    free = validation.run_case(roll, P, scrub_friction=0.0).max_error("roll")
+    print(f"roll class without the scrub's friction: roll {free:.1e} rad")
+    assert free > 2 * validation.TOLERANCE["roll"]
+    with pytest.raises(ValueError, match="scrub_friction"):
+        validation.run_case(roll, P, scrub_friction=-1.0)

@@ -18,8 +18,10 @@ constraints fix. Those nonholonomic constraints are:
 
 That leaves five degrees of freedom (θ, the two wheels, the two legs). The sideways constraint is on the mean, not
 on each wheel: with both wheels down and the body rolled, the contacts are ``track / cos(roll)`` apart, so while the
-leg difference changes they must scrub sideways, at equal and opposite rates. The model lets them, without the
-friction that resists it; straight and turning motion (equal legs) never scrubs. See :data:`VALIDITY`.
+leg difference changes they must scrub sideways, at equal and opposite rates. Sliding friction resists that scrub: a
+force on each contact against its slip, :data:`SCRUB_FRICTION` · μ · N with N half the weight (only the two loads'
+sum acts through the mean constraint; their vertical accelerations are neglected), its sign smoothed over
+:data:`SCRUB_SPEED_SCALE`. Straight and turning motion (equal legs) never scrubs. See :data:`VALIDITY`.
 
 Inputs ``(tau_l, tau_r, f_in_l, f_in_r)`` as in :mod:`.sim`: each motor torque between its wheel and the body, each
 leg force between its leg and the body along the leg (a force pair on the leg's axis, so it does work only through
@@ -53,7 +55,15 @@ LINEAR_STATE_NAMES = Q_NAMES + U_NAMES[:_N_INDEPENDENT]
 
 #: Where the model holds, in words (the module docstring says why).
 VALIDITY = ("both wheels on the ground without slip; exact for equal legs (straight motion, turning); while the leg "
-            "difference changes under roll the wheels scrub sideways and the model neglects that friction")
+            "difference changes under roll the wheels scrub sideways against friction, modelled with static normal "
+            "loads, which holds to about 0.06 rad of roll")
+
+#: The wheels' sideways scrub is resisted by sliding friction of this fraction of the ground's μ times each wheel's
+#: normal load: what PyBullet's contact gives (measured: 0.29-0.30 of N against μ = 0.6 while the legs part under roll).
+SCRUB_FRICTION = 0.5
+#: Scrub speed [m/s] over which the friction's sign is smoothed (tanh): well under the speeds of a leg difference
+#: changing under roll (1e-4 m/s at 0.01 rad and 0.1 rad/s), so that it slides as Coulomb's law, yet integrable.
+SCRUB_SPEED_SCALE = 1e-5
 
 #: Largest mismatch [m, rad, m/s, rad/s] :func:`to_coordinates` accepts between a state and the constraints.
 CONSTRAINT_TOLERANCE = 1e-9
@@ -76,6 +86,7 @@ def equations() -> dict:
     consts = sp.symbols("m_b m_r m_w R I_w I_wd I_b I_r I_ra L w g", positive=True)
     m_b, m_r, m_w, R, I_w, I_wd, I_b, I_r, I_ra, L, w, g = consts
     inputs = sp.symbols("tau_l tau_r f_in_l f_in_r", real=True)
+    scrub_force = sp.Symbol("f_scrub", real=True)
 
     kinematics = [x.diff(t) - (v * sp.cos(psi) - v_lat * sp.sin(psi)), y.diff(t) - (v * sp.sin(psi) + v_lat * sp.cos(psi)),
                   psi.diff(t) - omega, theta.diff(t) - theta_dot, alpha_l.diff(t) - alpha_l_dot,
@@ -122,9 +133,15 @@ def equations() -> dict:
         loads += [(rod_centre, -m_r * g * N.z), (wheel_centre, -m_w * g * N.z),
                   (W, tau * B.y), (B, -tau * B.y),            # the motor between wheel and body
                   (rod_centre, -f_in * B.z), (joint, f_in * B.z)]  # the leg force, > 0 extending
-        contact_velocity.append(wheel_centre.vel(N) + W.ang_vel_in(N).cross(-R * N.z))
+        contact = wheel_centre.locatenew(f"contact_{side}", -R * N.z)  # the wheel's material point on the ground
+        contact.set_vel(N, wheel_centre.vel(N) + W.ang_vel_in(N).cross(-R * N.z))
+        contact_velocity.append(contact.vel(N))
+        # The ground's friction against the scrub: f_scrub on the left contact against its sideways slip, the
+        # same on the right against its opposite one (the mean constraint takes any net sideways force).
+        loads.append((contact, -sign * scrub_force * A.y))
     constraints = [contact_velocity[0].dot(A.x), contact_velocity[1].dot(A.x),
                    (contact_velocity[0] + contact_velocity[1]).dot(A.y) / 2]
+    scrub_speed = (contact_velocity[0] - contact_velocity[1]).dot(A.y) / 2  # the left contact's, the right's negated
 
     kane = me.KanesMethod(N, q_ind=q, u_ind=u[:_N_INDEPENDENT], u_dependent=u[_N_INDEPENDENT:],
                           kd_eqs=kinematics, velocity_constraints=constraints)
@@ -137,9 +154,10 @@ def equations() -> dict:
     constraint_vector = me.msubs(sp.Matrix(constraints), plain)
     compile_ = lambda args, expr: sp.lambdify(args, expr, "numpy", cse=True)  # noqa: E731
     return {
-        "kane": kane, "q": q, "u": u, "params": consts, "inputs": inputs,
+        "kane": kane, "q": q, "u": u, "params": consts, "inputs": inputs, "scrub_force": scrub_force,
         "mass_full": compile_([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
-        "forcing_full": compile_([q_s, u_s, inputs, consts], me.msubs(kane.forcing_full, plain)),
+        "forcing_full": compile_([q_s, u_s, inputs, consts, scrub_force], me.msubs(kane.forcing_full, plain)),
+        "scrub_speed": compile_([q_s, u_s, consts], me.msubs(scrub_speed, plain)),
         "constraints": compile_([q_s, u_s, consts], constraint_vector),
         "constraint_matrix": compile_([q_s, consts], constraint_vector.jacobian(u_s)),
     }
@@ -220,7 +238,8 @@ def _rest_jacobian() -> Callable:
     """
     eq = equations()
     kane, q, u, inputs = eq["kane"], eq["q"], eq["u"], eq["inputs"]
-    at_rest = me.msubs(kane.forcing_full, {ui: 0 for ui in u})
+    # No scrub at rest, and none to first order about equal legs (the contacts' separation is stationary there).
+    at_rest = me.msubs(kane.forcing_full, {ui: 0 for ui in u}, {eq["scrub_force"]: 0})
     jacobian = me.msubs(sp.Matrix.hstack(at_rest.jacobian(list(q)), at_rest.jacobian(list(inputs))),
                         dict(zip(q, sp.symbols(" ".join(Q_NAMES)))))
     return sp.lambdify([sp.symbols(" ".join(Q_NAMES)), inputs, eq["params"]], jacobian, "numpy", cse=True)
@@ -257,7 +276,7 @@ def linearize(params: EWIP2Params = EWIP2Params(), height: float | None = None) 
     T = np.vstack([np.eye(_N_INDEPENDENT),
                    -np.linalg.solve(constraint[:, _N_INDEPENDENT:], constraint[:, :_N_INDEPENDENT])])
     kinematics = np.column_stack([
-        np.linalg.solve(mass[:8, :8], np.asarray(eq["forcing_full"](q0, e, a0, values), dtype=float).ravel()[:8])
+        np.linalg.solve(mass[:8, :8], np.asarray(eq["forcing_full"](q0, e, a0, values, 0.0), dtype=float).ravel()[:8])
         for e in np.eye(8)])  # 8 × 8: the column of q' per unit speed
     n, independent = len(LINEAR_STATE_NAMES), slice(8, 8 + _N_INDEPENDENT)  # rows of u_ind' in d(q, u)/dt
     A, B = np.zeros((n, n)), np.zeros((n, 4))
@@ -267,10 +286,18 @@ def linearize(params: EWIP2Params = EWIP2Params(), height: float | None = None) 
     return A, B
 
 
-def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...]) -> np.ndarray:
+def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...], scrub_limit: float) -> np.ndarray:
     eq = equations()
     q, u = y[:8], y[8:]
-    return np.linalg.solve(eq["mass_full"](q, u, values), np.ravel(eq["forcing_full"](q, u, action, values)))
+    friction = scrub_limit * math.tanh(float(eq["scrub_speed"](q, u, values)) / SCRUB_SPEED_SCALE)
+    return np.linalg.solve(eq["mass_full"](q, u, values), np.ravel(eq["forcing_full"](q, u, action, values, friction)))
+
+
+def _scrub_limit(params: EWIP2Params, scrub_friction: float) -> float:
+    # Each contact's sliding friction: the fraction of μ N PyBullet gives, N the static half of the weight.
+    if not (np.isfinite(scrub_friction) and scrub_friction >= 0):
+        raise ValueError(f"scrub_friction must be a finite fraction >= 0 of the ground's friction, got {scrub_friction!r}")
+    return scrub_friction * params.side.ground_friction * params.total_mass * params.side.gravity / 2
 
 
 def _check_action(action: Sequence[float]) -> np.ndarray:
@@ -280,25 +307,29 @@ def _check_action(action: Sequence[float]) -> np.ndarray:
     return a
 
 
-def derivatives(state: Sequence[float], action: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:
-    """``d(q, u)/dt`` (16 entries, this module's orders) at a 20-state; ``action`` used as given (no clipping)."""
+def derivatives(state: Sequence[float], action: Sequence[float], params: EWIP2Params = EWIP2Params(),
+                scrub_friction: float = SCRUB_FRICTION) -> np.ndarray:
+    """``d(q, u)/dt`` (16 entries, this module's orders) at a 20-state; ``action`` used as given (no clipping);
+    ``scrub_friction`` as :data:`SCRUB_FRICTION` (0: the scrub slides freely)."""
     q, u = to_coordinates(state, params)
-    return _rates(np.concatenate([q, u]), _check_action(action), _param_values(params))
+    return _rates(np.concatenate([q, u]), _check_action(action), _param_values(params),
+                  _scrub_limit(params, scrub_friction))
 
 
 def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[float]] | Sequence[float],
              duration: float, params: EWIP2Params = EWIP2Params(), t_eval: np.ndarray | None = None,
-             breakpoints: Sequence[float] = (), rtol: float = 1e-10, atol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+             breakpoints: Sequence[float] = (), rtol: float = 1e-10, atol: float = 1e-12,
+             scrub_friction: float = SCRUB_FRICTION) -> tuple[np.ndarray, np.ndarray]:
     """Integrate from the 20-state ``state0`` for ``duration`` s (DOP853); returns ``(t, states)``, 20-states.
 
     As ``ewip_bullet.model.simulate``: ``action_fn(t)`` gives ``(tau_l, tau_r, f_in_l, f_in_r)``, or pass a constant;
     with ``breakpoints`` (the switching times of piecewise-constant inputs) the integrator restarts there and reads
-    ``action_fn`` once per segment.
+    ``action_fn`` once per segment. ``scrub_friction`` as in :func:`derivatives`.
     """
     from scipy.integrate import solve_ivp
 
     q, u = to_coordinates(state0, params)
-    values = _param_values(params)
+    values, limit = _param_values(params), _scrub_limit(params, scrub_friction)
     constant = None if callable(action_fn) else _check_action(action_fn)
     edges = sorted({0.0, float(duration), *[b for b in breakpoints if 0.0 < b < duration]})
     t_eval = np.linspace(0.0, duration, 501) if t_eval is None else np.asarray(t_eval, dtype=float)
@@ -307,9 +338,9 @@ def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[floa
     for a, b in zip(edges[:-1], edges[1:]):
         if constant is not None or len(edges) > 2:
             action = constant if constant is not None else _check_action(action_fn(0.5 * (a + b)))
-            rhs = lambda _t, y_, _a=action: _rates(y_, _a, values)  # noqa: E731
+            rhs = lambda _t, y_, _a=action: _rates(y_, _a, values, limit)  # noqa: E731
         else:
-            rhs = lambda t_, y_: _rates(y_, _check_action(action_fn(t_)), values)  # noqa: E731
+            rhs = lambda t_, y_: _rates(y_, _check_action(action_fn(t_)), values, limit)  # noqa: E731
         sol = solve_ivp(rhs, (a, b), y, dense_output=True, rtol=rtol, atol=atol, method="DOP853")
         if not sol.success:
             raise RuntimeError(f"model integration failed: {sol.message}")

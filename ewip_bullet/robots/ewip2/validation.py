@@ -1,0 +1,154 @@
+"""Agreement of the two-wheeled robot's analytic model (:mod:`.model`) with PyBullet (:class:`.sim.EWIP2Sim`).
+
+Four classes of motion (issue 34), each an initial 20-state and a piecewise-constant input sequence replayed
+open loop in both, 0.5 s at 1 kHz:
+
+* ``straight``: equal legs and inputs, balancing a lean and extending the legs (the planar robot's case);
+* ``turning``: opposite torques from rest, turning in place;
+* ``roll``: a leg difference, balancing while the legs part and close again;
+* ``combined``: from a lean, driving forward while turning, the legs parting and the body rising.
+
+The open-loop robot falls, so the balancing sequences are planned on the model: an LQR on :func:`.model.linearize`
+closed around the model every segment (10 ms), then the inputs alone are replayed in both.
+
+The roll stays within about 0.05 rad: changing the leg difference under roll makes the wheels scrub sideways (the
+contacts are ``track / cos(roll)`` apart), and the model's friction against that scrub (:data:`.model.SCRUB_FRICTION`)
+takes each wheel's normal load as half the weight and keeps the contacts' mean from slipping; beyond about 0.06 rad the
+loads differ enough that PyBullet's contacts both slide, and the roll differs by more (4e-3 rad at 0.09 rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from . import model
+from .params import EWIP2Params
+from .sim import STATE_NAMES, EWIP2Sim
+
+#: The entries compared and the largest difference from the model each class may have (issue 34's targets).
+TOLERANCE = {"x": 1e-3, "y": 1e-3, "l_l": 1e-3, "l_r": 1e-3, "psi": 2e-3, "theta": 2e-3, "roll": 2e-3}
+CLASSES = ("straight", "turning", "roll", "combined")
+_I = {name: i for i, name in enumerate(STATE_NAMES)}
+#: The LQR's state: :data:`.model.LINEAR_STATE_NAMES` without the position and the wheel angles, which the
+#: dynamics do not depend on (and x, y cannot be held by a linear law: the wheels cannot move sideways).
+_LQR_STATE = ("psi", "theta", "l_l", "l_r", "v", "omega", "theta_dot", "l_l_dot", "l_r_dot")
+
+
+@dataclass(frozen=True)
+class AgreementCase:
+    """An initial 20-state and a piecewise-constant input sequence, one row ``(tau_l, tau_r, f_in_l, f_in_r)`` per
+    segment."""
+
+    name: str
+    state0: np.ndarray
+    inputs: np.ndarray
+    segment: float = 0.01
+
+    @property
+    def duration(self) -> float:
+        return self.segment * len(self.inputs)
+
+    def input_at(self, t: float) -> np.ndarray:
+        return self.inputs[min(int(t / self.segment + 1e-9), len(self.inputs) - 1)]
+
+
+def planned_inputs(state0: np.ndarray, reference, duration: float = 0.5, segment: float = 0.01,
+                   params: EWIP2Params = EWIP2Params()) -> np.ndarray:
+    """Inputs every ``segment`` s of an LQR closed around the model from ``state0``.
+
+    ``reference(t)`` gives the target of :data:`_LQR_STATE` at time t (a dict of some of its names; the rest are 0,
+    the legs the nominal). The gains are those of the linearisation at the nominal height; inputs are clipped to the
+    actuators' limits, as the simulation clips them.
+    """
+    names = model.LINEAR_STATE_NAMES
+    keep = [names.index(n) for n in _LQR_STATE]
+    side = params.side
+    A, B = model.linearize(params)
+    A, B = A[np.ix_(keep, keep)], B[keep]
+    # Weights: angles and legs tight, speeds loose, torques dear (0.5 N·m is all there is).
+    Q = np.diag([10.0, 10.0, 1000.0, 1000.0, 1.0, 1.0, 0.1, 1.0, 1.0])
+    R = np.diag([100.0, 100.0, 1.0, 1.0])
+    K = np.linalg.solve(R, B.T @ scipy.linalg.solve_continuous_are(A, B, Q, R))
+    limits = np.array([side.tau_max, side.tau_max, side.f_in_max, side.f_in_max])
+    a0 = model.equilibrium_action(params)
+    state, inputs = np.asarray(state0, dtype=float), []
+    for k in range(int(round(duration / segment))):
+        q, u = model.to_coordinates(state, params)
+        z = np.concatenate([q, u[:5]])[keep]
+        target = {"l_l": side.link_length_nominal, "l_r": side.link_length_nominal, **reference(k * segment)}
+        error = z - np.array([target.get(n, 0.0) for n in _LQR_STATE])
+        action = np.clip(a0 - K @ error, -limits, limits)
+        inputs.append(action)
+        _, states = model.simulate(state, action, segment, params, t_eval=np.array([segment]))
+        state = states[-1]
+    return np.array(inputs)
+
+
+def cases(params: EWIP2Params = EWIP2Params()) -> list[AgreementCase]:
+    """The four classes of motion, in :data:`CLASSES`' order."""
+    side = params.side
+    nominal = side.link_length_nominal
+    weight = side.bob_mass * side.gravity
+    straight0 = model.rolling_state(params, theta=0.15, l_l=0.30, l_r=0.30, v=-0.3, l_l_dot=0.1, l_r_dot=0.1)
+    straight = planned_inputs(straight0, lambda t: {}, params=params)
+    # The legs part by 3 cm (0.05 rad of roll) and close again, while balancing in place.
+    part = lambda t, amplitude: amplitude * np.sin(2 * np.pi * t / 0.5)  # noqa: E731
+    roll0 = model.rolling_state(params, theta=0.05)
+    roll = planned_inputs(roll0, lambda t: {"l_l": nominal + part(t, 0.015), "l_r": nominal - part(t, 0.015)},
+                          params=params)
+    # From a lean, speeding up to 0.3 m/s while turning at 1 rad/s, the body rising 2 cm and the legs parting.
+    combined0 = model.rolling_state(params, theta=0.1, v=0.2, omega=0.8)
+    combined = planned_inputs(combined0, lambda t: {
+        "v": 0.3, "omega": 1.0, "psi": 0.8 * t,
+        "l_l": nominal + 0.04 * t + part(t, 0.008), "l_r": nominal + 0.04 * t - part(t, 0.008)}, params=params)
+    return [
+        AgreementCase("straight", straight0, straight),
+        AgreementCase("turning", model.rolling_state(params), np.array([[-0.05, 0.05, weight, weight]] * 50)),
+        AgreementCase("roll", roll0, roll),
+        AgreementCase("combined", combined0, combined),
+    ]
+
+
+@dataclass(frozen=True)
+class AgreementResult:
+    """A case run in PyBullet and in the model, 20-states at every physics step."""
+
+    case: AgreementCase
+    t: np.ndarray
+    bullet: np.ndarray
+    model: np.ndarray
+
+    def max_error(self, name: str) -> float:
+        """The largest |PyBullet − model| of state entry ``name`` over the run."""
+        i = _I[name]
+        return float(np.abs(self.bullet[:, i] - self.model[:, i]).max())
+
+    def errors(self) -> dict[str, float]:
+        return {name: self.max_error(name) for name in TOLERANCE}
+
+    def within_tolerance(self) -> bool:
+        return all(self.max_error(name) <= bound for name, bound in TOLERANCE.items())
+
+
+def run_case(case: AgreementCase, params: EWIP2Params = EWIP2Params(), physics_dt: float = 1e-3,
+             scrub_friction: float = model.SCRUB_FRICTION) -> AgreementResult:
+    """Replay ``case`` open loop in PyBullet and integrate the model with the same inputs (``scrub_friction`` as
+    :func:`.model.simulate`'s)."""
+    n = int(round(case.segment / physics_dt))
+    if abs(n * physics_dt - case.segment) > 1e-12:
+        raise ValueError(f"physics_dt {physics_dt!r} must divide the segment {case.segment!r} s")
+    with EWIP2Sim(params, physics_dt=physics_dt) as sim:
+        rows = [sim.reset(case.state0)]
+        for action in case.inputs:
+            for _ in range(n):
+                sim.step(action)
+                rows.append(sim.state())
+    bullet = np.array(rows)
+    t = np.arange(len(bullet)) * physics_dt
+    breaks = case.segment * np.arange(1, len(case.inputs))
+    _, states = model.simulate(case.state0, case.input_at, case.duration, params, t_eval=t, breakpoints=breaks,
+                               scrub_friction=scrub_friction)
+    return AgreementResult(case, t, bullet, states)
