@@ -468,3 +468,32 @@ def test_the_scrub_friction_is_what_makes_the_roll_agree(agreement_cases):
     assert free > 2 * validation.TOLERANCE["roll"]
     with pytest.raises(ValueError, match="scrub_friction"):
         validation.run_case(roll, P, scrub_friction=-1.0)
+
+
+def test_numpy_and_jax_backends_are_the_model_from_one_source(equations):
+    import jax
+    import jax.numpy as jnp
+
+    # Rolling states with unequal legs parting (the scrub's friction acting), turning, leaning.
+    rng = np.random.default_rng(7)
+    states, actions = [], []
+    for _ in range(3):
+        states.append(equations.rolling_state(
+            P, theta=rng.uniform(-0.3, 0.3), psi=rng.uniform(-3, 3), l_l=rng.uniform(0.3, 0.45), l_r=rng.uniform(0.3, 0.45),
+            v=rng.normal(0, 0.5), omega=rng.normal(0, 1), theta_dot=rng.normal(0, 1), l_l_dot=rng.normal(0, 0.2),
+            l_r_dot=rng.normal(0, 0.2)))
+        actions.append(rng.uniform(-1, 1, 4) * [SIDE.tau_max, SIDE.tau_max, SIDE.f_in_max, SIDE.f_in_max])
+    expected = np.array([equations.derivatives(s, a, P) for s, a in zip(states, actions)])
+    ys = np.array([np.concatenate(equations.to_coordinates(s, P)) for s in states])
+    assert np.abs(expected[:, 8:]).max() > 1.0  # the states accelerate: the comparison is not of zeros
+    rates = equations.backend("numpy", P)
+    assert np.array([rates(y, a) for y, a in zip(ys, actions)]) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    with jax.enable_x64(True):
+        batched = jax.jit(jax.vmap(equations.backend("jax", P)))(jnp.asarray(ys), jnp.asarray(np.array(actions)))
+        assert batched.dtype == jnp.float64
+        assert np.asarray(batched) == pytest.approx(expected, rel=1e-10, abs=1e-10)
+    # Another robot's parameters reach the generated code.
+    heavier = EWIP2Params(side=SIDE.replace(bob_mass=0.2))
+    assert not np.allclose(equations.backend("numpy", heavier)(ys[0], actions[0]), expected[0])
+    with pytest.raises(ValueError, match="module"):
+        equations.backend("torch", P)

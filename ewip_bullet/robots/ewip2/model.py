@@ -27,6 +27,9 @@ Inputs ``(tau_l, tau_r, f_in_l, f_in_r)`` as in :mod:`.sim`: each motor torque b
 leg force between its leg and the body along the leg (a force pair on the leg's axis, so it does work only through
 l). With equal legs and equal inputs the model is the planar model (``ewip_bullet.model``) of one side, exactly.
 
+:func:`backend` generates ``d(q, u)/dt`` for numpy or JAX from the one derivation; :func:`linearize` gives the model
+about upright at any height, for the controllers.
+
 States in and out are :mod:`.sim`'s 20-state; :func:`to_coordinates` refuses one the model cannot hold (a wheel off
 the ground, a roll the legs do not give, a wheel slipping) naming what is wrong.
 """
@@ -45,7 +48,7 @@ from .params import EWIP2Params
 from .sim import STATE_DIM
 
 __all__ = ["equations", "to_coordinates", "from_coordinates", "rolling_state", "derivatives", "simulate",
-           "equilibrium_action", "linearize", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
+           "equilibrium_action", "linearize", "backend", "BACKENDS", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
 
 Q_NAMES = ("x", "y", "psi", "theta", "alpha_l", "alpha_r", "l_l", "l_r")
 U_NAMES = ("v", "omega", "theta_dot", "l_l_dot", "l_r_dot", "alpha_l_dot", "alpha_r_dot", "v_lat")
@@ -152,15 +155,57 @@ def equations() -> dict:
     q_s, u_s = sp.symbols(" ".join(Q_NAMES)), sp.symbols(" ".join(U_NAMES))
     plain = dict(zip([*q, *u], [*q_s, *u_s]))
     constraint_vector = me.msubs(sp.Matrix(constraints), plain)
+    # The one source of every backend (:func:`backend`): the dynamics as plain-symbol expressions and their arguments.
+    sources = {
+        "mass_full": ([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
+        "forcing_full": ([q_s, u_s, inputs, consts, scrub_force], me.msubs(kane.forcing_full, plain)),
+        "scrub_speed": ([q_s, u_s, consts], me.msubs(scrub_speed, plain)),
+    }
     compile_ = lambda args, expr: sp.lambdify(args, expr, "numpy", cse=True)  # noqa: E731
     return {
         "kane": kane, "q": q, "u": u, "params": consts, "inputs": inputs, "scrub_force": scrub_force,
-        "mass_full": compile_([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
-        "forcing_full": compile_([q_s, u_s, inputs, consts, scrub_force], me.msubs(kane.forcing_full, plain)),
-        "scrub_speed": compile_([q_s, u_s, consts], me.msubs(scrub_speed, plain)),
+        "sources": sources,
+        **{name: compile_(*source) for name, source in sources.items()},
         "constraints": compile_([q_s, u_s, consts], constraint_vector),
         "constraint_matrix": compile_([q_s, consts], constraint_vector.jacobian(u_s)),
     }
+
+
+BACKENDS = ("numpy", "jax")
+
+
+@lru_cache(maxsize=len(BACKENDS))
+def _compiled(module: str) -> dict[str, Callable]:
+    eq = equations()
+    if module == "numpy":
+        return {name: eq[name] for name in eq["sources"]}  # compiled with the derivation already
+    return {name: sp.lambdify(*source, module, cse=True) for name, source in eq["sources"].items()}
+
+
+def backend(module: str = "numpy", params: EWIP2Params = EWIP2Params(),
+            scrub_friction: float = SCRUB_FRICTION) -> Callable:
+    """``rates(y, action)``: ``d(q, u)/dt`` of ``y = (q, u)`` (16 entries, this module's orders) for the robot
+    ``params``, generated for ``module`` (``"numpy"`` or ``"jax"``) from the one derivation (:func:`equations`).
+
+    The function is pure: with ``"jax"`` it takes and gives ``jax.numpy`` arrays and can be jitted, vmapped and
+    differentiated (enable x64 for float64). It checks nothing (no constraint, no clipping): :func:`derivatives`
+    is the checked numpy entry.
+    """
+    if module not in BACKENDS:
+        raise ValueError(f"module must be one of {BACKENDS}, got {module!r}")
+    if module == "jax":
+        import jax.numpy as xp
+    else:
+        xp = np
+    fns, values, limit = _compiled(module), _param_values(params), _scrub_limit(params, scrub_friction)
+
+    def rates(y, action):
+        q, u = y[:8], y[8:]
+        friction = limit * xp.tanh(fns["scrub_speed"](q, u, values) / SCRUB_SPEED_SCALE)
+        return xp.linalg.solve(xp.asarray(fns["mass_full"](q, u, values)),
+                               xp.ravel(xp.asarray(fns["forcing_full"](q, u, action, values, friction))))
+
+    return rates
 
 
 def _param_values(params: EWIP2Params) -> tuple[float, ...]:
