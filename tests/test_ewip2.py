@@ -497,3 +497,24 @@ def test_numpy_and_jax_backends_are_the_model_from_one_source(equations):
     assert not np.allclose(equations.backend("numpy", heavier)(ys[0], actions[0]), expected[0])
     with pytest.raises(ValueError, match="module"):
         equations.backend("torch", P)
+
+
+def test_model_reduces_to_the_planar_model_over_two_seconds(equations):
+    from ewip_bullet import model as planar_model
+    from ewip_bullet.robots.ewip2 import validation
+
+    start = np.zeros(10)
+    start[[1, 2, 4, 5, 8, 9]] = SIDE.wheel_radius, 0.15, 0.30, -0.3, -0.3 / SIDE.wheel_radius, 0.1
+    # 2 s of the model's LQR balancing the lean and raising the body to 0.42 m; each side's input is the pair's mean
+    # (they are equal to rounding by symmetry), so the inputs are equal exactly.
+    planned = validation.planned_inputs(_as_3d(start), lambda t: {"l_l": 0.42, "l_r": 0.42}, duration=2.0, params=P)
+    inputs = np.column_stack([planned[:, :2].mean(axis=1), planned[:, 2:].mean(axis=1)])
+    assert np.abs(planned[:, 0] - planned[:, 1]).max() < 1e-9
+    t, breaks = np.linspace(0.0, 2.0, 201), 0.01 * np.arange(1, len(inputs))
+    pick = lambda s: inputs[min(int(s / 0.01 + 1e-9), len(inputs) - 1)]  # noqa: E731
+    _, planar = planar_model.simulate(start, pick, 2.0, SIDE, t_eval=t, breakpoints=breaks)
+    _, robot = equations.simulate(_as_3d(start), lambda s: np.repeat(pick(s), 2), 2.0, P, t_eval=t, breakpoints=breaks)
+    difference = np.abs(robot[:, [I[name] for name in COMPARED]] - planar[:, [0, 2, 3, 3, 4, 4]]).max(axis=0)
+    print(f"planar reduction, 2 s: x {difference[0]:.1e} m, theta {difference[1]:.1e} rad, l {difference[4:].max():.1e} m")
+    assert difference[1] < 1e-3 and difference.max() < 1e-6  # the bound on θ; exact, in fact, to rounding
+    assert np.ptp(planar[:, 2]) > 0.1 and planar[-1, 4] == pytest.approx(0.42, abs=0.01)  # it leaned and rose
