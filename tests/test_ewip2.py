@@ -518,3 +518,19 @@ def test_model_reduces_to_the_planar_model_over_two_seconds(equations):
     print(f"planar reduction, 2 s: x {difference[0]:.1e} m, theta {difference[1]:.1e} rad, l {difference[4:].max():.1e} m")
     assert difference[1] < 1e-3 and difference.max() < 1e-6  # the bound on θ; exact, in fact, to rounding
     assert np.ptp(planar[:, 2]) > 0.1 and planar[-1, 4] == pytest.approx(0.42, abs=0.01)  # it leaned and rose
+
+
+def test_ewip_validate_gives_the_two_wheeled_table_and_figure(equations, tmp_path, capsys):
+    from ewip_bullet.cli.validate import main as validate_main
+
+    assert validate_main(["--robot", "ewip2", "--out", str(tmp_path), "--physics-dt", "1e-3"]) == 0
+    table = (tmp_path / "agreement_ewip2.md").read_text()
+    rows = [line.split(" | ") for line in table.splitlines()]
+    rows = [row for row in rows if len(row) > 1 and row[1] == "0.001"]
+    assert [row[0][2:] for row in rows] == ["straight", "turning", "roll", "combined"]
+    assert all(row[-1] == "yes |" for row in rows)
+    assert (tmp_path / "agreement_ewip2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "every class within the bounds" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        validate_main(["--robot", "ewip2", "--engines", "mujoco", "--out", str(tmp_path)])
+    assert exit_.value.code == 2

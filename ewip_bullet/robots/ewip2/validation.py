@@ -20,10 +20,12 @@ loads differ enough that PyBullet's contacts both slide, and the roll differs by
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg
 
+from ...plotting import pyplot, save_figure
 from . import model
 from .params import EWIP2Params
 from .sim import STATE_NAMES, EWIP2Sim
@@ -117,6 +119,7 @@ class AgreementResult:
     """A case run in PyBullet and in the model, 20-states at every physics step."""
 
     case: AgreementCase
+    physics_dt: float
     t: np.ndarray
     bullet: np.ndarray
     model: np.ndarray
@@ -151,4 +154,46 @@ def run_case(case: AgreementCase, params: EWIP2Params = EWIP2Params(), physics_d
     breaks = case.segment * np.arange(1, len(case.inputs))
     _, states = model.simulate(case.state0, case.input_at, case.duration, params, t_eval=t, breakpoints=breaks,
                                scrub_friction=scrub_friction)
-    return AgreementResult(case, t, bullet, states)
+    return AgreementResult(case, physics_dt, t, bullet, states)
+
+
+#: The table's columns: each a unit and the entries whose worst difference it gives.
+_COLUMNS = (("x, y", "[m]", ("x", "y")), ("l_l, l_r", "[m]", ("l_l", "l_r")), ("ψ", "[rad]", ("psi",)),
+            ("θ", "[rad]", ("theta",)), ("roll", "[rad]", ("roll",)))
+
+
+def error_table(results: list[AgreementResult]) -> str:
+    """A Markdown table of the largest |PyBullet − model| per class and physics step, with the bounds' row."""
+    head = " | ".join(f"max \\|Δ{label}\\| {unit}" for label, unit, _ in _COLUMNS)
+    lines = [f"| class | physics dt [s] | {head} | within bounds |", "|---|---|" + "---|" * (len(_COLUMNS) + 1)]
+    for r in results:
+        cells = " | ".join(f"{max(r.max_error(n) for n in names):.1e}" for _, _, names in _COLUMNS)
+        lines.append(f"| {r.case.name} | {r.physics_dt:g} | {cells} | {'yes' if r.within_tolerance() else 'NO'} |")
+    bounds = " | ".join(f"{max(TOLERANCE[n] for n in names):g}" for _, _, names in _COLUMNS)
+    lines.append(f"| bound (issue 34) | | {bounds} | |")
+    return "\n".join(lines)
+
+
+def plot(results: list[AgreementResult], path: str | Path) -> Path:
+    """Overlay PyBullet (solid) and the model (dashed, black) in x, y, ψ, θ, roll and the legs, one colour a class."""
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
+    panels = (("x", "x [m]"), ("y", "y [m]"), ("psi", "ψ [rad]"), ("theta", "θ [rad]"), ("roll", "roll [rad]"),
+              ("l_l", "l_l, l_r [m]"))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, r in enumerate(results):
+        colour = colours[k % len(colours)]
+        for ax, (name, ylabel) in zip(axes.flat, panels):
+            for entry in (("l_l", "l_r") if name == "l_l" else (name,)):
+                i = _I[entry]
+                ax.plot(r.t, r.bullet[:, i], color=colour, lw=1.5,
+                        label=r.case.name if name == "x" and entry == "x" else None)
+                ax.plot(r.t, r.model[:, i], color="k", lw=0.8, ls="--")
+            ax.set_ylabel(ylabel)
+    axes[0, 0].set_title(f"two-wheeled robot: PyBullet (solid), physics dt {results[0].physics_dt:g} s, "
+                         "vs the analytic model (dashed)", loc="left")
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    return save_figure(fig, path)
