@@ -172,8 +172,8 @@ def _identity_errors(start, inputs, physics_dt):
 
 #: The 3D robot's entries compared with the planar x, θ, φ, φ, l, l.
 COMPARED = ("x", "theta", "phi_l", "phi_r", "l_l", "l_r")
-#: Bounds of the identity at 1 kHz on x [m], θ [rad], φ [rad], l [m]: about 3x the differences measured
-#: (3.4e-5 m, 6.9e-5 rad, 1.3e-4 rad, 1.2e-5 m). They are the semi-implicit Euler step's own error, which differs
+#: Bounds of the identity at 1 kHz on x [m], θ [rad], φ [rad], l [m]: 2-3x the differences measured
+#: (3.5e-5 m, 9.5e-5 rad, 1.3e-4 rad, 1.1e-5 m). They are the semi-implicit Euler step's own error, which differs
 #: between the two robots' coordinates (a floating base against sliders), so they halve with the step (checked
 #: below); a 1 % error in the bobs' mass gives 1.8e-3 rad in θ and 1.2e-2 m in l.
 IDENTITY_TOLERANCE = np.array([1e-4, 2e-4, 4e-4, 4e-5])
@@ -274,6 +274,16 @@ def test_bad_states_are_refused_naming_the_entry(name, value, match):
             robot.reset(s)
         with pytest.raises(ValueError, match="shape"):
             robot.reset(np.zeros(10))
+
+
+def test_every_contact_has_the_grounds_friction():
+    # Bullet multiplies the two bodies' coefficients: the robot's links at 1 leave the ground's μ, as in the planar
+    # EWIPSim (the loader's default of 0.5 on the wheels once halved it; the model's scrub friction is μ N).
+    with EWIP2Sim() as robot:
+        cid = robot.client_id
+        for name, link in robot.link_ids.items():
+            assert pybullet.getDynamicsInfo(robot.robot_id, link, physicsClientId=cid)[1] == 1.0, name
+            assert pybullet.getDynamicsInfo(robot.robot_id, link, physicsClientId=cid)[5] == 0.0, name  # restitution
 
 
 def test_non_finite_or_misshapen_actions_are_refused_and_large_ones_clipped():

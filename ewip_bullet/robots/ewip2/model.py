@@ -19,7 +19,7 @@ constraints fix. Those nonholonomic constraints are:
 That leaves five degrees of freedom (θ, the two wheels, the two legs). The sideways constraint is on the mean, not
 on each wheel: with both wheels down and the body rolled, the contacts are ``track / cos(roll)`` apart, so while the
 leg difference changes they must scrub sideways, at equal and opposite rates. Sliding friction resists that scrub: a
-force on each contact against its slip, :data:`SCRUB_FRICTION` · μ · N with N half the weight (only the two loads'
+force on each contact against its slip, μ · N with μ the ground's friction and N half the weight (only the two loads'
 sum acts through the mean constraint; their vertical accelerations are neglected), its sign smoothed over
 :data:`SCRUB_SPEED_SCALE`. Straight and turning motion (equal legs) never scrubs. See :data:`VALIDITY`.
 
@@ -61,9 +61,10 @@ VALIDITY = ("both wheels on the ground without slip; exact for equal legs (strai
             "difference changes under roll the wheels scrub sideways against friction, modelled with static normal "
             "loads, which holds to about 0.06 rad of roll")
 
-#: The wheels' sideways scrub is resisted by sliding friction of this fraction of the ground's μ times each wheel's
-#: normal load: what PyBullet's contact gives (measured: 0.29-0.30 of N against μ = 0.6 while the legs part under roll).
-SCRUB_FRICTION = 0.5
+#: The fraction of Coulomb's sliding friction (the ground's μ times each wheel's normal load) that resists the wheels'
+#: sideways scrub: 1, the law itself (PyBullet's contact measures so: 0.6 N/N while the legs part under roll); 0 lets
+#: the scrub slide freely.
+SCRUB_FRICTION = 1.0
 #: Scrub speed [m/s] over which the friction's sign is smoothed (tanh): well under the speeds of a leg difference
 #: changing under roll (1e-4 m/s at 0.01 rad and 0.1 rad/s), so that it slides as Coulomb's law, yet integrable.
 SCRUB_SPEED_SCALE = 1e-5
@@ -339,7 +340,7 @@ def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...], scrub_l
 
 
 def _scrub_limit(params: EWIP2Params, scrub_friction: float) -> float:
-    # Each contact's sliding friction: the fraction of μ N PyBullet gives, N the static half of the weight.
+    # Each contact's sliding friction: μ N (times the fraction asked for), N the static half of the weight.
     if not (np.isfinite(scrub_friction) and scrub_friction >= 0):
         raise ValueError(f"scrub_friction must be a finite fraction >= 0 of the ground's friction, got {scrub_friction!r}")
     return scrub_friction * params.side.ground_friction * params.total_mass * params.side.gravity / 2

@@ -131,7 +131,10 @@ class EWIP2Sim:
         for link in self.link_ids.values():
             # No artificial damping (PyBullet gives a base 0.04 by default) and no joint-speed cap.
             c.changeDynamics(self.robot_id, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
-                             maxJointVelocity=1e4, lateralFriction=_ROBOT_FRICTION, restitution=0.0,
+                             maxJointVelocity=1e4)
+            # A separate call: on a link, PyBullet drops every other argument of a call that sets maxJointVelocity
+            # (the wheels kept the loader's 0.5, halving the ground's friction).
+            c.changeDynamics(self.robot_id, link, lateralFriction=_ROBOT_FRICTION, restitution=0.0,
                              rollingFriction=0.0, spinningFriction=0.0)
         # Joints come with velocity motors that would hold them still: switch them off.
         c.setJointMotorControlArray(self.robot_id, self._joint_ids, pybullet.VELOCITY_CONTROL,

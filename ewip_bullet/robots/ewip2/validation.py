@@ -12,9 +12,9 @@ The open-loop robot falls, so the balancing sequences are planned on the model: 
 closed around the model every segment (10 ms), then the inputs alone are replayed in both.
 
 The roll stays within about 0.05 rad: changing the leg difference under roll makes the wheels scrub sideways (the
-contacts are ``track / cos(roll)`` apart), and the model's friction against that scrub (:data:`.model.SCRUB_FRICTION`)
-takes each wheel's normal load as half the weight and keeps the contacts' mean from slipping; beyond about 0.06 rad the
-loads differ enough that PyBullet's contacts both slide, and the roll differs by more (4e-3 rad at 0.09 rad).
+contacts are ``track / cos(roll)`` apart), and the model's Coulomb friction against that scrub takes each wheel's
+normal load as half the weight and keeps the contacts' mean from slipping; at larger rolls the loads differ more, and
+so does the roll.
 """
 
 from __future__ import annotations
