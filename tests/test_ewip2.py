@@ -478,6 +478,8 @@ def test_the_scrub_friction_is_what_makes_the_roll_agree(agreement_cases):
     assert free > 2 * validation.TOLERANCE["roll"]
     with pytest.raises(ValueError, match="scrub_friction"):
         validation.run_case(roll, P, scrub_friction=-1.0)
+    with pytest.raises(ValueError, match="'phi'"):
+        validation.planned_inputs(roll.state0, lambda t: {"phi": 1.0}, params=P)
 
 
 def test_numpy_and_jax_backends_are_the_model_from_one_source(equations):

@@ -4,7 +4,9 @@
   (each side's wheel, link and limits) plus the track width;
 * :mod:`.urdf`: the URDF generator (``urdf/ewip2.urdf``, ``ewip urdf --robot ewip2``);
 * :mod:`.sim`: :class:`EWIP2Sim`, the robot on a floating base in PyBullet, and the state's conventions;
-* :mod:`.model`: the analytic model by Kane's method (imported on demand: deriving it takes seconds).
+* :mod:`.model`: the analytic model by Kane's method (imported on demand: deriving it takes seconds), its
+  linearisation about upright at any height and its numpy and JAX code;
+* :mod:`.validation`: the model against PyBullet in four classes of motion (``ewip validate --robot ewip2``).
 """
 
 from .params import EWIP2Params

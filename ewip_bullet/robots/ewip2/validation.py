@@ -36,7 +36,7 @@ CLASSES = ("straight", "turning", "roll", "combined")
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
 #: The LQR's state: :data:`.model.LINEAR_STATE_NAMES` without the position and the wheel angles, which the
 #: dynamics do not depend on (and x, y cannot be held by a linear law: the wheels cannot move sideways).
-_LQR_STATE = ("psi", "theta", "l_l", "l_r", "v", "omega", "theta_dot", "l_l_dot", "l_r_dot")
+LQR_STATE_NAMES = ("psi", "theta", "l_l", "l_r", "v", "omega", "theta_dot", "l_l_dot", "l_r_dot")
 
 
 @dataclass(frozen=True)
@@ -61,12 +61,12 @@ def planned_inputs(state0: np.ndarray, reference, duration: float = 0.5, segment
                    params: EWIP2Params = EWIP2Params()) -> np.ndarray:
     """Inputs every ``segment`` s of an LQR closed around the model from ``state0``.
 
-    ``reference(t)`` gives the target of :data:`_LQR_STATE` at time t (a dict of some of its names; the rest are 0,
-    the legs the nominal). The gains are those of the linearisation at the nominal height; inputs are clipped to the
+    ``reference(t)`` gives the target of :data:`LQR_STATE_NAMES` at time t (a dict of some of its names; the rest are 0,
+    the legs the nominal; another name is refused). The gains are those of the linearisation at the nominal height; inputs are clipped to the
     actuators' limits, as the simulation clips them.
     """
     names = model.LINEAR_STATE_NAMES
-    keep = [names.index(n) for n in _LQR_STATE]
+    keep = [names.index(n) for n in LQR_STATE_NAMES]
     side = params.side
     A, B = model.linearize(params)
     A, B = A[np.ix_(keep, keep)], B[keep]
@@ -80,8 +80,12 @@ def planned_inputs(state0: np.ndarray, reference, duration: float = 0.5, segment
     for k in range(int(round(duration / segment))):
         q, u = model.to_coordinates(state, params)
         z = np.concatenate([q, u[:5]])[keep]
-        target = {"l_l": side.link_length_nominal, "l_r": side.link_length_nominal, **reference(k * segment)}
-        error = z - np.array([target.get(n, 0.0) for n in _LQR_STATE])
+        asked = reference(k * segment)
+        unknown = set(asked) - set(LQR_STATE_NAMES)
+        if unknown:
+            raise ValueError(f"reference names {sorted(unknown)}, not among the LQR's state {LQR_STATE_NAMES}")
+        target = {"l_l": side.link_length_nominal, "l_r": side.link_length_nominal, **asked}
+        error = z - np.array([target.get(n, 0.0) for n in LQR_STATE_NAMES])
         action = np.clip(a0 - K @ error, -limits, limits)
         inputs.append(action)
         _, states = model.simulate(state, action, segment, params, t_eval=np.array([segment]))
