@@ -59,7 +59,8 @@ LINEAR_STATE_NAMES = Q_NAMES + U_NAMES[:_N_INDEPENDENT]
 #: Where the model holds, in words (the module docstring says why).
 VALIDITY = ("both wheels on the ground without slip; exact for equal legs (straight motion, turning); while the leg "
             "difference changes under roll the wheels scrub sideways against friction, modelled with static normal "
-            "loads, which holds to about 0.06 rad of roll")
+            "loads, which holds to about 0.06 rad of roll (beyond, the more loaded wheel sticks and only the "
+            "lighter slides)")
 
 #: The fraction of Coulomb's sliding friction (the ground's μ times each wheel's normal load) that resists the wheels'
 #: sideways scrub: 1, the law itself (PyBullet's contact measures so: 0.6 N/N while the legs part under roll); 0 lets
