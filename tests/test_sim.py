@@ -109,4 +109,6 @@ def test_creating_and_closing_500_simulations_does_not_leak():
             sim.step(0.0, 1.0)
     gc.collect()
     growth = rss_mb() - before
-    assert growth < 5.0, f"memory grew by {growth:.1f} MB over 500 simulations"
+    # 20 KB a simulation: a leaked physics client holds its world (MBs); under the parallel suite the
+    # worker's other threads (JAX's, onnxruntime's) add a few MB of their own (5.9 MB seen once).
+    assert growth < 10.0, f"memory grew by {growth:.1f} MB over 500 simulations"
