@@ -24,6 +24,7 @@ from ewip_bullet.tune import (
     read_trials,
     score_of,
     trial_config,
+    write_best,
     write_trials,
 )
 
@@ -185,11 +186,11 @@ def test_a_tune_folder_in_use_is_refused_naming_its_holder(tmp_path: Path) -> No
 @pytest.mark.slow
 def test_a_small_tune_runs_resumes_and_writes_its_best_config(tmp_path: Path) -> None:
     overrides = {"ppo": {"n_timesteps": 8192, "n_envs": 64, "n_steps": 32, "batch_size": 1024,
-                         "eval_freq": 2048, "checkpoint_freq": 4096}}
+                         "eval_freq": 4096, "checkpoint_freq": 4096, "env_kwargs": {"control_dt": 0.05}}}
     path = _tune_file(tmp_path, {**SMALL_SPACE, "policy_kwargs.net_arch": {"choice": {"tiny": {"pi": [8], "vf": [8]}}}},
                       trials=2, overrides=overrides)
     out = tmp_path / "out"
-    res = _cli(str(path), "--out", str(out), "--max-concurrent", "1", cwd=tmp_path)
+    res = _cli(str(path), "--out", str(out), "--max-concurrent", "2", cwd=tmp_path)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     rows = read_trials(out / "trials.csv")
     assert [r["trial"] for r in rows] == [0, 1] and all(r["status"] in ("complete", "pruned") for r in rows)
@@ -197,7 +198,7 @@ def test_a_small_tune_runs_resumes_and_writes_its_best_config(tmp_path: Path) ->
         assert tuple(csv.DictReader(f).fieldnames) == TRIAL_FIELDS
     done = [r for r in rows if r["status"] == "complete"]
     assert done and all(r["judged"] and (tmp_path / r["run_dir"] / "judgement.csv").is_file() for r in done)
-    assert all(r["results"] and r["results"][0][0] == 2048 for r in rows)   # every training evaluation reported
+    assert all(r["results"] and r["results"][0][0] == 4096 for r in rows)   # every training evaluation reported
     summary = list(csv.DictReader(open(out / "summary.csv")))
     assert summary[0]["trials"] == "2" and int(summary[0]["step_allowance"]) == 2 * 8192
     assert (out / "ppo_eh.png").is_file() and json.loads((out / "tune.json").read_text())["sampler_seed"] == 0
@@ -210,8 +211,8 @@ def test_a_small_tune_runs_resumes_and_writes_its_best_config(tmp_path: Path) ->
     assert best.returncode == 0, best.stderr
     text = (tmp_path / "best" / "ppo_eh.yaml").read_text()
     assert text.startswith("# The best of 2 trials") and parse_config(yaml.safe_load(text))
-    refused = _cli(str(path), "--out", str(out), "--write-best", str(tmp_path / "best"), cwd=tmp_path)
-    assert refused.returncode == 2 and "pass --force" in refused.stderr
+    with pytest.raises(TuneError, match="pass --force"):
+        write_best(load_tune(path, out), tmp_path / "best")
 
 
 def test_a_dead_address_is_refused_naming_it_before_the_folder_is_made(tmp_path: Path) -> None:
