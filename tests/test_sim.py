@@ -1,18 +1,8 @@
-import gc
-
 import numpy as np
 import pybullet
 import pytest
 
 from ewip_bullet import EWIPParams, EWIPSim
-
-
-def rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS"):
-                return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
 
 
 def test_reset_and_state_round_trip_in_the_papers_order():
@@ -99,16 +89,32 @@ def test_each_simulation_has_its_own_client_and_close_releases_it():
     b.close()
 
 
-def test_creating_and_closing_500_simulations_does_not_leak():
-    for _ in range(20):  # warm up allocator pools
-        EWIPSim().close()
-    gc.collect()
-    before = rss_mb()
-    for _ in range(500):
-        with EWIPSim() as sim:
-            sim.step(0.0, 1.0)
-    gc.collect()
-    growth = rss_mb() - before
-    # 20 KB a simulation: a leaked physics client holds its world (MBs); under the parallel suite the
-    # worker's other threads (JAX's, onnxruntime's) add a few MB of their own (5.9 MB seen once).
-    assert growth < 10.0, f"memory grew by {growth:.1f} MB over 500 simulations"
+_LEAK_CHECK = """
+import gc
+from ewip_bullet import EWIPSim
+
+def rss_mb():
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) / 1024 for line in f if line.startswith("VmRSS"))
+
+for _ in range(20):  # warm up allocator pools
+    EWIPSim().close()
+gc.collect()
+before = rss_mb()
+for _ in range(250):
+    with EWIPSim() as sim:
+        sim.step(0.0, 1.0)
+gc.collect()
+print(rss_mb() - before)
+"""
+
+
+def test_creating_and_closing_250_simulations_does_not_leak():
+    # In a fresh interpreter: in a test worker, other libraries' threads (JAX's, onnxruntime's) grow the
+    # process by several MB on their own (11 MB seen), where 1,000 simulations alone grow it by 0.2 MB.
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _LEAK_CHECK], capture_output=True, text=True, timeout=200, check=True)
+    growth = float(out.stdout.strip().splitlines()[-1])
+    assert growth < 2.5, f"memory grew by {growth:.1f} MB over 250 simulations"   # 10 KB a simulation
