@@ -37,13 +37,12 @@ is a PyBullet world set to the MuJoCo state, so frames and videos look the same 
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 
 from .params import EWIPParams
-from .sim import ACTION_NAMES, STATE_DIM, STATE_NAMES
+from .sim import ACTION_NAMES, EWIPSim, checked_state, joint_limits
 from .urdf import JOINT_NAMES, build_urdf
 
 __all__ = ["MuJoCoSim", "CONTACT_TIMECONST", "CONTACT_SOLIMP", "INTEGRATORS", "ACTION_NAMES"]
@@ -111,35 +110,19 @@ class MuJoCoSim:
         dof = dict(zip(JOINT_NAMES, self._qvel))
         self._wheel, self._pitch, self._extension = dof["wheel"], dof["pitch"], dof["extension"]
         self._bob = self.model.body("bob").id
-        self._lower = np.full(STATE_DIM, -np.inf)
-        self._upper = np.full(STATE_DIM, np.inf)
-        self._lower[2], self._upper[2] = -np.pi / 2, np.pi / 2
-        self._lower[4], self._upper[4] = params.link_length_min, params.link_length_max
+        self._lower, self._upper = joint_limits(params)
         self._mirror = None
         self._closed = False
         self.time = 0.0
         self.reset(self.rest_state())
 
     # ------------------------------------------------------------------ state
-    def rest_state(self, l: float | None = None) -> np.ndarray:
-        """:func:`ewip_bullet.task.rest_state` of this robot."""
-        from .task import rest_state
-
-        return rest_state(self.params, l)
+    rest_state = EWIPSim.rest_state     # both read only self.params: one definition
 
     def reset(self, state: Sequence[float]) -> np.ndarray:
         """Set the 10-state exactly and zero the clock; returns the state read back."""
         self._require_open()
-        state = np.asarray(state, dtype=float)
-        if state.shape != (STATE_DIM,):
-            raise ValueError(f"state must have shape (10,), got {state.shape}")
-        if not np.all(np.isfinite(state)):
-            raise ValueError(f"state must be finite, got {state}")
-        bad = (state < self._lower) | (state > self._upper)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"state {STATE_NAMES[i]}={float(state[i])!r} is outside the joint limits "
-                             f"[{self._lower[i]}, {self._upper[i]}]")
+        state = checked_state(state, self._lower, self._upper)
         self._mj.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos] = state[:5]
         self.data.qvel[self._qvel] = state[5:]
@@ -153,13 +136,7 @@ class MuJoCoSim:
         return np.concatenate([self.data.qpos[self._qpos], self.data.qvel[self._qvel]])
 
     # --------------------------------------------------------------- dynamics
-    def clip_action(self, tau: float, f_in: float) -> tuple[float, float]:
-        """Check a command is finite and clip it to the actuator limits."""
-        tau, f_in = float(tau), float(f_in)
-        if not (math.isfinite(tau) and math.isfinite(f_in)):
-            raise ValueError(f"action must be finite, got tau={tau!r}, f_in={f_in!r}")
-        t_max, f_max = self.params.tau_max, self.params.f_in_max
-        return min(max(tau, -t_max), t_max), min(max(f_in, -f_max), f_max)
+    clip_action = EWIPSim.clip_action
 
     def step(self, tau: float, f_in: float, n_substeps: int = 1) -> None:
         """Hold ``(tau, f_in)`` (clipped) for ``n_substeps`` physics steps."""

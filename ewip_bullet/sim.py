@@ -42,6 +42,30 @@ ACTION_NAMES = ("tau", "f_in")
 _WHEEL_FRICTION = 1.0
 
 
+def joint_limits(params: EWIPParams) -> tuple[np.ndarray, np.ndarray]:
+    """The 10-state's bounds that the URDF's joints impose: θ within ±π/2, l within the link's travel."""
+    lower, upper = np.full(STATE_DIM, -np.inf), np.full(STATE_DIM, np.inf)
+    lower[2], upper[2] = -np.pi / 2, np.pi / 2
+    lower[4], upper[4] = params.link_length_min, params.link_length_max
+    return lower, upper
+
+
+def checked_state(state: Sequence[float], lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``state`` as a float 10-vector, or a ``ValueError`` naming its shape, a non-finite entry or the
+    first entry outside ``[lower, upper]`` (both engines' :meth:`reset` check with this)."""
+    state = np.asarray(state, dtype=float)
+    if state.shape != (STATE_DIM,):
+        raise ValueError(f"state must have shape (10,), got {state.shape}")
+    if not np.all(np.isfinite(state)):
+        raise ValueError(f"state must be finite, got {state}")
+    bad = (state < lower) | (state > upper)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"state {STATE_NAMES[i]}={float(state[i])!r} is outside the joint limits "
+                         f"[{lower[i]}, {upper[i]}]")
+    return state
+
+
 class EWIPSim:
     """A PyBullet world holding one E-WIP on a flat friction ground.
 
@@ -108,10 +132,7 @@ class EWIPSim:
         c.setJointMotorControlArray(self.robot_id, self._joint_ids, pybullet.VELOCITY_CONTROL,
                                     forces=[0.0] * len(self._joint_ids))
 
-        self._lower = np.full(STATE_DIM, -np.inf)
-        self._upper = np.full(STATE_DIM, np.inf)
-        self._lower[2], self._upper[2] = -np.pi / 2, np.pi / 2
-        self._lower[4], self._upper[4] = params.link_length_min, params.link_length_max
+        self._lower, self._upper = joint_limits(params)
         self.time = 0.0
         self.reset(self.rest_state())
 
@@ -124,18 +145,7 @@ class EWIPSim:
 
     def reset(self, state: Sequence[float]) -> np.ndarray:
         """Set the 10-state exactly and zero the clock; returns the state read back."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (STATE_DIM,):
-            raise ValueError(f"state must have shape (10,), got {state.shape}")
-        if not np.all(np.isfinite(state)):
-            raise ValueError(f"state must be finite, got {state}")
-        bad = (state < self._lower) | (state > self._upper)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            raise ValueError(
-                f"state {STATE_NAMES[i]}={float(state[i])!r} is outside the joint limits "
-                f"[{self._lower[i]}, {self._upper[i]}]"
-            )
+        state = checked_state(state, self._lower, self._upper)
         c = self._require_client()
         for k, j in enumerate(self._joint_ids):
             c.resetJointState(self.robot_id, j, targetValue=state[k], targetVelocity=state[k + 5])
