@@ -51,6 +51,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -235,7 +236,7 @@ class Tune:
     variants: list[Variant]
 
 
-_NAME = __import__("re").compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 
 def load_tune(path: str | Path, out: str | Path) -> Tune:
@@ -299,8 +300,8 @@ def check_config(config: dict[str, Any], where: str) -> None:
 
 
 def check_space(variant: Variant, where: str, samples: int = 64) -> None:
-    """Every corner-free sample of a space must give a valid config: 64 seeded random points are checked,
-    so that a space which can sample a setting the learner refuses is refused before any trial runs."""
+    """64 seeded random points of a space must each give a valid config, so that a space which can sample a
+    setting the learner refuses is refused before any trial runs."""
     import random
 
     rng = random.Random(0)
@@ -708,7 +709,7 @@ def summary_rows(tune: Tune, rows: list[dict[str, Any]]) -> list[dict[str, Any]]
     return out
 
 
-def best_config(variant: Variant, rows: list[dict[str, Any]], tune: Tune) -> tuple[dict[str, Any], dict] | None:
+def best_config(variant: Variant, rows: list[dict[str, Any]]) -> tuple[dict[str, Any], dict] | None:
     judged = [r for r in rows if r["variant"] == variant.name and r["status"] == "complete"]
     if not judged:
         return None
@@ -722,7 +723,7 @@ def write_best(tune: Tune, folder: Path, force: bool = False) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for v in tune.variants:
-        found = best_config(v, rows, tune)
+        found = best_config(v, rows)
         if found is None:
             print(f"[tune] {v.name}: no judged trial yet; no config written", file=sys.stderr)
             continue
