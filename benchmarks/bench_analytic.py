@@ -29,11 +29,11 @@ import time
 
 import numpy as np
 
-from ewip_bullet.analytic import AnalyticSim
+from ewip_bullet.robots.ewip.analytic import AnalyticSim
 from ewip_bullet.controllers.lqr import LQRController
-from ewip_bullet.model import REDUCED_INDICES
-from ewip_bullet.params import EWIPParams
-from ewip_bullet.sim import EWIPSim
+from ewip_bullet.robots.ewip.model import REDUCED_INDICES
+from ewip_bullet.robots.ewip.params import EWIPParams
+from ewip_bullet.robots.ewip.sim import EWIPSim
 
 SIZES = (1, 64, 256, 1024)
 SUBSTEPS = 10

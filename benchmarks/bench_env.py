@@ -106,7 +106,7 @@ def _bare_stepper(env: EWIPEnv):
 
 def _render_ms(frames: int) -> float | None:
     try:
-        import ewip_bullet.render  # noqa: F401
+        import ewip_bullet.media.render  # noqa: F401
     except ImportError:
         return None
     env = EWIPEnv(render_mode="rgb_array")
@@ -173,7 +173,7 @@ def table(rows: list[dict], render_ms: float | None, rounds: int) -> str:
         "steps/s × control_dt.",
         "",
         "Render (`render_mode=\"rgb_array\"`, 640×480, TinyRenderer): "
-        + (f"{render_ms:.1f} ms per frame (mean of 20)." if render_ms is not None else "not measured (no ewip_bullet.render)."),
+        + (f"{render_ms:.1f} ms per frame (mean of 20)." if render_ms is not None else "not measured (no ewip_bullet.media.render)."),
         "",
     ]
     return "\n".join(lines)

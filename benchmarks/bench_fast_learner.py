@@ -55,7 +55,7 @@ def sb3_run(config: str, seconds: float) -> dict:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ewip_bullet.training.config import algorithm_class, build_policy_kwargs, load_config
-    from ewip_bullet.training.trainer import _action_noise, make_train_vec_env
+    from ewip_bullet.training.sb3 import action_noise, make_train_vec_env
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -66,7 +66,7 @@ def sb3_run(config: str, seconds: float) -> dict:
     hp = dict(cfg.hyperparams)
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = build_policy_kwargs(hp["policy_kwargs"])
-    extra = {"action_noise": _action_noise(cfg, 2)} if cfg.algo == "ddpg" else {}
+    extra = {"action_noise": action_noise(cfg, 2)} if cfg.algo == "ddpg" else {}
     model = algorithm_class(cfg.algo)(cfg.policy, venv, seed=0, device="cpu", verbose=0, **extra, **hp)
     marks: list[tuple[float, int]] = []
 
@@ -86,7 +86,7 @@ def jax_run(config: str, seconds: float, algo: str | None = None, **overrides) -
     import jax
 
     from ewip_bullet.training.config import load_config
-    from ewip_bullet.training.fast.trainer import learner_for, make_jax_env
+    from ewip_bullet.training.jax.trainer import learner_for, make_jax_env
 
     t0 = time.perf_counter()
     cfg = load_config(CONFIGS / config)

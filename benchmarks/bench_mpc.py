@@ -114,7 +114,7 @@ def bench_floor(rec: Recorder) -> dict:
         solve.append(t2 - t1)
         if flag == 1 and u_cvx is not None:
             diffs.append(np.max(np.abs(np.asarray(x)[: mpc.m * 2] - u_cvx)))
-        _, u_ref = reference._solve(x0, ref, u_prev)
+        _, u_ref = reference.solve_qp(x0, ref, u_prev)
         if u_ref is not None and u_cvx is not None:
             path_diffs.append(np.max(np.abs(u_ref - u_cvx)))
     return {"build": np.asarray(build), "solve": np.asarray(solve), "max_diff": max(diffs) if diffs else np.nan,

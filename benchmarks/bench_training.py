@@ -21,7 +21,7 @@ Timers wrap, at class level, for the duration of a run:
   alone), ``CallbackList.on_step`` (the trainer's callbacks; evaluation is subtracted from it);
   the rest of collect_rollouts is the policy forward pass, action clipping and the buffer;
 - ``PPO.train`` (the gradient updates);
-- ``PaperEval.evaluate`` (evaluation) and ``Checkpointer.save``.
+- ``Run._evaluate`` (evaluation) and ``SB3Learner.save_checkpoint``.
 
 *env steps/s end to end* = num_timesteps / the whole ``train()`` call (env and model set-up,
 learning, saving), evaluation time excluded (and given beside it).
@@ -53,6 +53,8 @@ from pathlib import Path
 
 import yaml
 from _common import background_jobs, load_avg, machine, write_section
+
+from ewip_bullet.schema import load_yaml_file
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = Path(__file__).with_name("RESULTS.md")
@@ -109,7 +111,8 @@ class Timers:
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
         from ewip_bullet.envs.vector import EWIPVectorEnv
-        from ewip_bullet.training.callbacks import Checkpointer, PaperEval
+        from ewip_bullet.training.harness import Run
+        from ewip_bullet.training.sb3 import SB3Learner
 
         self.wrap(OnPolicyAlgorithm, "collect_rollouts", "collect")
         self.wrap(PPO, "train", "train")
@@ -117,8 +120,8 @@ class Timers:
         self.wrap(DummyVecEnv, "step_wait", "env")
         self.wrap(EWIPVectorEnv, "step", "env")
         self.wrap(CallbackList, "on_step", "callbacks")
-        self.wrap(PaperEval, "evaluate", "eval")
-        self.wrap(Checkpointer, "save", "checkpoint")
+        self.wrap(Run, "_evaluate", "eval")
+        self.wrap(SB3Learner, "save_checkpoint", "checkpoint")
         return self
 
     def __exit__(self, *exc) -> None:
@@ -130,7 +133,7 @@ class Timers:
 
 
 def _config(kind: str, overrides: dict, eval_freq: int, steps: int, tmp: Path, label: str) -> Path:
-    cfg = yaml.safe_load(CONFIGS[kind].read_text())
+    cfg = load_yaml_file(CONFIGS[kind], extends=True)   # its base resolved
     body = cfg["ppo"]
     body.update({"stop_on_success": False, "eval_freq": int(eval_freq), "checkpoint_freq": 10 * int(steps) + 10**9})
     body.update(copy.deepcopy(overrides))

@@ -7,13 +7,13 @@
 Measures, at 640×480 with TinyRenderer: the render time per frame in one
 process (composited from a cached backdrop and TinyRenderer windows, the default;
 whole frames; shadows on, which renders whole), the throughput of a 2-worker
-:class:`~ewip_bullet.render.RenderPool` and its start-up, the text overlay and
+:class:`~ewip_bullet.media.replay.RenderPool` and its start-up, the text overlay and
 side-by-side composition per frame, and the H.264 encoding rate of 640×480 and
 of the 7-tile grid. From those it estimates the time to write all videos of the
 paper run: 7 controllers × 10 s × 30 fps = 2100 rendered frames, each encoded in
 its own video, plus the 300-frame side-by-side video built from the same frames
 (nothing is rendered twice). ``--full`` runs
-:func:`~ewip_bullet.video.write_rollout_videos` on seven synthetic 10 s rollouts.
+:func:`~ewip_bullet.media.video.write_rollout_videos` on seven synthetic 10 s rollouts.
 The target: ``ewip eval`` with its videos in ≤ 60 s on a 2-core machine.
 """
 
@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from ewip_bullet import PAPER_TRAJECTORY, EWIPParams
-from ewip_bullet.render import CameraConfig, LightConfig, RenderPool, StateRenderer
-from ewip_bullet.video import (
+from ewip_bullet.media.render import CameraConfig, LightConfig
+from ewip_bullet.media.replay import RenderPool, StateRenderer
+from ewip_bullet.media.video import (
     FPS,
     HEIGHT,
     WIDTH,
@@ -163,7 +164,7 @@ def main() -> None:
     import av
     import cv2
 
-    from ewip_bullet.video import video_backend
+    from ewip_bullet.media.video import video_backend
 
     n = args.frames
     serial, serial_cpu = bench_serial(n)

@@ -1,12 +1,11 @@
 """ewip-bullet: the Extendable Wheeled Inverted Pendulum in PyBullet.
 
 Data flows one way: :class:`EWIPParams` → URDF → :class:`EWIPSim` (checked against
-:mod:`ewip_bullet.model`) → Gymnasium env → controllers → evaluation.
+:mod:`ewip_bullet.robots.ewip.model`) → Gymnasium env → controllers → evaluation.
 """
 
-from .params import EWIPParams
+from .robots.ewip import ACTION_NAMES, STATE_NAMES, EWIPParams, EWIPSim
 from .runner import EpisodeLog, run_episode
-from .sim import ACTION_NAMES, STATE_NAMES, EWIPSim
 from .trajectory import PAPER_TRAJECTORY, Trajectory
 
 __all__ = ["EWIPParams", "EWIPSim", "STATE_NAMES", "ACTION_NAMES", "Trajectory", "PAPER_TRAJECTORY",

@@ -3,8 +3,8 @@
 A size in a config or on a command line is work or memory: ``n_envs: 1e8`` would compile for minutes and a
 layer of 2e9 units allocate 176 GB before anything else is checked. Each bound below is far above what the
 project uses (in brackets) and far below what would stall a machine; a value past it is a one-line error
-naming the key and the bound (through :func:`ewip_bullet.checks.number`). YAML's own bounds (its size and
-its aliases) are :data:`ewip_bullet._validate.MAX_YAML_BYTES` and :data:`~ewip_bullet._validate.MAX_YAML_NODES`.
+naming the key and the bound (through :func:`ewip_bullet.schema.number`). YAML's own bounds (its size and
+its aliases) are :data:`ewip_bullet.schema.MAX_YAML_BYTES` and :data:`~ewip_bullet.schema.MAX_YAML_NODES`.
 """
 
 #: Robots of one env or one training run: ``n_envs``, ``num_envs`` [configs: up to 128].

@@ -18,7 +18,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .params import EWIPParams
+from . import task
+from .envs import EWIPEnv
+from .envs.jump import EWIPJumpEnv
+from .envs.wrappers import apply_wrappers
+from .robots.ewip.params import EWIPParams
 from .task import FALL_ANGLE, StartDistribution, is_success, rest_state, rms_x_error
 from .task import goal as task_goal
 from .trajectory import Trajectory
@@ -45,6 +49,9 @@ class EpisodeLog:
         goal: x_ref at the planned end of the run [m] (:func:`ewip_bullet.task.goal`).
         info: per-step extras, each a length-N list or array (``solver_status`` when the controller has
             a ``last_status``; ``observed_state`` when an observation-noise wrapper was used).
+        rewards: the env's reward of each step taken (one per step, so N − 1, or N where the last step
+            ended the run without a row), where the run recorded them (``run_episode(env_options=...)``);
+            else None.
     """
 
     t: np.ndarray
@@ -58,6 +65,7 @@ class EpisodeLog:
     physics_dt: float = float("nan")
     goal: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
+    rewards: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
@@ -71,6 +79,10 @@ class EpisodeLog:
         for key, value in self.info.items():
             if len(value) != n:
                 raise ValueError(f"EpisodeLog.info[{key!r}] must have {n} entries, got {len(value)}")
+        if self.rewards is not None:
+            self.rewards = np.asarray(self.rewards, dtype=float)
+            if self.rewards.shape not in ((max(n - 1, 0),), (n,)):
+                raise ValueError(f"EpisodeLog.rewards must have {n - 1} or {n} entries, got {self.rewards.shape}")
 
     def __len__(self) -> int:
         return len(self.t)
@@ -120,7 +132,9 @@ class EpisodeLog:
         """Write the log as a ``.npz`` file (numpy only, no pickles); returns the path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "info"}
+        # (a log without rewards saves none: the eval logs stay as they were)
+        arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                  if f.name != "info" and getattr(self, f.name) is not None}
         arrays = {k: np.asarray(v) for k, v in arrays.items()}
         for key, value in self.info.items():
             arrays["info__" + key] = np.asarray(value)
@@ -160,6 +174,7 @@ def run_episode(
     stop_on_fall: bool = True,
     backend: str = "pybullet",
     terrain: Any = None,
+    env_options: dict[str, Any] | None = None,
 ) -> EpisodeLog:
     """Drive ``controller`` through a fresh :class:`~ewip_bullet.envs.EWIPEnv` and log every control step.
 
@@ -189,19 +204,13 @@ def run_episode(
         terrain: a :class:`~ewip_bullet.envs.jump.StepTerrain` (or a mapping of its fields): run in
             ``EWIP-Jump-v0``'s world, a step up across the path; the run also ends if the wheel stalls at
             the step's face (``info["stalled"]``).
+        env_options: further options of the env, as a training config's ``env_kwargs`` give them (the reward,
+            the bound on |x|, …): the run then also ends where the env ends the episode otherwise, e.g. past
+            ``max_abs_x`` (``info["terminated"]``), and the log holds each step's reward (:attr:`EpisodeLog.rewards`), as
+            the training evaluation reads them (:func:`ewip_bullet.training.runlog.evaluate_paper`).
     """
-    from .envs import EWIPEnv
-    from .envs.wrappers import apply_wrappers
-
     dt = float(controller.control_dt)
-    if trajectory is None:
-        trajectory = getattr(controller, "trajectory", None)
-        if trajectory is None:
-            raise ValueError("the controller has no trajectory; pass trajectory=")
-    elif getattr(controller, "trajectory", trajectory) != trajectory:
-        raise ValueError("trajectory differs from the one the controller tracks; build the controller with it")
-    if params is None:
-        params = getattr(controller, "params", None) or EWIPParams()
+    trajectory, params = _plant(controller, trajectory, params)
     if not (np.isfinite(physics_dt) and physics_dt > 0):
         raise ValueError(f"physics_dt must be positive, got {physics_dt!r}")
     ratio = dt / physics_dt
@@ -217,88 +226,134 @@ def run_episode(
         start = initial_state.sample(np.random.default_rng(None if seed is None else [int(seed), 1]), params)
     else:
         start = rest_state(params) if initial_state is None else np.asarray(initial_state, dtype=float)
-
-    # Only a fall ends a run here (no |x| bound): the evaluation judges the rest.
-    if terrain is None:
-        env = EWIPEnv(params=params, trajectory=trajectory, control_dt=dt, physics_dt=physics_dt,
-                      max_abs_x=math.inf, backend=backend)
-    else:  # EWIP-Jump-v0's world: a step up across the path
-        from .envs.jump import EWIPJumpEnv
-
-        env = EWIPJumpEnv(terrain=terrain, params=params, trajectory=trajectory, control_dt=dt,
-                          physics_dt=physics_dt, max_abs_x=math.inf, backend=backend)
-    for w in wrappers or ():
-        env = w(env) if callable(w) else apply_wrappers(env, [w])
-    scale = np.array(env.unwrapped.action_scale)
-    ts, states, refs, actions, times, statuses, observed = [], [], [], [], [], [], []
-    has_status = hasattr(controller, "last_status")
-    has_noise = False
-    fell = physics_error = model_invalid = stalled = False
+    clash = sorted(set(env_options or ()) & set(_RUN_ARGUMENTS))
+    if clash:
+        raise ValueError(f"env_options {clash}: run_episode sets them itself (its arguments of those names)")
+    # Only a fall ends a run here (no |x| bound) unless env_options give one: the evaluation judges the rest.
+    env = _episode_env(terrain, wrappers, params=params, trajectory=trajectory, control_dt=dt, physics_dt=physics_dt,
+                       **{"max_abs_x": math.inf, **(env_options or {})}, backend=backend)
+    rows = _Rows(controller, np.array(env.unwrapped.action_scale), rewards=env_options is not None)
     try:
-        obs, info = env.reset(seed=seed, options={"state": start})
-        controller.reset()
-        for k in range(n_steps + 1):
-            t = k * dt
-            state = np.array(info["state"], dtype=float)
-            # float64 measurements (the observation itself is float32)
-            seen = np.array(info.get("observed_state", state), dtype=float)
-            has_noise = has_noise or "observed_state" in info
-            t0 = time.perf_counter()
-            tau, f_in = controller.act(seen, t)
-            elapsed = time.perf_counter() - t0
-            a = np.clip(np.array([tau, f_in], dtype=float) / scale, -1.0, 1.0)
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"{getattr(controller, 'name', 'controller')}.act returned a non-finite "
-                                 f"action {(tau, f_in)} at t = {t:.3f} s")
-            ts.append(t)
-            states.append(state)
-            refs.append(info["reference"])
-            actions.append(a * scale)
-            times.append(elapsed)
-            if has_status:
-                statuses.append(str(controller.last_status))
-            observed.append(seen)
-            if abs(state[2]) > FALL_ANGLE:
-                fell = True
-                if stop_on_fall:
-                    break
-            if k < n_steps:
-                obs, _, _, _, info = env.step(a)
-                if info["physics_error"]:
-                    # The physics blew up: end the episode as a fall instead of blaming the controller.
-                    physics_error = fell = True
-                    break
-                if info["model_invalid"]:
-                    # The analytic backend's no-slip model stopped holding: what follows is not physics.
-                    model_invalid = fell = True
-                    break
-                if info.get("stalled"):
-                    # EWIP-Jump-v0: the wheel stalled against the step's face; the run ends there.
-                    stalled = True
-                    ts.append((k + 1) * dt)
-                    states.append(np.array(info["state"], dtype=float))
-                    refs.append(info["reference"])
-                    actions.append(a * scale)
-                    times.append(0.0)
-                    if has_status:
-                        statuses.append(statuses[-1])
-                    observed.append(np.array(info.get("observed_state", info["state"]), dtype=float))
-                    break
+        _drive(env, controller, rows, start, seed, n_steps, dt, stop_on_fall)
     finally:
         env.close()
-    info_out: dict[str, Any] = {}
-    if physics_error:
-        info_out["physics_error"] = [False] * (len(ts) - 1) + [True]  # the state after the last row was not finite
-    if model_invalid:
-        info_out["model_invalid"] = [False] * (len(ts) - 1) + [True]  # the step after the last row slipped
-    if stalled:
-        info_out["stalled"] = [False] * (len(ts) - 1) + [True]
-    if has_status:
-        info_out["solver_status"] = statuses
-    if has_noise:
-        info_out["observed_state"] = np.asarray(observed)
-    return EpisodeLog(
-        t=np.asarray(ts), state=np.asarray(states), reference=np.asarray(refs), action=np.asarray(actions),
-        compute_time=np.asarray(times), controller_name=str(getattr(controller, "name", "controller")),
-        fell=fell, control_dt=dt, physics_dt=float(physics_dt), goal=task_goal(trajectory, duration), info=info_out,
-    )
+    return rows.log(controller, dt, physics_dt, task_goal(trajectory, duration))
+
+
+#: The env settings of run_episode's own arguments (env_options may not set them).
+_RUN_ARGUMENTS = ("params", "trajectory", "control_dt", "physics_dt", "backend", "terrain")
+
+
+def _episode_env(terrain: Any, wrappers: Sequence[Any] | None, **options: Any):
+    """A fresh env of the run, under its wrappers: EWIP-Jump-v0's world (a step up across the path) with a
+    ``terrain``, else the tracking task's."""
+    env = EWIPEnv(**options) if terrain is None else EWIPJumpEnv(terrain=terrain, **options)
+    for w in wrappers or ():
+        env = w(env) if callable(w) else apply_wrappers(env, [w])
+    return env
+
+
+def _plant(controller, trajectory: Trajectory | None, params: EWIPParams | None) -> tuple[Trajectory, EWIPParams]:
+    """The reference and the robot of a run: the given ones, else the controller's."""
+    if trajectory is None:
+        trajectory = getattr(controller, "trajectory", None)
+        if trajectory is None:
+            raise ValueError("the controller has no trajectory; pass trajectory=")
+    elif getattr(controller, "trajectory", trajectory) != trajectory:
+        raise ValueError("trajectory differs from the one the controller tracks; build the controller with it")
+    if params is None:
+        params = getattr(controller, "params", None) or EWIPParams()
+    return trajectory, params
+
+
+class _Rows:
+    """An episode's rows as they are driven, and how it ended (the flags of :attr:`EpisodeLog.info`)."""
+
+    def __init__(self, controller, scale: np.ndarray, rewards: bool) -> None:
+        self.scale = scale
+        self.ts, self.states, self.refs, self.actions, self.times, self.statuses, self.observed = \
+            [], [], [], [], [], [], []
+        self.rewards: list[float] | None = [] if rewards else None
+        self.has_status = hasattr(controller, "last_status")
+        self.has_noise = False
+        self.fell = False
+        self.ended: str | None = None   # "physics_error", "model_invalid", "stalled" or "terminated"
+
+    def add(self, t: float, state, reference, action, elapsed: float, status, seen) -> None:
+        self.ts.append(t)
+        self.states.append(state)
+        self.refs.append(reference)
+        self.actions.append(action * self.scale)
+        self.times.append(elapsed)
+        if self.has_status:
+            self.statuses.append(status)
+        self.observed.append(seen)
+
+    def log(self, controller, dt: float, physics_dt: float, goal: float) -> EpisodeLog:
+        n = len(self.ts)
+        info_out: dict[str, Any] = {}
+        if self.ended is not None:
+            # physics_error: the state after the last row was not finite; model_invalid: the step after the
+            # last row slipped; stalled, terminated: at the last row.
+            info_out[self.ended] = [False] * (n - 1) + [True]
+        if self.has_status:
+            info_out["solver_status"] = self.statuses
+        if self.has_noise:
+            info_out["observed_state"] = np.asarray(self.observed)
+        return EpisodeLog(
+            t=np.asarray(self.ts), state=np.asarray(self.states), reference=np.asarray(self.refs),
+            action=np.asarray(self.actions), compute_time=np.asarray(self.times),
+            controller_name=str(getattr(controller, "name", "controller")), fell=self.fell, control_dt=dt,
+            physics_dt=float(physics_dt), goal=goal, info=info_out,
+            rewards=None if self.rewards is None else np.asarray(self.rewards, dtype=float),
+        )
+
+
+def _drive(env, controller, rows: _Rows, start: np.ndarray, seed: int | None, n_steps: int, dt: float,
+           stop_on_fall: bool) -> None:
+    """The episode: every ``dt`` the controller acts on the measured state, the env steps."""
+    obs, info = env.reset(seed=seed, options={"state": start})
+    controller.reset()
+    for k in range(n_steps + 1):
+        t = k * dt
+        state = np.array(info["state"], dtype=float)
+        # float64 measurements (the observation itself is float32)
+        seen = np.array(info.get("observed_state", state), dtype=float)
+        rows.has_noise = rows.has_noise or "observed_state" in info
+        t0 = time.perf_counter()
+        tau, f_in = controller.act(seen, t)
+        elapsed = time.perf_counter() - t0
+        a = np.clip(np.array([tau, f_in], dtype=float) / rows.scale, -1.0, 1.0)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{getattr(controller, 'name', 'controller')}.act returned a non-finite "
+                             f"action {(tau, f_in)} at t = {t:.3f} s")
+        rows.add(t, state, info["reference"], a, elapsed, str(controller.last_status) if rows.has_status else None,
+                 seen)
+        if task.fell(state):   # |θ| > FALL_ANGLE, the env's own test
+            rows.fell = True
+            if stop_on_fall:
+                return
+        if k == n_steps:
+            return
+        obs, reward, terminated, _, info = env.step(a)
+        if rows.rewards is not None:
+            rows.rewards.append(float(reward))
+        if info["physics_error"]:
+            # The physics blew up: end the episode as a fall instead of blaming the controller.
+            rows.ended, rows.fell = "physics_error", True
+            return
+        if info["model_invalid"]:
+            # The analytic backend's no-slip model stopped holding: what follows is not physics.
+            rows.ended, rows.fell = "model_invalid", True
+            return
+        # EWIP-Jump-v0: the wheel stalled against the step's face; or the env ended the episode otherwise than
+        # by a fall, which the next row would see (past env_options' bound on |x|). The run ends there, with
+        # the row it ended at.
+        ended = "stalled" if info.get("stalled") else "terminated" if terminated and not task.fell(info["state"]) \
+            else None
+        if ended is not None:
+            rows.ended = ended
+            last = rows.statuses[-1] if rows.has_status else None
+            rows.add((k + 1) * dt, np.array(info["state"], dtype=float), info["reference"], a, 0.0, last,
+                     np.array(info.get("observed_state", info["state"]), dtype=float))
+            return

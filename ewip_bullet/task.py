@@ -5,6 +5,9 @@ Every user reads them from here: the Gymnasium env (both backends), the controll
 returned by :func:`~ewip_bullet.controllers.load_policy`, the runner, the training
 callbacks, the evaluation and the tests.
 
+The planar robot's own definitions (its state's length, the fall, the bounds, the blown-up state, the rest
+state and the start distribution) are :mod:`ewip_bullet.robots.ewip.task`'s, read here too.
+
 The functions work on one robot (a ``(10,)`` state) or on a batch (``(N, 10)``), so the
 batched analytic backend shares them with the PyBullet env instead of copying them.
 
@@ -33,23 +36,21 @@ from typing import Any
 
 import numpy as np
 
-from . import checks
-from ._validate import require_known_keys
-from .params import EWIPParams
+from . import schema
+from .arrays import array_namespace
+from .robots.ewip.params import EWIPParams
+from .robots.ewip.task import (DEFAULT_START, FALL_ANGLE, MAX_ABS_X, MAX_SPEED, STATE_DIM, StartDistribution,
+                               diverged, fell, out_of_bounds, rest_state)
 from .trajectory import Trajectory
 
 __all__ = [
     "STATE_DIM", "FALL_ANGLE", "MAX_ABS_X", "SUCCESS_TOLERANCE", "SETTLE_BAND", "rest_state",
     "StartDistribution", "DEFAULT_START", "goal", "final_x_error", "is_success",
-    "Observation", "Reward", "REWARD_KINDS", "COST_TERMS",
+    "Observation", "Reward", "REWARD_KINDS", "COST_TERMS", "fell", "out_of_bounds", "diverged", "MAX_SPEED",
+    "array_namespace", "control_steps", "control_step_at", "reference_table", "step_outcome", "ActionFilter",
+    "PlanarTracking", "ObservationBuffer",
 ]
 
-#: Length of the state ``(x, z, θ, φ, l, ẋ, ż, θ̇, φ̇, l̇)``.
-STATE_DIM = 10
-#: |θ| [rad] beyond which the robot has fallen: the paper's done signal (eq. 29).
-FALL_ANGLE = math.pi / 4
-#: |x| [m] beyond which the robot is out of bounds (eq. 29, 32).
-MAX_ABS_X = 4.0
 #: Final |x − goal| [m] within which an episode that did not fall is a success.
 SUCCESS_TOLERANCE = 0.10
 #: The env's control period when none is given [s] (the paper's DDPG: 0.05; its PPO: 0.01).
@@ -57,22 +58,6 @@ DEFAULT_CONTROL_DT = 0.05
 
 #: |x − goal| [m] within which the robot counts as arrived (settling time).
 SETTLE_BAND = 0.05
-
-
-_NUMPY_TYPES = frozenset({np.ndarray, float, int, bool, np.float64, np.float32, np.bool_})
-
-
-def array_namespace(*arrays: Any):
-    """``jax.numpy`` when any of ``arrays`` is a JAX array, else ``numpy``: the definitions below are
-    written once over this namespace, so the jitted JAX env runs the very code the numpy envs run."""
-    for a in arrays:
-        if a is None or type(a) in _NUMPY_TYPES:  # the common case, decided without a string test
-            continue
-        if type(a).__module__.startswith("jax"):
-            import jax.numpy as jnp
-
-            return jnp
-    return np
 
 
 class _FLOATS:
@@ -99,120 +84,6 @@ class _FLOATS:
         return not a
 
 
-def fell(state, max_abs_theta: float = FALL_ANGLE):
-    """Whether each state has fallen: |θ| > ``max_abs_theta`` (eq. 29)."""
-    if type(state) is np.ndarray and state.ndim == 1:   # one robot: a Python bool
-        return abs(state.item(2)) > max_abs_theta
-    return array_namespace(state).abs(state[..., 2]) > max_abs_theta
-
-
-def out_of_bounds(state, max_abs_x: float = MAX_ABS_X):
-    """Whether each state has left the track: |x| > ``max_abs_x`` (eq. 29)."""
-    if type(state) is np.ndarray and state.ndim == 1:
-        return abs(state.item(0)) > max_abs_x
-    return array_namespace(state).abs(state[..., 0]) > max_abs_x
-
-
-#: Speeds no actuator of the robot could produce (|ẋ|, |ż|, |l̇| in m/s; |θ̇|, |φ̇| in rad/s): a state beyond
-#: them has blown up (e.g. a start inside the ground flung out by the contact solver), and ends the episode.
-MAX_SPEED = {"linear": 50.0, "angular": 500.0}
-
-
-def diverged(state):
-    """Whether each state has blown up: a non-finite value, or a speed beyond :data:`MAX_SPEED`. Every
-    backend ends the episode there with ``info["physics_error"]``."""
-    xp = array_namespace(state)
-    if xp is np and np.ndim(state) == 1:  # one robot on every PyBullet step: the same test on floats, 6x cheaper
-        v = state.tolist()
-        return not (all(map(math.isfinite, v)) and max(abs(v[5]), abs(v[6]), abs(v[9])) <= MAX_SPEED["linear"]
-                    and max(abs(v[7]), abs(v[8])) <= MAX_SPEED["angular"])
-    finite = xp.isfinite(state).all(axis=-1)
-    linear = xp.maximum(xp.maximum(xp.abs(state[..., 5]), xp.abs(state[..., 6])), xp.abs(state[..., 9]))
-    angular = xp.maximum(xp.abs(state[..., 7]), xp.abs(state[..., 8]))
-    # Written so that NaN compares as "diverged" too.
-    return ~(finite & (linear <= MAX_SPEED["linear"]) & (angular <= MAX_SPEED["angular"]))
-
-
-def rest_state(params: EWIPParams = EWIPParams(), l: float | None = None) -> np.ndarray:
-    """Upright at rest on the ground at x = 0 with link length ``l`` (default: the nominal one)."""
-    s = np.zeros(STATE_DIM)
-    s[1] = params.wheel_radius
-    s[4] = params.link_length_nominal if l is None else float(l)
-    return s
-
-
-@dataclass(frozen=True)
-class StartDistribution:
-    """Where episodes start: :func:`rest_state` plus uniform perturbations.
-
-    Attributes (amplitudes of the uniform ± perturbation, or ``x_range`` for x):
-        theta: θ [rad].
-        theta_dot: θ̇ [rad/s].
-        x: x [m] around 0 (φ = x / R_w, rolled there); ignored when ``x_range`` is given.
-        x_range: ``(lo, hi)``: x ~ U[lo, hi] instead (exploring starts).
-        l: link length [m] around the nominal one (clipped to the link's range).
-    """
-
-    theta: float = 0.02
-    theta_dot: float = 0.05
-    x: float = 0.01
-    x_range: tuple[float, float] | None = None
-    l: float = 0.0
-
-    def __post_init__(self) -> None:
-        for f in ("theta", "theta_dot", "x", "l"):
-            checks.number(getattr(self, f), f"StartDistribution.{f}", lo=0)
-        if self.x_range is not None:
-            r = tuple(self.x_range)
-            if len(r) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in r) or r[0] > r[1]:
-                raise ValueError(f"StartDistribution.x_range must be (lo, hi) with lo <= hi, got {self.x_range!r}")
-            object.__setattr__(self, "x_range", (float(r[0]), float(r[1])))
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], where: str = "start") -> "StartDistribution":
-        """Build from a config mapping; unknown keys are errors naming them."""
-        require_known_keys(data, (f.name for f in fields(cls)), where)
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{where}: {err}") from None
-
-    def scaled(self, scale: float) -> "StartDistribution":
-        """The same distribution with every amplitude times ``scale`` (``x_range`` kept)."""
-        return StartDistribution(self.theta * scale, self.theta_dot * scale, self.x * scale, self.x_range,
-                                 self.l * scale)
-
-    def sample(self, rng: np.random.Generator, params: EWIPParams = EWIPParams(), n: int | None = None) -> np.ndarray:
-        """A start state ``(10,)`` (or ``(n, 10)``) drawn from ``rng``.
-
-        The draws are made in a fixed order (x, θ, θ̇, then l when it varies), so a seed gives the
-        same start wherever this is used."""
-        shape = () if n is None else (n,)
-        u = rng.uniform(-1.0, 1.0, size=shape + (3,))
-        u_l = rng.uniform(-1.0, 1.0, size=shape) if self.l > 0 else np.zeros(shape)
-        p = params
-        return self.from_uniform(u, u_l, p.wheel_radius, p.link_length_nominal, p.link_length_min, p.link_length_max)
-
-    def from_uniform(self, u, u_l, wheel_radius, l_nominal, l_min, l_max):
-        """The start state for uniform draws ``u`` ``(..., 3)`` (x, θ, θ̇) and ``u_l`` ``(...)`` (l), each in
-        [-1, 1], on a robot of wheel radius ``wheel_radius`` and link range (per robot: scalars or arrays).
-
-        The one definition of the start: :meth:`sample` (numpy) and the JAX env (its own draws) call it."""
-        xp = array_namespace(u, u_l, wheel_radius)
-        if self.x_range is None:
-            x = self.x * u[..., 0]
-        else:
-            x = self.x_range[0] + (self.x_range[1] - self.x_range[0]) * 0.5 * (u[..., 0] + 1.0)
-        l = xp.clip(l_nominal + self.l * u_l, l_min, l_max) if self.l > 0 else l_nominal + 0.0 * x
-        zero = 0.0 * x
-        return xp.stack([x, wheel_radius + zero, self.theta * u[..., 1], x / wheel_radius, l + zero,
-                         zero, zero, self.theta_dot * u[..., 2], zero, zero], axis=-1)
-
-
-#: The env's own start noise (``reset_noise_scale=1``).
-DEFAULT_START = StartDistribution()
-
-
 def goal(trajectory: Trajectory, t_end: float | None = None) -> float:
     """Where a run that ends at ``t_end`` (default: the trajectory's end) should be: ``x_ref(t_end)``.
 
@@ -225,9 +96,18 @@ def final_x_error(x_final: float, trajectory: Trajectory, t_end: float | None = 
     return float(abs(float(x_final) - goal(trajectory, t_end)))
 
 
+def control_step_at(t, control_dt: float):
+    """The first control step at or after time ``t`` [s] (an int; int32 for a JAX ``t``): where a push
+    at ``t`` comes, and (at the duration) where an episode ends."""
+    xp = array_namespace(t)
+    if xp is np:
+        return math.ceil(t / control_dt - 1e-9)
+    return xp.ceil(t / control_dt - 1e-9).astype(xp.int32)
+
+
 def control_steps(trajectory: Trajectory, control_dt: float) -> int:
     """The control steps of an episode on ``trajectory``: its duration in whole steps (at least 1)."""
-    return max(1, math.ceil(trajectory.duration / control_dt - 1e-9))
+    return max(1, control_step_at(trajectory.duration, control_dt))
 
 
 def reference_table(trajectory: Trajectory, control_dt: float, rows: int) -> tuple[np.ndarray, np.ndarray]:
@@ -271,8 +151,8 @@ class ActionFilter:
     """
 
     def __init__(self, time_constant: float, control_dt: float) -> None:
-        self.time_constant = checks.number(time_constant, "action_filter (the filter's time constant [s])", lo=0.0)
-        self.control_dt = checks.number(control_dt, "control_dt", lo=0.0, lo_open=True)
+        self.time_constant = schema.number(time_constant, "action_filter (the filter's time constant [s])", lo=0.0)
+        self.control_dt = schema.number(control_dt, "control_dt", lo=0.0, lo_open=True)
         self.alpha = self.control_dt / (self.time_constant + self.control_dt)
 
     @classmethod
@@ -293,7 +173,52 @@ class ActionFilter:
         return f"ActionFilter(time_constant={self.time_constant!r}, control_dt={self.control_dt!r})"
 
 
-class Observation:
+class ObservationBuffer:
+    """The buffer every observation builder keeps, written once: ``reset`` (all rows, or the ``mask`` rows of a
+    batch) and ``step`` build into one float64 array, ``current``, from the subclass's pure ``initial(state,
+    reference, ahead)`` and ``advance(previous, state, reference, ahead)``; ``state_dim`` and ``reference_dim``
+    are the lengths it checks. The returned array is the builder's own: copy or cast it before keeping it."""
+
+    state_dim: int
+    reference_dim: int
+    dim: int
+    _buf: np.ndarray | None = None
+
+    def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
+              ahead: np.ndarray | None = None) -> np.ndarray:
+        state = np.asarray(state, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        if (state.shape[-1] != self.state_dim or reference.shape[-1] != self.reference_dim
+                or state.shape[:-1] != reference.shape[:-1]):
+            raise ValueError(f"{type(self).__name__}.reset: need state (..., {self.state_dim}) and reference "
+                             f"(..., {self.reference_dim}), got {state.shape} and {reference.shape}")
+        shape = state.shape[:-1] + (self.dim,)
+        if self._buf is None or self._buf.shape != shape:
+            self._buf, mask = np.zeros(shape), None
+        fresh = self.initial(state, reference, None if ahead is None else np.asarray(ahead, dtype=float))
+        if mask is None:
+            self._buf[...] = fresh
+        else:
+            self._buf[mask] = fresh[mask]
+        return self._buf
+
+    @property
+    def current(self) -> np.ndarray:
+        """The last observation built (the builder's buffer)."""
+        if self._buf is None:
+            raise RuntimeError(f"{type(self).__name__}.current before reset")
+        return self._buf
+
+    def step(self, state: np.ndarray, reference: np.ndarray, ahead: np.ndarray | None = None) -> np.ndarray:
+        if self._buf is None:
+            raise RuntimeError(f"{type(self).__name__}.step before reset")
+        ahead = None if ahead is None else np.asarray(ahead, dtype=float)
+        self._buf[...] = self.advance(self._buf, np.asarray(state, dtype=float), np.asarray(reference, dtype=float),
+                                      ahead)
+        return self._buf
+
+
+class Observation(ObservationBuffer):
     """The observation a policy sees: the 10-state, then ``error_history`` pairs
     ``(x_ref − x, z_ref − z)``, most recent first (the paper's eq. 28 for 6 pairs), then (an
     option, empty by default) ``len(preview)`` preview errors ``x_ref(t + p·control_dt) − x``.
@@ -318,6 +243,9 @@ class Observation:
       integrator state).
     """
 
+    state_dim = STATE_DIM
+    reference_dim = 2
+
     def __init__(self, error_history: int = 0, relative: bool = False, preview: Any = (),
                  integral_dt: float | None = None) -> None:
         if isinstance(error_history, bool) or not isinstance(error_history, (int, np.integer)) or error_history < 0:
@@ -331,7 +259,7 @@ class Observation:
         if not all(isinstance(p, (int, np.integer)) and not isinstance(p, bool) and p >= 1 for p in preview):
             raise ValueError(f"reference_preview must be a list of positive integers (control steps), got {preview!r}")
         if integral_dt is not None:
-            integral_dt = checks.number(integral_dt, "integral_dt (the control period)", lo=0.0, lo_open=True)
+            integral_dt = schema.number(integral_dt, "integral_dt (the control period)", lo=0.0, lo_open=True)
         self.error_history = int(error_history)
         self.relative = bool(relative)
         self.preview = tuple(int(p) for p in preview)
@@ -364,10 +292,16 @@ class Observation:
         control step(s) ``k``, clamped at ``last`` (the held end point's index); ``None`` without a preview."""
         if not self.preview:
             return None
-        idx = np.minimum(np.asarray(k)[..., None] + self._preview_arr, np.asarray(last)[..., None])
+        idx = self.preview_steps(k, last)
         if np.ndim(ref_x) == 1:
             return ref_x[idx]
         return np.take_along_axis(ref_x, idx, axis=-1)
+
+    def preview_steps(self, k, last):
+        """The control steps the preview looks at from step(s) ``k``: ``min(k + p, last)`` for each offset ``p``
+        (``(…, len(preview))``; ``last``: the held end point's step). Numpy or JAX ints."""
+        xp = array_namespace(k, last)
+        return xp.minimum(xp.asarray(k)[..., None] + self._preview_arr, xp.asarray(last)[..., None])
 
     def _front(self, state, reference):
         """The first 10 entries: the state, or with ``relative`` x − x_ref and φ = 0."""
@@ -410,37 +344,11 @@ class Observation:
         return xp.concatenate([self._front(state, reference), history, self._preview_part(state, ahead), integral],
                               axis=-1)
 
-    def reset(self, state: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
-              ahead: np.ndarray | None = None) -> np.ndarray:
-        state = np.asarray(state, dtype=float)
-        reference = np.asarray(reference, dtype=float)
-        if state.shape[-1] != STATE_DIM or reference.shape[-1] != 2 or state.shape[:-1] != reference.shape[:-1]:
-            raise ValueError(f"Observation.reset: need state (..., 10) and reference (..., 2), got "
-                             f"{state.shape} and {reference.shape}")
-        shape = state.shape[:-1] + (self.dim,)
-        if self._buf is None or self._buf.shape != shape:
-            self._buf, mask = np.zeros(shape), None
-        fresh = self.initial(state, reference, None if ahead is None else np.asarray(ahead, dtype=float))
-        if mask is None:
-            self._buf[...] = fresh
-        else:
-            self._buf[mask] = fresh[mask]
-        return self._buf
+    def like(self) -> "Observation":
+        """A new builder of the same observation (its own buffer): the core's for the measured state."""
+        return Observation(self.error_history, relative=self.relative, preview=self.preview,
+                           integral_dt=self.integral_dt)
 
-    @property
-    def current(self) -> np.ndarray:
-        """The last observation built (the builder's buffer)."""
-        if self._buf is None:
-            raise RuntimeError("Observation.current before reset")
-        return self._buf
-
-    def step(self, state: np.ndarray, reference: np.ndarray, ahead: np.ndarray | None = None) -> np.ndarray:
-        if self._buf is None:
-            raise RuntimeError("Observation.step before reset")
-        ahead = None if ahead is None else np.asarray(ahead, dtype=float)
-        self._buf[...] = self.advance(self._buf, np.asarray(state, dtype=float), np.asarray(reference, dtype=float),
-                                      ahead)
-        return self._buf
 
 
 #: The reward terms reported in ``info`` (each also ``cost_<term>``).
@@ -508,7 +416,7 @@ class Reward:
                 if not isinstance(v, (bool, np.bool_)):
                     raise ValueError(f"saturate_cost must be true or false, got {v!r}")
             else:
-                checks.number(v, f.name, lo=0)
+                schema.number(v, f.name, lo=0)
         if not self.x_precision_scale > 0:
             raise ValueError(f"x_precision_scale must be positive, got {self.x_precision_scale!r}")
         if self.kind == "default" and self.saturate_cost and not self.alive_bonus > 0:
@@ -656,3 +564,31 @@ def step_outcome(reward_fn: Reward, state, prev_state, action, prev_action, refe
     terms = {k: xp.where(broken, zero, v + zero) for k, v in terms.items()}  # scalars broadcast per robot
     terms["reward_penalty"] = xp.where(broken, error_penalty, penalty)
     return reward, xp.logical_or(ended, broken), terms, invalid
+
+
+class PlanarTracking:
+    """The planar robot's tracking task as :class:`~ewip_bullet.envs.core.TaskCore` reads it (its
+    :class:`~ewip_bullet.envs.core.TaskDefinition`): the reference ``(x_ref, z_ref)`` of a
+    :class:`~ewip_bullet.trajectory.Trajectory`, the validity rules and the reward of :func:`step_outcome`."""
+
+    state_dim = STATE_DIM
+    action_dim = 2
+    reference_dim = 2
+    error_names = ("tracking_error_x", "tracking_error_z")
+
+    def __init__(self, reward: Reward, max_abs_theta: float = FALL_ANGLE, max_abs_x: float = MAX_ABS_X) -> None:
+        self.reward = reward
+        self.max_abs_theta, self.max_abs_x = float(max_abs_theta), float(max_abs_x)
+
+    control_steps = staticmethod(control_steps)
+    reference_table = staticmethod(reference_table)
+    diverged = staticmethod(diverged)
+
+    @staticmethod
+    def tracked(state):
+        """``(x, z)``, the wheel centre's position."""
+        return state[..., :2]
+
+    def outcome(self, state, prev_state, action, prev_action, reference, ref_velocity, model_invalid, broken):
+        return step_outcome(self.reward, state, prev_state, action, prev_action, reference, ref_velocity,
+                            model_invalid, broken, self.max_abs_theta, self.max_abs_x)

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .params import EWIPParams
+from .robots.ewip.params import EWIPParams
 
 
 @dataclass(frozen=True)
@@ -79,12 +79,7 @@ class Trajectory:
 
     def velocity(self, t: float | np.ndarray) -> np.ndarray:
         """Reference ``(ẋ_ref, ż_ref)`` [m/s] at time(s) ``t`` (right-continuous)."""
-        t = np.asarray(t, dtype=float)
-        k = np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, len(self._t) - 2)
-        dt = np.diff(self._t)[k]
-        vx = np.where((t >= self._t[0]) & (t < self._t[-1]), np.diff(self._x)[k] / dt, 0.0)
-        vz = np.where((t >= self._t[0]) & (t < self._t[-1]), np.diff(self._z)[k] / dt, 0.0)
-        return np.stack([vx, vz], axis=-1)
+        return waypoint_velocity(np, np.asarray(t, dtype=float), self._t, self._x, self._z)
 
     def preview(self, t: float, dt: float, horizon: int) -> np.ndarray:
         """References at ``t + dt, t + 2 dt, …, t + horizon·dt``: array ``(horizon, 2)`` of (x, z)."""
@@ -92,6 +87,19 @@ class Trajectory:
             raise ValueError(f"preview needs horizon >= 1 and dt > 0, got {horizon}, {dt}")
         ts = t + dt * np.arange(1, horizon + 1)
         return np.stack([np.interp(ts, self._t, self._x), np.interp(ts, self._t, self._z)], axis=1)
+
+
+def waypoint_velocity(xp, t, times, x, z):
+    """``(ẋ_ref, ż_ref)`` ``(…, 2)`` at time(s) ``t`` of the piecewise-linear reference through the waypoints
+    ``(times, x, z)`` (1-D arrays): the slope of the segment ``t`` lies in, right-continuous, 0 from the last
+    waypoint on. Written over the array namespace ``xp``: :meth:`Trajectory.velocity` (numpy) and the JAX env
+    (one robot's bank waypoints; a held end point padded after them has slope 0) run this one definition."""
+    k = xp.clip(xp.searchsorted(times, t, side="right") - 1, 0, times.shape[-1] - 2)
+    dt = times[k + 1] - times[k]
+    moving = (t >= times[0]) & (t < times[-1])
+    vx = xp.where(moving, (x[k + 1] - x[k]) / dt, 0.0)
+    vz = xp.where(moving, (z[k + 1] - z[k]) / dt, 0.0)
+    return xp.stack([vx, vz], axis=-1)
 
 
 def paper_trajectory(params: EWIPParams = EWIPParams(), hold: float = 3.0, move: float = 4.0,

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from ewip_bullet import model
-from ewip_bullet.analytic import AnalyticSim
+from ewip_bullet.robots.ewip import model
+from ewip_bullet.robots.ewip.analytic import AnalyticSim
 from ewip_bullet.controllers.lqr import LQRController
-from ewip_bullet.params import EWIPParams
-from ewip_bullet.sim import EWIPSim
+from ewip_bullet.robots.ewip.params import EWIPParams
+from ewip_bullet.robots.ewip.sim import EWIPSim
 
 P = EWIPParams()
 MG = P.bob_mass * P.gravity
@@ -213,7 +213,7 @@ def test_impulse_matches_pybullet_and_the_jacobian_formula():
         np.testing.assert_allclose(dv_ana[i], dv_bullet, atol=2e-3 * np.abs(dv_bullet).max())
         # Δq̇ = M(q)⁻¹ Jᵀ p at the state the push acts on.
         th, l = before[i, 2], before[i, 4]
-        mass = np.asarray(eq["mass_matrix_fn"](0, th, l, 0, 0, 0, 0, 0, *model._param_values(P)), dtype=float)
+        mass = np.asarray(eq["mass_matrix_fn"](0, th, l, 0, 0, 0, 0, 0, *model.param_values(P)), dtype=float)
         jac = np.array([[1.0, l * np.cos(th), np.sin(th)], [0.0, -l * np.sin(th), np.cos(th)]])
         np.testing.assert_allclose(dv_ana[i], np.linalg.solve(mass, jac.T @ [px, pz]), rtol=1e-9, atol=1e-12)
 
@@ -322,12 +322,16 @@ def test_model_invalid_respects_per_robot_friction():
     sim.reset(s)
     sim.step(*u)
     assert sim.model_invalid.tolist() == [False, True, False]
-    # Back to one shared robot: the constant-folded path again, same flags after a reset.
+    # Back to one shared robot: the same flags after a reset, and the same steps as a sim that never had another.
     sim.set_params(1, P)
-    assert sim.robot_params == [P] * 3 and sim._pv == ()
+    assert sim.robot_params == [P] * 3
     sim.reset(s)
     sim.step(*u)
     assert not sim.model_invalid.any()
+    shared = AnalyticSim(P, num_envs=3, physics_dt=1e-7)
+    shared.reset(s)
+    shared.step(*u)
+    np.testing.assert_array_equal(sim.state(), shared.state())
 
 
 def test_per_robot_limits_and_wheel_radius():

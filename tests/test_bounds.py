@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from ewip_bullet.cli import main as ewip
+from ewip_bullet.schema import load_yaml_file
 from ewip_bullet.limits import MAX_BANK, MAX_BOOTSTRAP_REPS, MAX_LAYER_UNITS, MAX_ROBOTS, MAX_VIDEO_SIDE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,7 +23,7 @@ LAUGHS = "\n".join(['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "
 
 
 def _config(tmp_path: Path, base: str, **settings) -> Path:
-    data = yaml.safe_load((CONFIGS / base).read_text())
+    data = load_yaml_file(CONFIGS / base, extends=True)   # the base resolved
     (algo, body), = data.items()
     body.update(settings)
     path = tmp_path / "config.yaml"
@@ -148,7 +149,7 @@ def test_a_billion_laughs_yaml_is_refused_at_once(tmp_path, capsys, command):
 
 
 def test_a_yaml_over_its_size_limit_and_a_recursive_alias_are_refused():
-    from ewip_bullet._validate import MAX_YAML_BYTES, load_yaml
+    from ewip_bullet.schema import MAX_YAML_BYTES, load_yaml
 
     with pytest.raises(ValueError, match=rf"big.yaml: {MAX_YAML_BYTES + 9} characters of YAML, over the limit"):
         load_yaml("a: " + "x" * (MAX_YAML_BYTES + 6), "big.yaml")

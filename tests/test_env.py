@@ -403,14 +403,17 @@ def test_rgb_array_render():
     e.close()
 
 
-def test_no_rendering_unless_asked(env):
+def test_no_rendering_unless_asked(env, monkeypatch):
+    import ewip_bullet.media.render as render
+
+    built = []
+    monkeypatch.setattr(render, "Renderer", lambda *args, **kwargs: built.append(args))
     env.reset(seed=0)
     env.step(np.zeros(2, np.float32))
-    assert env._renderer is None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert env.render() is None
-    assert env._renderer is None
+    assert built == []   # no renderer was built: rendering runs only when a render_mode asks for it
 
 
 # -------------------------------------------------------------------- lifecycle

@@ -8,6 +8,7 @@ import pytest
 
 from ewip_bullet import evaluation as ev
 from ewip_bullet.cli.eval import main as eval_main
+from ewip_bullet.evaluation.two_wheel_config import config_robot
 from ewip_bullet.runner import EpisodeLog
 
 POLICY = Path(__file__).resolve().parent.parent / "policies" / "ppo_eh"
@@ -205,7 +206,8 @@ def test_outside_a_checkout_the_packaged_comparison_runs(tmp_path, monkeypatch):
         assert {r["controller"] for r in csv.DictReader(f)} >= {"MPC (paper)", "LQR", "PPO-EH"}
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "eval").glob("*.yaml")))
+@pytest.mark.parametrize("name", sorted(p.name for p in (Path(__file__).resolve().parents[1] / "eval").glob("*.yaml")
+                                         if config_robot(p) is None))   # (robot: ewip2: test_two_wheel_eval.py)
 def test_every_shipped_eval_config_builds_its_controllers(name):
     """eval/*.yaml (the paper's line-up, the baselines, the tracking policies) load, and every controller
     they name, shipped policies included, is built."""

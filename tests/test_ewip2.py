@@ -332,7 +332,7 @@ def _bullet_run(start, inputs, segment, physics_dt=1e-3):
 
 
 def test_model_with_equal_legs_and_inputs_is_the_planar_model(equations, balancing_sequence):
-    from ewip_bullet import model as planar_model
+    from ewip_bullet.robots.ewip import model as planar_model
 
     start, inputs = balancing_sequence
     t, breaks = np.linspace(0.0, 0.5, 101), 0.01 * np.arange(1, len(inputs))
@@ -418,8 +418,8 @@ def test_linearize_matches_finite_differences_at_any_height(equations):
         B_fd = np.column_stack([(_linear_rates(equations, z0, a0 + h * e) - _linear_rates(equations, z0, a0 - h * e))
                                 / (2 * h) for e in np.eye(4)])
         assert np.abs(A - A_fd).max() < 1e-6 and np.abs(B - B_fd).max() < 1e-6, (height, A - A_fd, B - B_fd)
-        # With equal legs and inputs it is the planar robot's linearisation (ewip_bullet.model's 10-state).
-        from ewip_bullet import model as planar_model
+        # With equal legs and inputs it is the planar robot's linearisation (ewip_bullet.robots.ewip.model's 10-state).
+        from ewip_bullet.robots.ewip import model as planar_model
 
         planar_A, planar_B = planar_model.linearize(SIDE, height)
         for row, planar_row in ((8, 5), (10, 7)):  # v' = x'', theta''
@@ -444,20 +444,22 @@ def test_linearize_refuses_a_height_outside_the_legs_travel(equations, height):
 
 @pytest.fixture(scope="module")
 def agreement_cases(equations):
-    from ewip_bullet.robots.ewip2 import validation
+    from ewip_bullet.robots.ewip2 import agreement
 
-    return validation.cases(P)  # the balancing sequences, planned on the model once
+    return agreement.cases(P)  # the balancing sequences, planned on the model once
 
 
 def test_model_agrees_with_pybullet_in_the_four_classes_of_motion(agreement_cases):
-    from ewip_bullet.robots.ewip2 import validation
+    from ewip_bullet.robots.ewip2 import agreement
 
-    assert [case.name for case in agreement_cases] == list(validation.CLASSES)
+    assert [case.name for case in agreement_cases] == list(agreement.CLASSES)
     for case in agreement_cases:
-        result = validation.run_case(case, P)
-        errors = result.errors()
-        print(f"model vs PyBullet, {case.name}, 0.5 s: " + ", ".join(f"{n} {e:.1e}" for n, e in errors.items()))
-        assert result.within_tolerance(), (case.name, errors)
+        result = agreement.run_case(case, P)   # in PyBullet and MuJoCo
+        assert result.engines == ("pybullet", "mujoco")
+        for engine in result.engines:
+            errors = result.errors(engine)
+            print(f"model vs {engine}, {case.name}, 0.5 s: " + ", ".join(f"{n} {e:.1e}" for n, e in errors.items()))
+            assert result.within_tolerance(engine), (case.name, engine, errors)
         # Every class moves what it is named for (the model's run, 0.5 s).
         moved = np.abs(result.model - result.model[0]).max(axis=0)
         if case.name in ("roll", "combined"):
@@ -470,16 +472,16 @@ def test_model_agrees_with_pybullet_in_the_four_classes_of_motion(agreement_case
 
 
 def test_the_scrub_friction_is_what_makes_the_roll_agree(agreement_cases):
-    from ewip_bullet.robots.ewip2 import validation
+    from ewip_bullet.robots.ewip2 import agreement
 
     roll = next(case for case in agreement_cases if case.name == "roll")
-    free = validation.run_case(roll, P, scrub_friction=0.0).max_error("roll")
+    free = agreement.run_case(roll, P, scrub_friction=0.0).max_error("roll")
     print(f"roll class without the scrub's friction: roll {free:.1e} rad")
-    assert free > 2 * validation.TOLERANCE["roll"]
+    assert free > 2 * agreement.TOLERANCE["roll"]
     with pytest.raises(ValueError, match="scrub_friction"):
-        validation.run_case(roll, P, scrub_friction=-1.0)
+        agreement.run_case(roll, P, scrub_friction=-1.0)
     with pytest.raises(ValueError, match="'phi'"):
-        validation.planned_inputs(roll.state0, lambda t: {"phi": 1.0}, params=P)
+        agreement.planned_inputs(roll.state0, lambda t: {"phi": 1.0}, params=P)
 
 
 def test_numpy_and_jax_backends_are_the_model_from_one_source(equations):
@@ -512,14 +514,14 @@ def test_numpy_and_jax_backends_are_the_model_from_one_source(equations):
 
 
 def test_model_reduces_to_the_planar_model_over_two_seconds(equations):
-    from ewip_bullet import model as planar_model
-    from ewip_bullet.robots.ewip2 import validation
+    from ewip_bullet.robots.ewip import model as planar_model
+    from ewip_bullet.robots.ewip2 import agreement
 
     start = np.zeros(10)
     start[[1, 2, 4, 5, 8, 9]] = SIDE.wheel_radius, 0.15, 0.30, -0.3, -0.3 / SIDE.wheel_radius, 0.1
     # 2 s of the model's LQR balancing the lean and raising the body to 0.42 m; each side's input is the pair's mean
     # (they are equal to rounding by symmetry), so the inputs are equal exactly.
-    planned = validation.planned_inputs(_as_3d(start), lambda t: {"l_l": 0.42, "l_r": 0.42}, duration=2.0, params=P)
+    planned = agreement.planned_inputs(_as_3d(start), lambda t: {"l_l": 0.42, "l_r": 0.42}, duration=2.0, params=P)
     inputs = np.column_stack([planned[:, :2].mean(axis=1), planned[:, 2:].mean(axis=1)])
     assert np.abs(planned[:, 0] - planned[:, 1]).max() < 1e-9
     t, breaks = np.linspace(0.0, 2.0, 201), 0.01 * np.arange(1, len(inputs))
@@ -533,16 +535,19 @@ def test_model_reduces_to_the_planar_model_over_two_seconds(equations):
 
 
 def test_ewip_validate_gives_the_two_wheeled_table_and_figure(equations, tmp_path, capsys):
-    from ewip_bullet.cli.validate import main as validate_main
+    from ewip_bullet.cli.agreement import main as validate_main
 
+    # Both engines by default, each against the model, in one table.
     assert validate_main(["--robot", "ewip2", "--out", str(tmp_path), "--physics-dt", "1e-3"]) == 0
     table = (tmp_path / "agreement_ewip2.md").read_text()
     rows = [line.split(" | ") for line in table.splitlines()]
     rows = [row for row in rows if len(row) > 1 and row[1] == "0.001"]
-    assert [row[0][2:] for row in rows] == ["straight", "turning", "roll", "combined"]
+    assert [(row[0][2:], row[2]) for row in rows] == [
+        (name, engine) for name in ("straight", "turning", "roll", "combined") for engine in ("PyBullet", "MuJoCo")]
     assert all(row[-1] == "yes |" for row in rows)
     assert (tmp_path / "agreement_ewip2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "every class within the bounds" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "pybullet, worst" in out and "mujoco, worst" in out and "EXCEEDS" not in out
     with pytest.raises(SystemExit) as exit_:
-        validate_main(["--robot", "ewip2", "--engines", "mujoco", "--out", str(tmp_path)])
+        validate_main(["--robot", "ewip2", "--engines", "mujoco", "--out", str(tmp_path)])  # no reference engine
     assert exit_.value.code == 2

@@ -18,9 +18,9 @@ import jax.numpy as jnp  # noqa: E402
 from ewip_bullet.controllers import load_policy  # noqa: E402
 from ewip_bullet.envs.jax_env import JaxEWIPEnv  # noqa: E402
 from ewip_bullet.training.config import ConfigError, parse_config  # noqa: E402
-from ewip_bullet.training.fast.offpolicy import OffPolicy, OffPolicySettings  # noqa: E402
-from ewip_bullet.training.fast.ppo import PPO, PPOSettings  # noqa: E402
-from ewip_bullet.training.fast.trainer import save_actor  # noqa: E402
+from ewip_bullet.training.jax.offpolicy import OffPolicy, OffPolicySettings  # noqa: E402
+from ewip_bullet.training.jax.ppo import PPO, PPOSettings  # noqa: E402
+from ewip_bullet.training.jax.trainer import save_actor  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -330,7 +330,7 @@ def test_mpc_out_replaces_only_its_own_results_and_only_with_force(tmp_path, cap
 # --------------------------------------------------------------------------- 4. one writer per folder
 
 def test_a_second_resume_of_a_run_in_use_is_refused(sb3_run, tmp_path, capsys):
-    from ewip_bullet.folder_lock import lock_folder
+    from ewip_bullet.records.folder_lock import lock_folder
 
     cfg, run = sb3_run
     handed = _copy(run, tmp_path / "run")
@@ -344,8 +344,8 @@ def test_a_second_resume_of_a_run_in_use_is_refused(sb3_run, tmp_path, capsys):
 
 
 def test_a_second_study_on_one_out_is_refused(tmp_path):
-    from ewip_bullet.folder_lock import lock_folder
-    from ewip_bullet.study import StudyError, load_study, run_study
+    from ewip_bullet.records.folder_lock import lock_folder
+    from ewip_bullet.experiments.study import StudyError, load_study, run_study
 
     spec = {"seeds": 1, "variants": {"ppo": {"config": str(ROOT / "train" / "configs" / "ppo.yaml")}}}
     (tmp_path / "study.yaml").write_text(yaml.safe_dump(spec))

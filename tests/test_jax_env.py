@@ -30,7 +30,7 @@ class Replayed(EWIPVectorEnv):
 
     draws: dict | None = None
 
-    def _draw(self, i, start, fixed_start):
+    def draw_episode(self, i, start, fixed_start):
         d = self.draws
         return Episode(d["robots"][d["robot"][i]], {}, d["references"][d["ref"][i]], d["state"][i],
                        int(d["push_k"][i]), float(d["push_impulse"][i]))

@@ -94,7 +94,7 @@ def test_step_randomization_draws_a_step_per_episode():
 
 
 def test_the_video_shows_the_step():
-    from ewip_bullet.render import StateRenderer
+    from ewip_bullet.media.replay import StateRenderer
 
     state = rest_state()
     state[0] = 0.8

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 import ewip_bullet  # noqa: F401  (registers the envs)
+from ewip_bullet.schema import load_yaml_file
 from ewip_bullet.training.config import ConfigError, load_config, parse_config
 
 CONFIG = Path(__file__).resolve().parents[1] / "train" / "configs" / "ppo_jump_bc.yaml"
@@ -20,7 +21,7 @@ TINY = {"expert": "jump", "episodes": 1, "dagger_iterations": 1, "dagger_episode
 
 
 def _config(**warm):
-    data = yaml.safe_load(CONFIG.read_text())
+    data = load_yaml_file(CONFIG, extends=True)
     data["ppo"]["warm_start"] = {**TINY, **warm}
     data["ppo"].update(n_timesteps=64, n_steps=64, batch_size=64, n_epochs=1, eval_freq=10_000_000,
                        checkpoint_freq=10_000_000)
@@ -68,8 +69,8 @@ def test_behaviour_cloning_fits_the_expert_and_sets_the_statistics():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from ewip_bullet.training.trainer import make_env
-    from ewip_bullet.training.warm_start import _actor_mean, collect, parse_warm_start, warm_start_ppo
+    from ewip_bullet.training.env_factory import make_env
+    from ewip_bullet.training.warm_start import actor_mean, collect, parse_warm_start, warm_start_ppo
 
     ws = parse_warm_start({**TINY, "dagger_iterations": 0, "epochs": 20}, "test", "EWIP-Jump-v0", "ppo")
     env_fn = functools.partial(make_env, "EWIP-Jump-v0", {}, [{"step_randomization": {"height": [0.03, 0.03]}}])
@@ -85,7 +86,7 @@ def test_behaviour_cloning_fits_the_expert_and_sets_the_statistics():
     def loss(mean, var):
         x = torch.as_tensor(((data["obs"] - mean) / np.sqrt(var + 1e-8)).clip(-10, 10), dtype=torch.float32)
         with torch.no_grad():
-            return float(((_actor_mean(model.policy, x) - torch.as_tensor(data["act"])) ** 2).sum(-1).mean())
+            return float(((actor_mean(model.policy, x) - torch.as_tensor(data["act"])) ** 2).sum(-1).mean())
 
     summary = warm_start_ppo(model, venv, ws, env_fn, seed=3, verbose=0)
     mean, var = venv.obs_rms.mean, venv.obs_rms.var
@@ -93,7 +94,7 @@ def test_behaviour_cloning_fits_the_expert_and_sets_the_statistics():
     model_before = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"net_arch": {"pi": [32, 32], "vf": [32, 32]}})
     with torch.no_grad():
         x = torch.as_tensor(((data["obs"] - mean) / np.sqrt(var + 1e-8)).clip(-10, 10), dtype=torch.float32)
-        before = float(((_actor_mean(model_before.policy, x) - torch.as_tensor(data["act"])) ** 2).sum(-1).mean())
+        before = float(((actor_mean(model_before.policy, x) - torch.as_tensor(data["act"])) ** 2).sum(-1).mean())
     assert after < 0.3 * before, (before, after)
     # The statistics are those of an expert episode on this step (another start), not VecNormalize's 0/1.
     std = data["obs"].std(0)

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from ewip_bullet import EWIPParams, model
-from ewip_bullet.validation import TOLERANCE, default_cases, run_case
+from ewip_bullet import EWIPParams
+from ewip_bullet.robots.ewip import model
+from ewip_bullet.robots.ewip.agreement import TOLERANCE, default_cases, run_case
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +68,7 @@ def test_energy_is_conserved_without_inputs_beyond_gravity_on_the_link():
     # Energy = T + V with T from the mass matrix.
     energies = []
     for s in traj:
-        args = (s[0], s[2], s[4], s[5], s[7], s[9], 0.0, 0.0, *model._param_values(p))
+        args = (s[0], s[2], s[4], s[5], s[7], s[9], 0.0, 0.0, *model.param_values(p))
         M = np.asarray(eq["mass_matrix_fn"](*args), dtype=float)
         qd = s[[5, 7, 9]]
         T = 0.5 * qd @ M @ qd

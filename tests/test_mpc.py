@@ -6,6 +6,7 @@ import math
 import time
 
 import cvxpy as cp
+import daqp
 import numpy as np
 import pytest
 
@@ -143,28 +144,55 @@ def test_other_solver_gives_same_first_move(mpc):
 BACKENDS = ["daqp", "cvxpy"]
 
 
-def _fail(ctrl, monkeypatch, how="raise"):
-    """Make every solve fail: raise, or end infeasible (CVXPY's status; DAQP's exit flag -1)."""
-    def solve(*args, **kwargs):
-        if how == "raise":
+class FailingDAQP:
+    """The DAQP library as both backends call it, failing on demand: ``daqp.solve`` (CVXPY's DAQP interface,
+    backend "cvxpy") and ``daqp.Model`` (the DAQP workspace of backend "daqp"; its type is immutable, so a
+    wrapper that passes every other call through stands in for it). Install it before the controller is made.
+
+    ``how``: None solves; ``"raise"`` raises SolverError; ``"infeasible"`` ends with DAQP's exit flag -1;
+    a callable is called first on every solve (it may raise).
+    """
+
+    def __init__(self, monkeypatch):
+        self.how = None
+        real_solve, real_model, failing = daqp.solve, daqp.Model, self
+
+        def solve(*args, **kwargs):
+            return failing.outcome() or real_solve(*args, **kwargs)
+
+        class Model:
+            def __init__(self, *args, **kwargs):
+                self.real = real_model(*args, **kwargs)
+
+            def __getattr__(self, name):
+                return getattr(self.real, name)
+
+            def solve(self):
+                return failing.outcome() or self.real.solve()
+
+        monkeypatch.setattr(daqp, "solve", solve)
+        monkeypatch.setattr(daqp, "Model", Model)
+
+    def outcome(self):
+        """None to solve for real, else the failed solve's ``(x, fval, exitflag, info)``."""
+        if callable(self.how):
+            self.how()
+        elif self.how == "raise":
             raise cp.SolverError("boom")
-        if ctrl.backend == "cvxpy":
-            ctrl.problem._status = cp.INFEASIBLE
-            return None
-        return np.zeros(32), np.nan, -1, {}
-
-    monkeypatch.setattr(*_solve_hook(ctrl), solve)
+        elif self.how == "infeasible":
+            return np.zeros(32), np.nan, -1, {"solve_time": 0.0, "setup_time": 0.0}  # the keys CVXPY reads
+        return None
 
 
-def _solve_hook(ctrl):
-    """(object, name) of the call that solves the QP in this backend."""
-    return (ctrl.problem, "solve") if ctrl.backend == "cvxpy" else (ctrl._fast, "solve")
+@pytest.fixture
+def failing_daqp(monkeypatch):
+    return FailingDAQP(monkeypatch)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_fallback_without_plan_uses_lqr(monkeypatch, backend):
+def test_fallback_without_plan_uses_lqr(failing_daqp, backend):
     ctrl = MPCController(backend=backend)
-    _fail(ctrl, monkeypatch)
+    failing_daqp.how = "raise"
     tau, f_in = ctrl.act(rest(theta=0.05), 1.0)
     assert np.isfinite([tau, f_in]).all()
     assert ctrl.last_status == "error:SolverError/lqr"
@@ -174,12 +202,12 @@ def test_fallback_without_plan_uses_lqr(monkeypatch, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("how, status", [("raise", "error:SolverError"), ("infeasible", "infeasible")])
-def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status, backend):
+def test_fallback_shifts_previous_plan_then_lqr(failing_daqp, how, status, backend):
     ctrl = MPCController(max_plan_age=3, backend=backend)
     state = rest(x=-0.2)
     ctrl.act(state, 4.0)
     plan = ctrl.last_plan.copy()
-    _fail(ctrl, monkeypatch, how)
+    failing_daqp.how = how
     for k in range(1, 4):
         u = ctrl.act(state, 4.0 + 0.01 * k)
         assert ctrl.last_status == f"{status}/plan"
@@ -188,23 +216,22 @@ def test_fallback_shifts_previous_plan_then_lqr(monkeypatch, how, status, backen
     u = ctrl.act(state, 4.04)
     assert ctrl.last_status == f"{status}/lqr"
     assert np.isfinite(u).all()
-    monkeypatch.undo()
+    failing_daqp.how = None
     ctrl.act(state, 4.05)
     assert ctrl.last_status == "optimal"
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_closed_loop_survives_intermittent_solver_failures(monkeypatch, backend):
+def test_closed_loop_survives_intermittent_solver_failures(failing_daqp, backend):
     ctrl = MPCController(backend=backend)
-    real_solve, calls = getattr(*_solve_hook(ctrl)), [0]
+    calls = [0]
 
-    def flaky(*args, **kwargs):
+    def flaky():
         calls[0] += 1
         if calls[0] % 3 == 0:
             raise RuntimeError("flaky solver")
-        return real_solve(*args, **kwargs)
 
-    monkeypatch.setattr(*_solve_hook(ctrl), flaky)
+    failing_daqp.how = flaky
     log = run_episode(ctrl, duration=5.0)
     assert not log.fell and log.max_abs_theta < math.pi / 6
     statuses = log.info["solver_status"]
@@ -314,8 +341,7 @@ def test_fast_path_equals_cvxpy_path_at_random_states(preview):
         t = rng.uniform(0, 10)
         u_prev = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)])  # a random previous input too
         for c in (fast, ref):
-            c.reset()
-            c._u_prev_value = u_prev.copy()
+            c.reset(previous_action=c.u_eq + u_prev)
         u, u_ref = fast.act(s, t), ref.act(s, t)
         assert fast.last_status == ref.last_status
         if fast.last_moves is None:
@@ -333,7 +359,9 @@ def test_fast_path_solver_options_reach_daqp():
     ctrl = MPCController(solver_options={"iter_limit": 1})
     ctrl.act(rest(x=-0.5, theta=0.2), 7.0)  # needs many active-set iterations
     assert ctrl.last_status.startswith("user_limit/")
-    assert ctrl._fast.model.settings["iter_limit"] == 1
+    free = MPCController()
+    free.act(rest(x=-0.5, theta=0.2), 7.0)
+    assert free.last_status == "optimal"   # the limit, not the state, stopped the solver
 
 
 def test_fast_path_is_faster_than_cvxpy_path(mpc, mpc_cvxpy):

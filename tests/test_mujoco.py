@@ -11,9 +11,9 @@ from ewip_bullet import EWIPParams
 from ewip_bullet.controllers import LQRController
 from ewip_bullet.envs.ewip_env import EWIPEnv
 from ewip_bullet.evaluation.config import load_eval_config
-from ewip_bullet.mujoco_sim import MuJoCoSim
-from ewip_bullet.sim import EWIPSim
-from ewip_bullet.validation import TOLERANCE, default_cases, run_case
+from ewip_bullet.robots.ewip.mujoco_sim import MuJoCoSim
+from ewip_bullet.robots.ewip.sim import EWIPSim
+from ewip_bullet.robots.ewip.agreement import TOLERANCE, default_cases, run_case
 
 
 def test_a_state_set_is_the_state_read_back():

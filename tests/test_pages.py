@@ -184,7 +184,9 @@ def test_stats_refuses_a_page_that_is_not_html(tmp_path, capsys):
 def tune_page(tmp_path_factory):
     import yaml
 
-    from ewip_bullet.tune import load_tune, write_report, write_trials
+    from ewip_bullet.experiments.trials import write_trials
+    from ewip_bullet.experiments.tune_spec import load_tune
+    from ewip_bullet.experiments.tune_report import write_report
 
     root = tmp_path_factory.mktemp("tune_page")
     (root / "space.yaml").write_text(yaml.safe_dump({"ppo": {"learning_rate": {"log_uniform": [1e-4, 1e-3]},

@@ -11,8 +11,9 @@ import pybullet
 import pytest
 
 from ewip_bullet import PAPER_TRAJECTORY, EWIPParams, EWIPSim
-from ewip_bullet.render import Renderer, render_states, render_states_parallel
-from ewip_bullet.video import (
+from ewip_bullet.media.render import Renderer
+from ewip_bullet.media.replay import render_states, render_states_parallel
+from ewip_bullet.media.video import (
     Rollout,
     VideoWriter,
     frame_indices,

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ewip_bullet.study import DONE_STATUSES
+from ewip_bullet.experiments.study import DONE_STATUSES
 from ewip_bullet.training.config import ConfigError, parse_config
 from ewip_bullet.training.trainer import train
 
@@ -58,12 +58,12 @@ def test_settings_sb3_refuses_leave_no_run_folder(tmp_path):
 
 def test_a_run_outside_the_checkout_records_the_codes_commit(tmp_path):
     """A study's runs may live outside the repository: the commit recorded is the one of the code."""
-    from ewip_bullet.training import trainer
+    from ewip_bullet.training import runfolder
 
-    package = Path(trainer.__file__).resolve().parent
-    assert trainer.code_commit(tmp_path / "cfg.yaml") == trainer.git_commit(package)
+    package = Path(runfolder.__file__).resolve().parent
+    assert runfolder.code_commit(tmp_path / "cfg.yaml") == runfolder.git_commit(package)
     if (package.parent / ".git").exists():
-        assert trainer.code_commit(tmp_path / "cfg.yaml") != "unknown"
+        assert runfolder.code_commit(tmp_path / "cfg.yaml") != "unknown"
 
 
 # --------------------------------------------------------------------------- inputs as data, no overwrites
@@ -83,33 +83,48 @@ def test_yaml_with_a_key_given_twice_is_refused(tmp_path):
         load_config(cfg)
 
 
-@pytest.mark.parametrize("column, value, match", [("success", "5", "success must be 0 or 1"),
-                                                  ("rms_x_error", "-0.2", "rms_x_error must be finite"),
-                                                  ("energy", "nan", "energy must be finite")])
-def test_episode_tables_are_checked_as_data(tmp_path, column, value, match):
+def _stats_args(table: Path, tmp_path: Path) -> list[str]:
+    return [str(table), "--out", str(tmp_path / "stats.csv"), "--figure", str(tmp_path / "f.png"), "--reps", "100"]
+
+
+def _episode_lines() -> list[str]:
+    return (Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv").read_text().splitlines()
+
+
+@pytest.mark.parametrize("column, value", [("success", "5"), ("rms_x_error", "-0.2"), ("energy", "nan")])
+def test_an_episode_table_with_a_value_out_of_range_is_refused(tmp_path, column, value):
     from ewip_bullet.cli.stats import main
 
-    src = Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv"
-    lines = src.read_text().splitlines()
-    header = lines[0].split(",")
-    row = lines[1].split(",")
+    lines = _episode_lines()
+    header, row = lines[0].split(","), lines[1].split(",")
     row[header.index(column)] = value
     bad = tmp_path / "bad.csv"
     bad.write_text("\n".join([lines[0], ",".join(row)] + lines[2:]) + "\n")
-    out = tmp_path / "stats.csv"
-    assert main([str(bad), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
-    assert not out.exists()
+    assert main(_stats_args(bad, tmp_path)) == 2
+    assert not (tmp_path / "stats.csv").exists()
+
+
+def test_an_episode_table_with_a_row_given_twice_is_refused(tmp_path):
+    from ewip_bullet.cli.stats import main
+
+    lines = _episode_lines()
     dup = tmp_path / "dup.csv"
     dup.write_text("\n".join(lines + [lines[1]]) + "\n")
-    assert main([str(dup), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
+    assert main(_stats_args(dup, tmp_path)) == 2
+    assert not (tmp_path / "stats.csv").exists()
+
+
+def test_an_episode_table_without_rows_is_refused(tmp_path):
+    from ewip_bullet.cli.stats import main
+
     header_only = tmp_path / "empty.csv"
-    header_only.write_text(lines[0] + "\n")
-    assert main([str(header_only), "--out", str(out), "--figure", str(tmp_path / "f.png"), "--reps", "100"]) == 2
+    header_only.write_text(_episode_lines()[0] + "\n")
+    assert main(_stats_args(header_only, tmp_path)) == 2
+    assert not (tmp_path / "stats.csv").exists()
 
 
-def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
+def test_stats_refuses_to_overwrite_without_force(tmp_path, capsys):
     from ewip_bullet.cli.stats import main as stats
-    from ewip_bullet.cli.train import export_main as export
 
     root = Path(__file__).resolve().parents[1]
     out, fig = tmp_path / "stats.csv", tmp_path / "f.png"
@@ -121,9 +136,14 @@ def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
     assert stats([table, "--out", str(out), "--figure", str(fig), "--reps", "100", "--force"]) == 0
     assert _md5(out) != before
 
-    dest = tmp_path / "ppo_eh"
+
+def test_export_refuses_to_overwrite_a_policy_folder_without_force(tmp_path, capsys):
     import shutil
 
+    from ewip_bullet.cli.train import export_main as export
+
+    root = Path(__file__).resolve().parents[1]
+    dest = tmp_path / "ppo_eh"
     shutil.copytree(root / "policies" / "ppo_eh", dest)
     sums = {p.name: _md5(p) for p in dest.iterdir()}
     assert export([str(root / "policies" / "ddpg_eh"), str(dest)]) == 2
@@ -133,7 +153,23 @@ def test_stats_and_export_refuse_to_overwrite_without_force(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- impossible states, blow-ups
 
-def test_reset_refuses_states_the_robot_cannot_be_in():
+@pytest.mark.parametrize("index, change, match", [(1, -5.0, "below the ground"), (5, 400.0, "speeds beyond")])
+def test_reset_refuses_states_the_robot_cannot_be_in(index, change, match):
+    from ewip_bullet.envs import EWIPEnv
+    from ewip_bullet.task import rest_state
+
+    env = EWIPEnv()
+    try:
+        s = rest_state()
+        s[index] += change  # the wheel 5 m under the ground; a speed no motor gives
+        with pytest.raises(ValueError, match=match):
+            env.reset(options={"state": s})
+    finally:
+        env.close()
+
+
+def test_reset_accepts_an_airborne_start():
+    """Airborne is a state the robot can be in (a jump)."""
     import numpy as np
 
     from ewip_bullet.envs import EWIPEnv
@@ -142,15 +178,7 @@ def test_reset_refuses_states_the_robot_cannot_be_in():
     env = EWIPEnv()
     try:
         s = rest_state()
-        s[1] -= 5.0  # the wheel 5 m under the ground
-        with pytest.raises(ValueError, match="below the ground"):
-            env.reset(options={"state": s})
-        s = rest_state()
-        s[5] = 400.0
-        with pytest.raises(ValueError, match="speeds beyond"):
-            env.reset(options={"state": s})
-        s = rest_state()
-        s[1] += 0.05  # airborne is a state the robot can be in (a jump)
+        s[1] += 0.05
         env.reset(options={"state": s})
         assert np.isfinite(env.step(np.zeros(2, np.float32))[0]).all()
     finally:
@@ -248,30 +276,23 @@ def test_claims_refuse_to_overwrite_without_force(tmp_path, capsys):
     assert claims.main(args + ["--force"]) == 0 and _md5(out) != before
 
 
-def test_the_remaining_probes(tmp_path):
-    """What the first probe sweep still let through: env_kwargs the env refuses leave no run folder; a PPO
-    batch larger than its rollout; success with a fall; observation_dim against the actor; an airborne start
-    on the analytic backend (whose wheel rolls on the ground)."""
-    import json as _json
-    import shutil
-
-    import numpy as np
-
-    from ewip_bullet.controllers import load_policy
-    from ewip_bullet.envs import EWIPEnv
-    from ewip_bullet.statistics import read_episodes
-    from ewip_bullet.task import rest_state
-
+def test_env_kwargs_the_env_refuses_leave_no_run_folder(tmp_path):
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text(yaml.safe_dump(_ppo(env_kwargs={"control_dt": -0.05})))
     with pytest.raises(ConfigError, match="control_dt"):
         train(cfg, seed=0, out=tmp_path / "run", progress_bar=False, verbose=0)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_ppo_batch_larger_than_its_rollout_is_refused():
     with pytest.raises(ConfigError, match="larger than a rollout"):
         parse_config(_ppo(batch_size=64))  # n_steps 32 x 1 env
 
-    root = Path(__file__).resolve().parents[1]
-    lines = (root / "docs/data/paper_baselines_episodes.csv").read_text().splitlines()
+
+def test_an_episode_that_fell_is_no_success(tmp_path):
+    from ewip_bullet.statistics import read_episodes
+
+    lines = _episode_lines()
     header, row = lines[0].split(","), lines[1].split(",")
     row[header.index("success")], row[header.index("fell")] = "1", "1"
     bad = tmp_path / "bad.csv"
@@ -279,13 +300,25 @@ def test_the_remaining_probes(tmp_path):
     with pytest.raises(ValueError, match="fell is no success"):
         read_episodes([bad])
 
+
+def test_a_policy_whose_observation_dim_differs_from_its_actor_is_refused(tmp_path):
+    import shutil
+
+    from ewip_bullet.controllers import load_policy
+
     folder = tmp_path / "p"
-    shutil.copytree(root / "policies" / "ppo_eh", folder)
-    meta = _json.loads((folder / "policy.json").read_text())
+    shutil.copytree(Path(__file__).resolve().parents[1] / "policies" / "ppo_eh", folder)
+    meta = json.loads((folder / "policy.json").read_text())
     meta["observation_dim"] = 10
-    (folder / "policy.json").write_text(_json.dumps(meta))
+    (folder / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match="observation_dim"):
         load_policy(folder)
+
+
+def test_an_airborne_start_on_the_analytic_backend_is_refused():
+    """The analytic backend's wheel rolls on the ground."""
+    from ewip_bullet.envs import EWIPEnv
+    from ewip_bullet.task import rest_state
 
     env = EWIPEnv(backend="analytic")
     s = rest_state()
@@ -293,7 +326,6 @@ def test_the_remaining_probes(tmp_path):
     with pytest.raises(ValueError, match="rolls on the ground"):
         env.reset(options={"state": s})
     env.close()
-    assert np.isfinite(s).all()
 
 
 def test_diverged_one_robot_is_the_batch_definition():
@@ -316,30 +348,62 @@ _TINY_EVAL = ("trajectory: {hold: 0.1, move: 0.2, distance: 0.1}\ncontrollers:\n
               "video: {enabled: false}\nheatmaps: {enabled: false}\n")
 
 
-def test_eval_force_replaces_only_its_own_results(tmp_path, monkeypatch, capsys):
-    from ewip_bullet.cli.eval import main as eval_main
-
+def _tiny_eval(tmp_path: Path) -> Path:
     config = tmp_path / "tiny.yaml"
     config.write_text(_TINY_EVAL)
+    return config
+
+
+def _notes(tmp_path: Path) -> Path:
     notes = tmp_path / "notes"                      # a folder of anything else
     notes.mkdir()
     (notes / "thesis.tex").write_text("years of work")
+    return notes
+
+
+def test_eval_force_refuses_a_folder_that_is_not_its_results(tmp_path, capsys):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    config, notes = _tiny_eval(tmp_path), _notes(tmp_path)
     assert eval_main(["--config", str(config), "--out", str(notes), "--force"]) == 2
     assert "not ewip eval results" in capsys.readouterr().err and (notes / "thesis.tex").exists()
+
+
+def test_eval_force_refuses_a_link(tmp_path, capsys):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    config, notes = _tiny_eval(tmp_path), _notes(tmp_path)
     link = tmp_path / "link"
     link.symlink_to(notes)
     assert eval_main(["--config", str(config), "--out", str(link), "--force"]) == 2
     assert "is a link" in capsys.readouterr().err and link.is_symlink()
+
+
+def test_eval_refuses_the_current_folder(tmp_path, monkeypatch, capsys):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    config, notes = _tiny_eval(tmp_path), _notes(tmp_path)
     monkeypatch.chdir(notes)
     assert eval_main(["--config", str(config), "--out", "."]) == 2
     assert "current folder" in capsys.readouterr().err and (notes / "thesis.tex").exists()
+
+
+def test_eval_force_replaces_its_own_results(tmp_path):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    config = _tiny_eval(tmp_path)
     assert eval_main(["--config", str(config), "--out", str(tmp_path / "r")]) == 0
     assert (tmp_path / "r" / ".ewip_eval").exists()              # marked as ewip eval's own
     assert eval_main(["--config", str(config), "--out", str(tmp_path / "r"), "--force"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
-    for bad in (["--duration", "inf"], ["--duration", "1e9"]):
-        with pytest.raises(SystemExit):
-            eval_main(["--config", str(config), "--out", str(tmp_path / "d")] + bad)
+
+
+@pytest.mark.parametrize("duration", ["inf", "1e9"])
+def test_eval_refuses_a_meaningless_duration_before_any_work(tmp_path, duration):
+    from ewip_bullet.cli.eval import main as eval_main
+
+    with pytest.raises(SystemExit):
+        eval_main(["--config", str(_tiny_eval(tmp_path)), "--out", str(tmp_path / "d"), "--duration", duration])
     assert not (tmp_path / "d").exists()
 
 
@@ -352,14 +416,25 @@ def test_controller_names_that_make_one_file_name_are_refused(tmp_path):
         ev.load_eval_config(config)
 
 
-def test_stats_never_writes_over_its_input_or_half_its_outputs(tmp_path, capsys):
+def _episode_table(tmp_path: Path) -> Path:
+    table = tmp_path / "t.csv"
+    table.write_text("\n".join(_episode_lines()) + "\n")
+    return table
+
+
+def test_stats_never_writes_over_its_input(tmp_path, capsys):
     from ewip_bullet.cli.stats import main as stats
 
-    table = tmp_path / "t.csv"
-    table.write_text((Path(__file__).resolve().parents[1] / "docs" / "data" / "paper_baselines_episodes.csv").read_text())
+    table = _episode_table(tmp_path)
     before = _md5(table)
     assert stats([str(table), "--out", str(table), "--figure", str(tmp_path / "f.png"), "--force"]) == 2
     assert "both read and written" in capsys.readouterr().err and _md5(table) == before
+
+
+def test_stats_writes_no_table_when_its_figure_cannot_be_written(tmp_path, capsys):
+    from ewip_bullet.cli.stats import main as stats
+
+    table = _episode_table(tmp_path)
     blocker = tmp_path / "file"
     blocker.write_text("")
     out = tmp_path / "o.csv"
@@ -367,22 +442,31 @@ def test_stats_never_writes_over_its_input_or_half_its_outputs(tmp_path, capsys)
     assert "cannot write" in capsys.readouterr().err and not out.exists()
 
 
-def test_claims_and_study_refuse_meaningless_arguments(tmp_path, capsys):
+def test_claims_refuse_too_few_bootstrap_repetitions(capsys):
     from ewip_bullet.cli.claims import main as claims
-    from ewip_bullet.study import StudyError, load_study, select_runs
 
     with pytest.raises(SystemExit):
         claims(["--reps", "0"])
     assert "--reps must be >= 100" in capsys.readouterr().err
+
+
+def test_a_study_selection_that_selects_nothing_is_refused(tmp_path):
+    from ewip_bullet.experiments.study import StudyError, load_study, select_runs
+
     study = load_study(Path(__file__).resolve().parents[1] / "train" / "studies" / "smoke.yaml", tmp_path)
     with pytest.raises(StudyError, match="empty"):
         select_runs(study, ["ppo:2-0"])
 
 
-def test_yaml_merge_keys_read_and_duplicates_still_refused():
-    from ewip_bullet._validate import load_yaml
+def test_yaml_merge_keys_are_read():
+    from ewip_bullet.schema import load_yaml
 
     assert load_yaml("base: &b {gamma: 0.9, n: 1}\nppo: {<<: *b, n: 2}\n", "x")["ppo"] == {"gamma": 0.9, "n": 2}
+
+
+def test_a_key_given_twice_beside_a_merge_key_is_refused():
+    from ewip_bullet.schema import load_yaml
+
     with pytest.raises(ValueError, match="appears twice"):
         load_yaml("ppo: {<<: {n: 1}, gamma: 0.9, gamma: 0.8}\n", "x")
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import gymnasium
 import numpy as np
 import pytest
@@ -159,31 +162,42 @@ def test_a_non_finite_physics_state_ends_the_episode_as_a_fall():
     assert len(log) == 5 and np.all(np.isfinite(log.state))
 
 
-def test_the_training_evaluation_and_the_runner_measure_the_same_rms():
-    """Model selection during training (``evaluate_paper``) reads the RMS x error as the eval table does:
-    over every control step, t = 0 included (it used to leave t = 0 out)."""
-    from ewip_bullet import EWIPEnv
-    from ewip_bullet.controllers import LQRController
+def test_the_training_evaluation_is_the_runners_episode_and_metrics():
+    """Model selection during training (``evaluate_paper``) runs the policy through ``run_episode`` and reads
+    the eval table's metrics: the same RMS x error (over every control step, t = 0 included), final error
+    and success; its return is the env's rewards summed over the steps."""
+    from ewip_bullet.controllers import load_policy
     from ewip_bullet.evaluation import metrics
     from ewip_bullet.training.runlog import evaluate_paper
 
-    lqr = LQRController()
-    env = EWIPEnv(backend="pybullet", control_dt=lqr.control_dt)   # EWIP-v0: the observation is the 10-state
-    scale = np.array([env.params.tau_max, env.params.f_in_max])
-    clock = {"k": 0}
-
-    def act(obs):   # the runner's clock: t = k * control_dt
-        action = np.asarray(lqr.act(np.asarray(obs, dtype=float), clock["k"] * env.control_dt)) / scale
-        clock["k"] += 1
-        return action
-
-    lqr.reset()
-    trained = evaluate_paper(env, act)
-    env.close()
-    lqr.reset()
-    log = run_episode(lqr)
+    root = Path(__file__).resolve().parents[1]
+    policy = load_policy(root / "policies" / "ppo_eh")
+    trained = evaluate_paper(policy, "EWIP-EH-v0", {"control_dt": policy.control_dt})
+    log = run_episode(policy)
     row = metrics(log)
-    assert trained["success"] == int(row["success"]) == 1 and trained["length"] == len(log) - 1
-    # Leaving out one of the ~1000 samples would move it by ~5e-4 (relative); the float32 observation ~1e-7.
-    assert trained["tracking_rms_x"] == pytest.approx(row["rms_x_error"], rel=2e-5)
-    assert row["rms_x_error"] == log.rms_x_error
+    assert trained["success"] == int(row["success"]) and trained["length"] == len(log) - 1
+    assert trained["tracking_rms_x"] == row["rms_x_error"] == log.rms_x_error
+    assert trained["final_error_x"] == row["final_x_error"]
+    assert math.isfinite(trained["return"]) and trained["fell"] == 0
+
+
+def test_env_options_end_the_run_where_the_env_ends_the_episode():
+    """With a training config's env options (a bound on |x|), the run ends where the env ends the episode,
+    with that row, and the log holds each step's reward."""
+    from ewip_bullet.controllers import LQRController
+
+    log = run_episode(LQRController(), env_options={"max_abs_x": 0.5})
+    assert log.info["terminated"][-1] and not any(log.info["terminated"][:-1]) and not log.fell
+    assert abs(log.state[-1, 0]) > 0.5 >= np.abs(log.state[:-1, 0]).max()
+    assert log.rewards is not None and len(log.rewards) == len(log) - 1
+
+
+def test_a_log_without_rewards_saves_none(tmp_path):
+    from ewip_bullet.controllers import LQRController
+
+    log = run_episode(LQRController(), duration=0.1)
+    assert log.rewards is None
+    path = log.save(tmp_path / "log.npz")
+    assert "rewards" not in np.load(path).files and EpisodeLog.load(path).rewards is None
+    recorded = run_episode(LQRController(), duration=0.1, env_options={})
+    assert len(EpisodeLog.load(recorded.save(tmp_path / "r.npz")).rewards) == len(recorded) - 1

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from ewip_bullet.cli.study import main
-from ewip_bullet.study import StudyError, load_study, parse_seeds, plan_action, select_runs, train_command
+from ewip_bullet.experiments.study import (StudyError, load_study, parse_seeds, plan_action, select_runs, train_command)
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "train" / "studies"
@@ -59,7 +59,7 @@ def test_seeds() -> None:
     (_ok(sedes=3), r"study.yaml: unknown key\(s\) \['sedes'\]"),
     ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"), "seed": 1}}},
      r"variants\.ppo: unknown key\(s\) \['seed'\]"),
-    (_ok(seeds="ten"), r"study.yaml: seeds must be one of \['int', 'list'\], got 'ten'"),
+    (_ok(seeds="ten"), r"study.yaml: seeds must be an integer or a list, got 'ten'"),
     (_ok(num_cpus=True), r"study.yaml: num_cpus must be a number > 0, got True"),
     (_ok(num_cpus=0), r"num_cpus must be a number > 0, got 0"),
     ({"seeds": 1}, r"missing required key\(s\) \['variants'\]"),
@@ -73,6 +73,9 @@ def test_seeds() -> None:
     ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"),
                                        "overrides": {"ddpg": {"n_timesteps": 5}}}}}, r"variants\.ppo.*one top-level key"),
     (_ok(overrides={"n_timesteps": 5}), r"overrides: keys are algorithms"),
+    ({"seeds": 1, "variants": {"ppo": {"config": str(CONFIGS / "ppo.yaml"),   # checked by the env spec, no env
+                                       "overrides": {"ppo": {"env_kwargs": {"no_such_kwarg": 1}}}}}},
+     r"variants\.ppo.*env_kwargs: unknown reward term\(s\) \['no_such_kwarg'\]"),
     ("just a string", r"a study is a mapping"),
 ])
 def test_invalid_studies(tmp_path: Path, data, match: str) -> None:
@@ -161,8 +164,10 @@ def test_smoke_study_end_to_end(tmp_path: Path, monkeypatch) -> None:
     spec = yaml.safe_load((STUDIES / "smoke.yaml").read_text())
     for var in spec["variants"].values():
         var["config"] = str((STUDIES / var["config"]).resolve())
-    spec["variants"]["broken"] = {"config": str(CONFIGS / "ddpg_eh.yaml"),  # an env kwarg the env refuses
-                                  "overrides": {"ddpg": {"n_timesteps": 10, "env_kwargs": {"no_such_kwarg": 1}}}}
+    # A setting only Stable-Baselines3 refuses, when the run builds its model (a bad env kwarg is refused
+    # earlier, when the study loads: test_invalid_studies).
+    spec["variants"]["broken"] = {"config": str(CONFIGS / "ppo.yaml"),
+                                  "overrides": {"ppo": {"n_timesteps": 10, "batch_size": 1}}}
     out = tmp_path / "study"
     rc, output = _study_cli(str(_study(tmp_path, spec)), "--out", str(out), "--max-concurrent", "2")
     assert rc == 1, output
@@ -174,7 +179,7 @@ def test_smoke_study_end_to_end(tmp_path: Path, monkeypatch) -> None:
         assert r["success"] in ("0", "1") and float(r["rms_x_error"]) >= 0 and float(r["minutes"]) > 0
         assert (Path(r["run_dir"]) / f"{key[0]}.yaml").exists()   # the merged config it trained from
     broken = rows[("broken", 0)]
-    assert broken["status"] == "failed" and "no_such_kwarg" in Path(broken["log"]).read_text()
+    assert broken["status"] == "failed" and "Stable-Baselines3 refused" in Path(broken["log"]).read_text()
     record = json.loads((out / "study.json").read_text())
     assert record["n_failed"] == 1 and record["ray_address"] and record["started"] <= record["ended"]
     assert "3/3" in output
@@ -241,7 +246,7 @@ def test_a_local_ray_has_the_cpus_of_its_concurrent_runs(tmp_path: Path) -> None
     import sys
 
     script = ("import shutil, tempfile, ray\n"
-              "from ewip_bullet.study import init_ray\n"
+              "from ewip_bullet.experiments.study import init_ray\n"
               "temp = tempfile.mkdtemp(prefix='ewip-ray-')\n"   # short: Ray's socket paths must fit in 107 bytes
               "init_ray(None, 1, temp, cpus_per_run=2)\n"
               "try:\n"

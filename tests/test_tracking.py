@@ -126,7 +126,11 @@ def test_policy_json_carries_the_options(tmp_path):
     meta = json.loads((folder / "policy.json").read_text())
     assert meta["env_kwargs"]["reference_preview"] == [3, 10, 40] and meta["observation_dim"] == 25
     ctrl = load_policy(folder)
-    assert ctrl._obs.dim == 25 and ctrl._obs.relative
+    state = rest_state()
+    state[0], state[3] = 0.3, 1.5
+    obs = ctrl.observation(state, 5.0)   # the controller builds the observation the options describe
+    assert obs.shape == (25,)
+    assert obs[0] == pytest.approx(0.3 - ctrl.trajectory.x_ref(5.0), abs=1e-6) and obs[3] == 0  # relative
     # a policy.json whose options do not match the actor's input size is refused, naming the file
     meta["env_kwargs"]["reference_preview"] = [3]
     (folder / "policy.json").write_text(json.dumps(meta))

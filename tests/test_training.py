@@ -264,7 +264,7 @@ def test_every_command_parses_in_the_cli_package(capsys):
 
 
 def test_exploring_starts_wrapper():
-    from ewip_bullet.training.trainer import make_env
+    from ewip_bullet.training.env_factory import make_env
 
     cfg = parse_config(_small("ppo", start_x_range=[0.5, 1.5]))
     assert cfg.wrappers == [{"start_states": {"x_range": [0.5, 1.5]}}]  # exploring starts are a wrapper
@@ -283,7 +283,7 @@ def test_exploring_starts_wrapper():
     with pytest.raises(ConfigError, match="backend"):
         parse_config(_small("ppo", backend="mujoco"))
     # A training reference given as waypoints; evaluation stays on the paper's trajectory.
-    from ewip_bullet.training.trainer import make_eval_env
+    from ewip_bullet.training.env_factory import make_eval_env
     from ewip_bullet.trajectory import PAPER_TRAJECTORY
 
     kw = {"control_dt": 0.05, "trajectory": [[0.0, 0.0, 0.1], [4.0, 2.0, 0.1], [10.0, 2.0, 0.1]]}

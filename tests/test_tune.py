@@ -13,20 +13,13 @@ from pathlib import Path
 import pytest
 import yaml
 
+from ewip_bullet.schema import load_yaml_file
 from ewip_bullet.training.config import parse_config
-from ewip_bullet.tune import (
-    TRIAL_FIELDS,
-    TuneError,
-    _scheduler,
-    _searcher,
-    load_tune,
-    parse_space,
-    read_trials,
-    score_of,
-    trial_config,
-    write_best,
-    write_trials,
-)
+from ewip_bullet.experiments.space import TuneError, parse_space, trial_config
+from ewip_bullet.experiments.trials import TRIAL_FIELDS, read_trials, write_trials
+from ewip_bullet.experiments.tune import asha_scheduler, score_of, tpe_searcher
+from ewip_bullet.experiments.tune_report import importances, tuning_figure, write_best
+from ewip_bullet.experiments.tune_spec import load_tune
 
 ROOT = Path(__file__).resolve().parents[1]
 PPO_CONFIG = ROOT / "train" / "configs" / "ppo_eh_tuned_fast.yaml"
@@ -62,7 +55,7 @@ def test_a_bad_space_is_refused_naming_the_setting(spec, message) -> None:
 
 def test_a_point_becomes_a_config_with_labels_replaced_by_their_values() -> None:
     algo, dims = parse_space({"ppo": SMALL_SPACE}, "space.yaml")
-    base = yaml.safe_load(PPO_CONFIG.read_text())
+    base = load_yaml_file(PPO_CONFIG, extends=True)
     point = {"learning_rate": 2e-4, "n_epochs": "2", "policy_kwargs.net_arch": "tiny", "env_kwargs.saturate_cost": "false"}
     cfg = trial_config(base, dims, point)
     body = cfg["ppo"]
@@ -141,7 +134,7 @@ def test_a_resumed_search_enqueues_the_unfinished_trials_first(tmp_path: Path) -
                    "env_kwargs.saturate_cost": "true"}) for k in range(3)]
     unfinished = [_row(3, "running", None, [], {"learning_rate": 5e-4, "n_epochs": "2",
                                                 "policy_kwargs.net_arch": "small", "env_kwargs.saturate_cost": "false"})]
-    searcher = _searcher(tune, variant, ended, unfinished)
+    searcher = tpe_searcher(tune, variant, ended, unfinished)
     assert searcher.suggest("first") == unfinished[0]["settings"]
     assert searcher.suggest("second") != unfinished[0]["settings"]
 
@@ -154,14 +147,14 @@ def test_a_resumed_asha_prunes_against_the_rung_scores_of_ended_trials(tmp_path:
     variant = tune.variants[0]
     rung = int(round(variant.budget / 9))
     history = [_row(k, "complete", 0.5, [(rung, 0.5 + 0.1 * k)], {}) for k in range(3)]
-    asha = _scheduler(tune, variant, history)
+    asha = asha_scheduler(tune, variant, history)
     weak, strong = SimpleNamespace(trial_id="weak"), SimpleNamespace(trial_id="strong")
     for t in (weak, strong):
         asha.on_trial_add(None, t)
     assert asha.on_trial_result(None, weak, {"env_steps": rung, "score": -1.0}) == "STOP"
     assert asha.on_trial_result(None, strong, {"env_steps": rung, "score": 1.0}) == "CONTINUE"
     # Without the history the weak trial would have been the rung's first and gone on.
-    fresh = _scheduler(tune, variant, [])
+    fresh = asha_scheduler(tune, variant, [])
     fresh.on_trial_add(None, weak)
     assert fresh.on_trial_result(None, weak, {"env_steps": rung, "score": -1.0}) == "CONTINUE"
 
@@ -223,7 +216,6 @@ def test_a_dead_address_is_refused_naming_it_before_the_folder_is_made(tmp_path:
 
 
 def test_the_importances_and_the_figure_come_from_the_ended_trials(tmp_path: Path) -> None:
-    from ewip_bullet.tune import importances, tuning_figure
 
     path = _tune_file(tmp_path, SMALL_SPACE, trials=6)
     variant = load_tune(path, tmp_path / "out").variants[0]

@@ -12,12 +12,12 @@ import pytest
 import yourdfpy
 
 from ewip_bullet import EWIPParams
-from ewip_bullet import urdf as _urdf
+from ewip_bullet.robots.ewip import urdf as planar_urdf
 from ewip_bullet.cli.urdf import main
-from ewip_bullet.urdf import JOINT_NAMES, VIRTUAL_MASS, build_urdf
+from ewip_bullet.robots.ewip.urdf import JOINT_NAMES, VIRTUAL_MASS, build_urdf
 
 #: The repository's generated URDF (the generator's default --out is relative to the working directory).
-DEFAULT_URDF_PATH = Path(__file__).resolve().parent.parent / _urdf.DEFAULT_URDF_PATH
+DEFAULT_URDF_PATH = Path(__file__).resolve().parent.parent / planar_urdf.DEFAULT_URDF_PATH
 
 
 def test_committed_urdf_is_in_sync_with_the_defaults():

@@ -6,7 +6,7 @@ import pytest
 
 import ewip_bullet  # noqa: F401  (registers the envs)
 from ewip_bullet.envs.vector import EWIPVectorEnv
-from ewip_bullet.params import EWIPParams
+from ewip_bullet.robots.ewip.params import EWIPParams
 
 
 def _vec(n=4, **kw):

@@ -13,13 +13,14 @@ import sys
 
 COMMANDS = {
     "eval": ("ewip_bullet.cli.eval", "main", "run the paper's comparison: metrics, figures, MP4 videos"),
-    "validate": ("ewip_bullet.cli.validate", "main", "compare PyBullet and MuJoCo with the analytic model (table + PNG)"),
+    "validate": ("ewip_bullet.cli.agreement", "main", "compare PyBullet and MuJoCo with the analytic model (table + PNG)"),
     "sim2sim": ("ewip_bullet.cli.sim2sim", "main", "judge every controller in PyBullet and in MuJoCo from the same starts"),
     "mpc": ("ewip_bullet.cli.mpc", "main", "run the MPC (or --controller lqr) on the paper trajectory (log + PNG)"),
     "train": ("ewip_bullet.cli.train", "main", "train an RL agent from a YAML config; export or report runs"),
     "study": ("ewip_bullet.cli.study", "main", "run a grid of training runs (variants x seeds) on Ray"),
     "tune": ("ewip_bullet.cli.tune", "main", "search hyperparameters on Ray Tune (TPE + ASHA); rerun to resume"),
     "stats": ("ewip_bullet.cli.stats", "main", "IQM and bootstrap CIs over seeds from a study's evaluations"),
+    "curves": ("ewip_bullet.cli.curves", "main", "learning curves over seeds (IQM, bootstrap CIs) of a study's runs"),
     "claims": ("ewip_bullet.cli.claims", "main", "the paper's claims table from the committed results"),
     "urdf": ("ewip_bullet.cli.urdf", "main", "generate a robot's URDF from its default parameters (--robot ewip2)"),
     "jump": ("ewip_bullet.cli.jump", "main", "the step-climbing task: tune the scripted jump, evaluate climbers"),

@@ -3,6 +3,7 @@
     ewip eval                                  # eval/paper.yaml → results/eval
     ewip eval --scenario all --seeds 5         # plus the robustness table
     ewip eval --duration 2 --no-video          # a quick look
+    ewip eval --config eval/two_wheel.yaml     # the two-wheeled robot (robot: ewip2): results/two_wheel
 """
 
 from __future__ import annotations
@@ -19,11 +20,15 @@ import time
 from pathlib import Path
 
 from .. import evaluation as ev
-from ..folder_lock import FolderBusyError, lock_file
-from ..manifest import files_in, foreign_files, write_manifest
+from ..evaluation.jump import jump_metrics, write_jump_table
+from ..evaluation.two_wheel_config import MIN_DURATION, ROBOT as TWO_WHEEL, build_controllers, config_robot, \
+    load_two_wheel_config
+from ..media.replay import RenderPool
+from ..media.video import slugify, write_rollout_videos
 from ..pages.eval_page import PAGE_NAME, write_eval_page
-from ..params import EWIPParams
-from ..video import slugify
+from ..records.folder_lock import FolderBusyError, lock_file
+from ..records.manifest import files_in, foreign_files, write_manifest
+from ..robots.ewip.params import EWIPParams
 
 #: The longest --duration [s]: an hour of simulated time (the paper's trajectory lasts 10 s).
 MAX_DURATION = 3600.0
@@ -35,11 +40,12 @@ def _say(msg: str) -> None:
     print(f"[ewip eval {time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ewip eval", description="Compare every controller on the paper's task.")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml; "
                         "outside a checkout, the copy the package carries, with its policies)")
-    parser.add_argument("--out", default="results/eval", help="results folder (default: results/eval)")
+    parser.add_argument("--out", default=None, help="results folder (default: results/eval; a robot: ewip2 "
+                        "config: results/two_wheel)")
     parser.add_argument("--force", action="store_true",
                         help="replace the results already in --out (they are kept until the new ones are complete)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds of the trajectory")
@@ -55,6 +61,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy-root", default=None,
                         help="folder that relative policy paths resolve against (default: the config's "
                              "policy_root, else the current directory)")
+    return parser
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    """The arguments, checked; outside a checkout the default config is the packaged one."""
+    parser = _parser()
     args = parser.parse_args(argv)
     if args.seeds is not None and not args.scenario:
         parser.error("--seeds needs --scenario (it sets the seeds of the robustness scenarios)")
@@ -69,21 +81,64 @@ def main(argv: list[str] | None = None) -> int:
         if args.policy_root is None:
             args.policy_root = str(bundled)
         _say(f"no {DEFAULT_CONFIG} here: running the packaged comparison ({args.config})")
+    return args
 
-    if args.scenario:
-        try:  # before minutes of rollouts and videos, not after
-            for name in ([] if "all" in args.scenario else args.scenario):
-                ev.scenario(name)
-        except ValueError as err:
-            print(f"ewip eval: {err}", file=sys.stderr)
-            return 2
+
+def _load(args: argparse.Namespace):
+    """The config and its controllers; raises ValueError (or FileNotFoundError) naming what is wrong."""
+    if args.scenario:  # before minutes of rollouts and videos, not after
+        for name in ([] if "all" in args.scenario else args.scenario):
+            ev.scenario(name)
+    config = ev.load_eval_config(args.config, policy_root=args.policy_root)
+    if args.engine is not None:
+        if args.engine != "pybullet" and config.terrain is not None:
+            raise ValueError(f"{args.config}: the step task (terrain) runs in PyBullet only, not --engine {args.engine}")
+        config = dataclasses.replace(config, engine=args.engine)
+    return config, ev.build_controllers(config)
+
+
+def _claim_folder(final: Path):
+    """Lock ``final`` and make the fresh sibling folder the run writes into; returns ``(folder, lock)``.
+
+    The run writes into that sibling, which replaces --out only once complete: a failed or interrupted run
+    leaves the earlier results whole, and a replaced run leaves no stale files behind. Raises OSError or
+    FolderBusyError (the lock released) before any rollout, so that a folder that cannot be written fails now.
+    """
+    lock = None
     try:
-        config = ev.load_eval_config(args.config, policy_root=args.policy_root)
-        if args.engine is not None:
-            if args.engine != "pybullet" and config.terrain is not None:
-                raise ValueError(f"{args.config}: the step task (terrain) runs in PyBullet only, not --engine {args.engine}")
-            config = dataclasses.replace(config, engine=args.engine)
-        controllers = ev.build_controllers(config)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        # One ewip eval per --out (a lock beside it: the folder itself is replaced), then what a killed run left.
+        lock = lock_file(final.parent / f".{final.name}{_LOCK_SUFFIX}", f"ewip eval --out {final}", remove=True,
+                         subject=final)
+        for stale in final.parent.glob(f"{_TEMP_PREFIX}{final.name}.*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        return Path(tempfile.mkdtemp(prefix=f"{_TEMP_PREFIX}{final.name}.", dir=final.parent)), lock
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        raise
+
+
+def _load_two_wheel(args: argparse.Namespace):
+    """A ``robot: ewip2`` config and its controllers; the planar-only flags are refused, naming them."""
+    for flag, given in (("--scenario", args.scenario), ("--seeds", args.seeds), ("--policy-root", args.policy_root)):
+        if given is not None:
+            raise ValueError(f"{flag} is for the planar robot's evaluation, not {args.config} (robot: {TWO_WHEEL})")
+    if args.duration is not None and args.duration < MIN_DURATION:
+        raise ValueError(f"--duration must be at least {MIN_DURATION:g} s for {args.config}, got {args.duration:g}")
+    config = load_two_wheel_config(args.config)
+    if args.engine is not None:
+        config = dataclasses.replace(config, engine=args.engine)
+    return config, build_controllers(config)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    two_wheel = config_robot(args.config) == TWO_WHEEL
+    if args.out is None:
+        args.out = "results/two_wheel" if two_wheel else "results/eval"
+    try:
+        config, controllers = _load_two_wheel(args) if two_wheel else _load(args)
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
         return 2
@@ -91,20 +146,9 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"ewip eval: {problem}", file=sys.stderr)
         return 2
-    # The run writes into a fresh sibling folder that replaces --out only once complete: a failed or
-    # interrupted run leaves the earlier results whole, and a replaced run leaves no stale files behind.
-    lock = None
-    try:  # before any rollout: a folder that cannot be written fails now, in one line
-        final.parent.mkdir(parents=True, exist_ok=True)
-        # One ewip eval per --out (a lock beside it: the folder itself is replaced), then what a killed run left.
-        lock = lock_file(final.parent / f".{final.name}{_LOCK_SUFFIX}", f"ewip eval --out {final}", remove=True,
-                         subject=final)
-        for stale in final.parent.glob(f"{_TEMP_PREFIX}{final.name}.*"):
-            shutil.rmtree(stale, ignore_errors=True)
-        out = Path(tempfile.mkdtemp(prefix=f"{_TEMP_PREFIX}{final.name}.", dir=final.parent))
+    try:
+        out, lock = _claim_folder(final)
     except (OSError, FolderBusyError) as err:
-        if lock is not None:
-            lock.release()
         busy = isinstance(err, FolderBusyError)
         print(f"ewip eval: {err if busy else f'cannot write the results folder {final}: {err.strerror or err}'}",
               file=sys.stderr)
@@ -116,11 +160,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with contextlib.ExitStack() as stack:
             pool = None
-            if videos:  # its workers start while the rollouts run
-                from ..render import RenderPool
-
-                pool = stack.enter_context(RenderPool(config.video.workers)).start()
-            rc = _run(args, config, controllers, out, params, start, pool)
+            if two_wheel:
+                rc = _run_two_wheel(args, config, controllers, out)
+            else:
+                if videos:  # its workers start while the rollouts run
+                    pool = stack.enter_context(RenderPool(config.video.workers)).start()
+                rc = _run(args, config, controllers, out, params, start, pool)
         if rc == 0:
             write_manifest(out, MARKER, files_in(out), {"config": str(Path(args.config).resolve()),
                                                         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
@@ -185,6 +230,14 @@ def _replace_folder(new: Path, final: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _run_two_wheel(args, config, controllers, out: Path) -> int:
+    from ..evaluation import two_wheel  # on use: it imports the 3D model and the controllers (sympy, CVXPY)
+
+    print(two_wheel.evaluate(config, controllers, out, args.config, duration=args.duration,
+                             video=not args.no_video, say=_say))
+    return 0
+
+
 def _run(args, config, controllers, out: Path, params: EWIPParams, start: float, pool) -> int:
     n = len(controllers)
     counter = iter(range(1, n + 1))
@@ -199,8 +252,6 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
     rows = [ev.metrics(log) for log in logs]  # a fall is judged against the goal, not where it fell
     table = ev.write_metrics(rows, out)
     if config.terrain is not None:  # EWIP-Jump-v0: did each climb the step?
-        from ..evaluation.jump import jump_metrics, write_jump_table
-
         print(write_jump_table([jump_metrics(log, config.terrain) for log in logs], out))
     _say("figures 7–9")
     ev.plot_paper_figures(logs, out)
@@ -214,8 +265,6 @@ def _run(args, config, controllers, out: Path, params: EWIPParams, start: float,
                 print(ev.write_similarity(scores, out))
 
     if pool is not None:
-        from ..video import write_rollout_videos
-
         v = config.video
         total_frames = sum(int(round((log.t[-1] - log.t[0]) * v.fps)) for log in logs)
         _say(f"rendering {total_frames} frames at {v.width}×{v.height}, {v.fps:g} fps, {v.workers} workers")

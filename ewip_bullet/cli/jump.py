@@ -11,6 +11,10 @@ import csv
 import sys
 from pathlib import Path
 
+from ..controllers import LQRController, load_policy
+from ..controllers.jump import JumpController
+from ..evaluation.jump import evaluate_jump, tune_jump
+
 
 def _write(rows: list[dict], path: Path, force: bool) -> int:
     if path.exists() and not force:
@@ -60,10 +64,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip jump: {out} exists; pass --force to replace it", file=sys.stderr)
         return 2
 
-    from ..controllers import LQRController
-    from ..controllers.jump import JumpController
-    from ..evaluation.jump import evaluate_jump, tune_jump
-
     if args.command == "tune":
         grid = {"trigger_distance": args.trigger_distance, "trigger_lead": args.trigger_lead,
                 "push_time": args.push_time}
@@ -82,7 +82,5 @@ def main(argv: list[str] | None = None) -> int:
         name, sep, folder = item.partition("=")
         if not sep:
             p.error(f"--policy takes NAME=FOLDER, got {item!r}")
-        from ..controllers import load_policy
-
         rows += evaluate_jump(lambda t, f=folder: load_policy(f, terrain=t), args.heights, seeds, name=name)
     return _write(rows, out, args.force)

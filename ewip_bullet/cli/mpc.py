@@ -14,8 +14,9 @@ import math
 import sys
 from pathlib import Path
 
-from ..manifest import manifest_files, write_manifest
-from ..plotting import plot_log
+from ..controllers import LQRController
+from ..media.plotting import plot_log
+from ..records.manifest import manifest_files, write_manifest
 from ..runner import run_episode
 
 
@@ -35,9 +36,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ewip mpc: {problem}", file=sys.stderr)
         return 2
 
-    from ..controllers import LQRController, MPCController
-
     if args.controller == "mpc":
+        from ..controllers.mpc import MPCController  # CVXPY (seconds to import) for the MPC only
+
         controller = MPCController(solver=args.solver, preview=not args.no_preview)
     else:
         controller = LQRController()

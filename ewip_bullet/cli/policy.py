@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..controllers.policy import rehash_policy
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ewip policy", description="Look after data-only policy folders.")
@@ -16,8 +18,6 @@ def main(argv: list[str] | None = None) -> int:
                             "changes are refused (for a folder that records none; says what it trusts)")
     rehash.add_argument("folder", help="a policy folder (policy.json, actor.safetensors, policy.onnx)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
-
-    from ..controllers.policy import rehash_policy
 
     try:
         lines = rehash_policy(args.folder)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..evaluation.sim_to_sim import sim_to_sim
-from ..statistics.evaluate import EvalPlan
+from ..statistics.episodes import EvalPlan
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..study import StudyError, check_address, load_study, print_plan, run_study, select_runs
+from ..experiments.study import StudyError, check_address, load_study, print_plan, run_study, select_runs
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -55,8 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.max_minutes is not None and not args.max_minutes > 0:
         p.error(f"--max-minutes must be positive, got {args.max_minutes}")
 
+    # After parsing: --help and a usage error load no training code (the runner, PyBullet).
     from ..controllers.policy import PickleRefusedError
-    from ..folder_lock import FolderBusyError
+    from ..records.folder_lock import FolderBusyError
     from ..training.config import ConfigError
     from ..training.trainer import train
 

@@ -6,8 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..study import StudyError, check_address
-from ..tune import TuneError, load_tune, print_plan, run_tune, write_best, write_report
+from ..experiments.study import StudyError, check_address
+from ..experiments.space import TuneError
+from ..experiments.tune import run_tune
+from ..experiments.tune_report import print_plan, write_best, write_report
+from ..experiments.tune_spec import load_tune
 
 
 def main(argv: list[str] | None = None) -> int:

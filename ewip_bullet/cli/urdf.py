@@ -8,16 +8,12 @@ from __future__ import annotations
 
 import argparse
 
+from ..robots.ewip import urdf as planar
+from ..robots.ewip2 import urdf as ewip2
 
-def _generators():
-    # Each robot's generator module and its default output; imported only for the robot asked for.
-    from .. import urdf as planar
-    from ..robots.ewip2 import urdf as ewip2
-
-    return {"ewip": planar, "ewip2": ewip2}
-
-
-ROBOTS = ("ewip", "ewip2")
+#: Each robot's URDF generator (its module: ``write_urdf`` and ``DEFAULT_URDF_PATH``).
+GENERATORS = {"ewip": planar, "ewip2": ewip2}
+ROBOTS = tuple(GENERATORS)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,6 +23,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None,
                         help="output path (default: urdf/ewip.urdf, or urdf/ewip2.urdf for --robot ewip2)")
     args = parser.parse_args(argv)
-    generator = _generators()[args.robot]
+    generator = GENERATORS[args.robot]
     print(generator.write_urdf(args.out or str(generator.DEFAULT_URDF_PATH)))
     return 0

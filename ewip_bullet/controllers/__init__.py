@@ -13,7 +13,7 @@ __all__ = ["Controller", "LQRController", "MPCController", "PolicyController", "
 
 def __getattr__(name: str):
     if name == "MPCController":
-        from .mpc import MPCController
+        from .mpc import MPCController  # CVXPY: on first use (see the module docstring)
 
         return MPCController
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,7 +6,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ..params import EWIPParams
+from ..robots.ewip.params import EWIPParams
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 
 

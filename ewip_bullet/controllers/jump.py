@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import checks
-from ..params import EWIPParams
+from .. import schema
+from ..robots.ewip.params import EWIPParams
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 from .lqr import LQRController
@@ -47,12 +47,12 @@ class JumpController(Controller):
                  crouch_distance: float = 0.6) -> None:
         super().__init__(trajectory, params, control_dt)
         self.lqr = LQRController(trajectory, params, control_dt)
-        self.edge_x = checks.number(edge_x, "edge_x")
-        self.trigger_distance = checks.number(trigger_distance, "trigger_distance")
-        self.trigger_lead = checks.number(trigger_lead, "trigger_lead", lo=0.0)
-        self.push_time = checks.number(push_time, "push_time", lo=0.0, lo_open=True)
-        self.tuck_time = checks.number(tuck_time, "tuck_time", lo=0.0)
-        self.crouch_distance = checks.number(crouch_distance, "crouch_distance", lo=0.0)
+        self.edge_x = schema.number(edge_x, "edge_x")
+        self.trigger_distance = schema.number(trigger_distance, "trigger_distance")
+        self.trigger_lead = schema.number(trigger_lead, "trigger_lead", lo=0.0)
+        self.push_time = schema.number(push_time, "push_time", lo=0.0, lo_open=True)
+        self.tuck_time = schema.number(tuck_time, "tuck_time", lo=0.0)
+        self.crouch_distance = schema.number(crouch_distance, "crouch_distance", lo=0.0)
         self.reset()
 
     def reset(self) -> None:

@@ -1,6 +1,6 @@
 """Discrete LQR on the linearised, reduced E-WIP model; and the model both LQR and MPC use.
 
-The analytic model (:func:`ewip_bullet.model.linearize`) is linear in the full 10-state, but the rolling
+The analytic model (:func:`ewip_bullet.robots.ewip.model.linearize`) is linear in the full 10-state, but the rolling
 constraint ties z (constant) and φ (= x / R_w) to the rest, so those directions are uncontrollable and
 redundant. Both controllers are designed on the reduced 6-state
 
@@ -17,8 +17,8 @@ from typing import Sequence
 import numpy as np
 import scipy.linalg
 
-from .. import model
-from ..params import EWIPParams
+from ..robots.ewip import model
+from ..robots.ewip.params import EWIPParams
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 

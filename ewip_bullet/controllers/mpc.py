@@ -41,7 +41,14 @@ import sys
 import time
 from typing import Any, Mapping, Sequence
 
+import daqp
 import numpy as np
+
+from ..robots.ewip import model
+from ..robots.ewip.params import EWIPParams
+from ..trajectory import PAPER_TRAJECTORY, Trajectory
+from .base import Controller
+from .lqr import LQRController, check_state, reduced_model, reduced_state
 
 
 def _import_cvxpy():
@@ -49,31 +56,25 @@ def _import_cvxpy():
     ``ewip`` command): where MPAX is not installed, JAX is hidden while CVXPY lists its solvers, and
     CVXPY finds MPAX missing, as it would anyway."""
     if "jax" in sys.modules or importlib.util.find_spec("mpax") is not None:
-        import cvxpy
+        import cvxpy  # here, not at the top: the import is what this function controls
         return cvxpy
     sys.modules["jax"] = None  # type: ignore[assignment]  # `import jax` raises ImportError meanwhile
     try:
-        import cvxpy
+        import cvxpy  # as above
     finally:
         del sys.modules["jax"]
     return cvxpy
 
 
 cp = _import_cvxpy()
+from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS  # noqa: E402  (after the JAX-free import above)
 
 
 def _installed_solvers() -> list[str]:
     """CVXPY's installed solvers as it listed them on import (``cp.installed_solvers()`` asks each solver
     again, and so imports JAX)."""
-    from cvxpy.reductions.solvers.defines import INSTALLED_SOLVERS
-
     return list(INSTALLED_SOLVERS)
 
-from .. import model
-from ..params import EWIPParams
-from ..trajectory import PAPER_TRAJECTORY, Trajectory
-from .base import Controller
-from .lqr import LQRController, check_state, reduced_model, reduced_state
 
 __all__ = ["MPCController", "condensed_matrices"]
 
@@ -120,8 +121,6 @@ class _DaqpQP:
 
     def __init__(self, problem: cp.Problem, parameters: Sequence[cp.Parameter],
                  variables: Sequence[cp.Variable], options: Mapping[str, Any]) -> None:
-        import daqp
-
         self.parameters = list(parameters)
         self.n_theta = int(sum(p.size for p in self.parameters))
         if {p.id for p in problem.parameters()} != {p.id for p in self.parameters}:
@@ -218,6 +217,35 @@ class _DaqpQP:
         return self.model.solve()
 
 
+def _checked_settings(prediction_horizon, control_horizon, input_weights, input_rate_weights, output_weight,
+                      link_weight, slack_weight, theta_max, solver, backend):
+    """MPCController's settings checked: ``(p, m, input weights, input-rate weights, backend)``; a ValueError
+    names the first one that is wrong."""
+    p, m = int(prediction_horizon), int(control_horizon)
+    if not (p >= 1 and 1 <= m <= p):
+        raise ValueError(f"need 1 <= control_horizon <= prediction_horizon, got {m}, {p}")
+    wu = np.asarray(input_weights, dtype=float)
+    wdu = np.asarray(input_rate_weights, dtype=float)
+    if wu.shape != (2,) or wdu.shape != (2,) or np.any(wu < 0) or np.any(wdu < 0):
+        raise ValueError("input_weights and input_rate_weights must be two non-negative numbers each")
+    for label, v in (("output_weight", output_weight), ("link_weight", link_weight),
+                     ("slack_weight", slack_weight)):
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"{label} must be finite and non-negative, got {v!r}")
+    if not (theta_max > 0):
+        raise ValueError(f"theta_max must be positive, got {theta_max!r}")
+    installed = _installed_solvers()
+    if solver not in installed:
+        raise ValueError(f"solver {solver!r} is not installed; CVXPY has {installed}")
+    if backend is None:
+        backend = "daqp" if solver == "DAQP" else "cvxpy"
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "daqp" and solver != "DAQP":
+        raise ValueError(f"backend 'daqp' solves with DAQP; use backend='cvxpy' for solver {solver!r}")
+    return p, m, wu, wdu, backend
+
+
 class MPCController(Controller):
     """The paper's linear MPC (condensed QP in CVXPY, re-solved every ``control_dt``).
 
@@ -269,28 +297,9 @@ class MPCController(Controller):
                  solver: str = "DAQP", solver_options: Mapping[str, Any] | None = None,
                  backend: str | None = None, max_plan_age: int = 5, compile: bool = True) -> None:
         super().__init__(trajectory, params, control_dt)
-        p, m = int(prediction_horizon), int(control_horizon)
-        if not (p >= 1 and 1 <= m <= p):
-            raise ValueError(f"need 1 <= control_horizon <= prediction_horizon, got {m}, {p}")
-        wu = np.asarray(input_weights, dtype=float)
-        wdu = np.asarray(input_rate_weights, dtype=float)
-        if wu.shape != (2,) or wdu.shape != (2,) or np.any(wu < 0) or np.any(wdu < 0):
-            raise ValueError("input_weights and input_rate_weights must be two non-negative numbers each")
-        for label, v in (("output_weight", output_weight), ("link_weight", link_weight),
-                         ("slack_weight", slack_weight)):
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"{label} must be finite and non-negative, got {v!r}")
-        if not (theta_max > 0):
-            raise ValueError(f"theta_max must be positive, got {theta_max!r}")
-        installed = _installed_solvers()
-        if solver not in installed:
-            raise ValueError(f"solver {solver!r} is not installed; CVXPY has {installed}")
-        if backend is None:
-            backend = "daqp" if solver == "DAQP" else "cvxpy"
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        if backend == "daqp" and solver != "DAQP":
-            raise ValueError(f"backend 'daqp' solves with DAQP; use backend='cvxpy' for solver {solver!r}")
+        p, m, wu, wdu, backend = _checked_settings(prediction_horizon, control_horizon, input_weights,
+                                                   input_rate_weights, output_weight, link_weight, slack_weight,
+                                                   theta_max, solver, backend)
         self.p, self.m = p, m
         self.input_weights, self.input_rate_weights = tuple(wu), tuple(wdu)
         self.output_weight, self.link_weight = float(output_weight), float(link_weight)
@@ -303,6 +312,27 @@ class MPCController(Controller):
         self.l0 = params.link_length_nominal
         self.u_eq = model.equilibrium_action(params)
         self.Ad, self.Bd = reduced_model(params, self.control_dt, self.l0)
+        # Kept for the benchmark's direct dense solve and for tests: cost UᵀHU + qᵀU, subject to the rows.
+        self.qp = self._condensed_qp(wu, wdu, float(slack_weight))
+        self.problem = self._cvxpy_problem(self.qp)
+
+        self._plan_index = np.minimum(np.arange(p), m - 1)  # the blocking T as row indices into the moves
+        self._fast: _DaqpQP | None = None  # backend "daqp": built on the first solve (that is its compile)
+
+        self._fallback = LQRController(trajectory, params, self.control_dt)
+        self.compile_time: float | None = None
+        self.reset()
+        if compile:
+            n, nu = self.Bd.shape
+            t0 = time.perf_counter()
+            self.solve_qp(np.zeros(n), np.zeros(p), np.zeros(nu))
+            self.compile_time = time.perf_counter() - t0
+            self.reset()
+
+    def _condensed_qp(self, wu: np.ndarray, wdu: np.ndarray, slack_weight: float) -> dict[str, Any]:
+        """The condensed QP over the moves U: cost UᵀHU + qᵀU with q = Fx x0 + Fr r + Fu u_prev, the moves'
+        bounds, and the rows that predict θ, l and x over the horizon (keys as in :attr:`qp`)."""
+        p, m, params = self.p, self.m, self.params
         n, nu = self.Bd.shape
         Phi, G = condensed_matrices(self.Ad, self.Bd, p, m)
         self._Phi, self._G = Phi, G
@@ -333,49 +363,50 @@ class MPCController(Controller):
         umax = np.array([params.tau_max, params.f_in_max])
         lo = np.tile(-umax - self.u_eq, m)
         hi = np.tile(umax - self.u_eq, m)
-
-        self._x0 = cp.Parameter(n, name="x0")
-        self._ref = cp.Parameter(p, name="x_ref")
-        self._u_prev = cp.Parameter(nu, name="u_prev")
-        self._U = cp.Variable(m * nu, name="moves", bounds=[lo, hi])
-        self._eps = cp.Variable(2, name="slack", nonneg=True)
-        q = Fx @ self._x0 + Fr @ self._ref + Fu @ self._u_prev
-        objective = (cp.quad_form(self._U, cp.psd_wrap(H)) + q @ self._U
-                     + slack_weight * cp.sum_squares(self._eps) + 0.01 * slack_weight * cp.sum(self._eps))
-        theta_pred = St @ self._U + Pt @ self._x0
-        constraints = [theta_pred <= self.theta_max + self._eps[0], -theta_pred <= self.theta_max + self._eps[0]]
-        if link_margin is not None:
-            l_pred = Sl @ self._U + Pl @ self._x0  # deviation from l0
-            l_hi = params.link_length_max - link_margin - self.l0
-            l_lo = params.link_length_min + link_margin - self.l0
+        l_hi = l_lo = None
+        if self.link_margin is not None:  # the link's soft bounds, as deviations from l0
+            l_hi = params.link_length_max - self.link_margin - self.l0
+            l_lo = params.link_length_min + self.link_margin - self.l0
             if not l_lo < 0 < l_hi:
-                raise ValueError(f"link_margin {link_margin!r} leaves no room around the nominal link length")
-            constraints += [l_pred <= l_hi + self._eps[1], -l_pred <= -l_lo + self._eps[1]]
-        else:
-            l_hi = l_lo = None
-        self.problem = cp.Problem(cp.Minimize(objective), constraints)
-        if not self.problem.is_dpp():  # pragma: no cover - a construction error, not a runtime one
+                raise ValueError(f"link_margin {self.link_margin!r} leaves no room around the nominal link length")
+        return {"H": H, "Fx": Fx, "Fr": Fr, "Fu": Fu, "lo": lo, "hi": hi, "St": St, "Pt": Pt, "Sl": Sl,
+                "Pl": Pl, "Sx": Sx, "Px": Px, "T": T, "l_lo": l_lo, "l_hi": l_hi, "slack_weight": slack_weight}
+
+    def _cvxpy_problem(self, qp: dict[str, Any]) -> cp.Problem:
+        """The QP as a DPP problem in CVXPY, its parameters x0, the references and u_prev; θ and l bounded
+        softly (slacks ε_θ, ε_l with quadratic weight ρ and linear weight ρ/100)."""
+        n, nu = self.Bd.shape
+        rho = qp["slack_weight"]
+        self._x0 = cp.Parameter(n, name="x0")
+        self._ref = cp.Parameter(self.p, name="x_ref")
+        self._u_prev = cp.Parameter(nu, name="u_prev")
+        self._U = cp.Variable(self.m * nu, name="moves", bounds=[qp["lo"], qp["hi"]])
+        self._eps = cp.Variable(2, name="slack", nonneg=True)
+        q = qp["Fx"] @ self._x0 + qp["Fr"] @ self._ref + qp["Fu"] @ self._u_prev
+        objective = (cp.quad_form(self._U, cp.psd_wrap(qp["H"])) + q @ self._U
+                     + rho * cp.sum_squares(self._eps) + 0.01 * rho * cp.sum(self._eps))
+        theta_pred = qp["St"] @ self._U + qp["Pt"] @ self._x0
+        constraints = [theta_pred <= self.theta_max + self._eps[0], -theta_pred <= self.theta_max + self._eps[0]]
+        if self.link_margin is not None:
+            l_pred = qp["Sl"] @ self._U + qp["Pl"] @ self._x0  # deviation from l0
+            constraints += [l_pred <= qp["l_hi"] + self._eps[1], -l_pred <= -qp["l_lo"] + self._eps[1]]
+        problem = cp.Problem(cp.Minimize(objective), constraints)
+        if not problem.is_dpp():  # pragma: no cover - a construction error, not a runtime one
             raise RuntimeError("MPC problem is not DPP; CVXPY would recompile it every step")
-        # Kept for the benchmark's direct dense solve and for tests: cost UᵀHU + qᵀU, subject to the rows.
-        self.qp = {"H": H, "Fx": Fx, "Fr": Fr, "Fu": Fu, "lo": lo, "hi": hi, "St": St, "Pt": Pt, "Sl": Sl,
-                   "Pl": Pl, "Sx": Sx, "Px": Px, "T": T, "l_lo": l_lo, "l_hi": l_hi,
-                   "slack_weight": float(slack_weight)}
-
-        self._plan_index = np.minimum(np.arange(p), m - 1)  # the blocking T as row indices into the moves
-        self._fast: _DaqpQP | None = None  # backend "daqp": built on the first solve (that is its compile)
-
-        self._fallback = LQRController(trajectory, params, self.control_dt)
-        self.compile_time: float | None = None
-        self.reset()
-        if compile:
-            t0 = time.perf_counter()
-            self._solve(np.zeros(n), np.zeros(p), np.zeros(nu))
-            self.compile_time = time.perf_counter() - t0
-            self.reset()
+        return problem
 
     # ------------------------------------------------------------------ API
-    def reset(self) -> None:
-        self._u_prev_value = np.zeros(2)  # previous input, deviation from u_eq
+    def reset(self, previous_action: Sequence[float] | None = None) -> None:
+        """Forget the plan and the last solve. ``previous_action``: the input ``(tau, f_in)`` applied just
+        before the next :meth:`act` (the QP weighs its first move's change from it), e.g. when the MPC takes
+        over from another controller; by default the equilibrium input, as at rest."""
+        if previous_action is None:
+            self._u_prev_value = np.zeros(2)  # previous input, deviation from u_eq
+        else:
+            u = np.asarray(previous_action, dtype=float)
+            if u.shape != (2,) or not np.all(np.isfinite(u)):
+                raise ValueError(f"previous_action must be two finite numbers (tau, f_in), got {previous_action!r}")
+            self._u_prev_value = u - self.u_eq
         self._plan: np.ndarray | None = None  # (p, 2) deviations of the last good solve
         self._plan_age = 0
         self.last_status = "none"
@@ -396,7 +427,7 @@ class MPCController(Controller):
         s = check_state(state, t)
         t = float(t)
         x0 = reduced_state(s, self.l0)
-        status, U = self._solve(x0, self.reference_preview(t), self._u_prev_value)
+        status, U = self.solve_qp(x0, self.reference_preview(t), self._u_prev_value)
         if U is not None:
             seq = U.reshape(self.m, 2)[self._plan_index]  # = (T U) reshaped, without the product
             self._plan, self._plan_age = seq, 0
@@ -447,8 +478,11 @@ class MPCController(Controller):
         return H, f, A, bupper, blower
 
     # ------------------------------------------------------------- internals
-    def _solve(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
-        """Solve the QP; returns ``(status, moves)`` with moves None when there is no usable solution."""
+    def solve_qp(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
+        """Solve the QP at the reduced state ``x0``, the references ``ref`` (p,) and the previous input's
+        deviation from ``u_eq`` ``u_prev``, without acting (the plan and previous input stay as they are);
+        returns ``(status, moves)`` with moves None when there is no usable solution. Sets ``last_qp_input``,
+        ``last_moves``, ``last_slack`` and ``last_solve_time``."""
         self.last_qp_input = (x0, ref, np.array(u_prev, dtype=float))
         self.last_solve_time = self.last_slack = self.last_moves = None
         if self.backend == "daqp":

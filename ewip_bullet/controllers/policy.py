@@ -30,34 +30,28 @@ from __future__ import annotations
 import json
 import os
 import pickle
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
-from .. import checks
-from ..limits import MAX_LAYER_UNITS
-from ..params import EWIPParams
+from .. import schema
+from ..envs.jump import StepTerrain, step_observation
+from ..robots.ewip.params import EWIPParams
 from ..task import STATE_DIM, ActionFilter, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
+from .policy_folder import (FORMAT_VERSION, META_FILE, ONNX_FILE, SETTINGS_KEYS, WEIGHTS_FILE, ActorSpec,
+                            Normalization, build_actor, check_folder, file_sha256, save_policy, settings_sha256)
 
 __all__ = ["PolicyController", "load_policy", "save_policy", "build_actor", "Normalization", "ActorSpec",
            "PickleRefusedError", "FORMAT_VERSION", "BACKENDS", "TRUST_PICKLE_ENV", "trusted", "pickle_refused",
            "rehash_policy"]
 
-#: Version of the data-only folder layout written by :func:`save_policy`.
-FORMAT_VERSION = 1
 #: What :func:`load_policy` can run the actor with.
 BACKENDS = ("torch", "onnx")
 #: Set to ``1`` to allow unpickling (same as ``trust_pickle=True``).
 TRUST_PICKLE_ENV = "EWIP_TRUST_PICKLE"
-WEIGHTS_FILE, ONNX_FILE, META_FILE = "actor.safetensors", "policy.onnx", "policy.json"
-ACTIVATIONS = ("relu", "tanh")
-#: ``tanh``: a tanh output layer (DDPG's actor); ``clip``: the Gaussian mean clipped to [-1, 1]
-#: (PPO's deterministic action, as SB3 clips it to the action space).
-OUTPUTS = ("tanh", "clip")
 
 
 class PickleRefusedError(ValueError):
@@ -79,99 +73,6 @@ def pickle_refused(path: Path, why: str = "") -> PickleRefusedError:
         f"load_policy(..., trust_pickle=True) or {TRUST_PICKLE_ENV}=1.")
 
 
-# ----------------------------------------------------------------------------- the network
-
-@dataclass(frozen=True)
-class ActorSpec:
-    """The actor's architecture: ``layers`` are the sizes from the observation to the action."""
-
-    layers: tuple[int, ...]
-    activation: str
-    output: str
-
-    def __post_init__(self) -> None:
-        if len(self.layers) < 2 or not all(isinstance(n, int) and n > 0 for n in self.layers):
-            raise ValueError(f"actor layers must be >= 2 positive integers, got {self.layers!r}")
-        if max(self.layers) > MAX_LAYER_UNITS:   # before any weight is read or allocated
-            raise ValueError(f"actor layers: a layer of {max(self.layers)} units is over the limit of {MAX_LAYER_UNITS}")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"actor activation must be one of {ACTIVATIONS}, got {self.activation!r}")
-        if self.output not in OUTPUTS:
-            raise ValueError(f"actor output must be one of {OUTPUTS}, got {self.output!r}")
-
-    @classmethod
-    def from_dict(cls, data: Any) -> "ActorSpec":
-        if not isinstance(data, dict):
-            raise ValueError(f"'actor' must be a mapping, got {type(data).__name__}")
-        try:
-            return cls(tuple(data["layers"]), data["activation"], data["output"])
-        except KeyError as err:
-            raise ValueError(f"'actor' lacks {err}") from None
-        except TypeError as err:
-            raise ValueError(f"'actor': {err}") from None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"layers": list(self.layers), "activation": self.activation, "output": self.output,
-                "weights": WEIGHTS_FILE}
-
-
-def build_actor(spec: ActorSpec):
-    """The actor as ``torch.nn.Sequential``: Linear, activation, …, Linear, then Tanh (``tanh``)
-    or Hardtanh(-1, 1) (``clip``). Its state-dict keys (``0.weight``, ``0.bias``, ``2.weight``…)
-    are those of ``actor.safetensors``."""
-    from torch import nn
-
-    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[spec.activation]
-    mods: list[nn.Module] = []
-    for i, (n_in, n_out) in enumerate(zip(spec.layers[:-1], spec.layers[1:])):
-        mods.append(nn.Linear(n_in, n_out))
-        if i < len(spec.layers) - 2:
-            mods.append(act())
-    mods.append(nn.Tanh() if spec.output == "tanh" else nn.Hardtanh(-1.0, 1.0))
-    return nn.Sequential(*mods)
-
-
-@dataclass(frozen=True)
-class Normalization:
-    """VecNormalize's observation statistics: ``clip((obs − mean) / sqrt(var + epsilon), ±clip_obs)``."""
-
-    mean: np.ndarray
-    var: np.ndarray
-    clip_obs: float = 10.0
-    epsilon: float = 1e-8
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        # float64 arithmetic, as VecNormalize does, then float32 as the policy receives it.
-        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon),
-                       -self.clip_obs, self.clip_obs).astype(np.float32)
-
-    @classmethod
-    def from_dict(cls, data: Any, dim: int) -> "Normalization | None":
-        if data is None:
-            return None
-        if not isinstance(data, dict):
-            raise ValueError(f"'normalization' must be a mapping or null, got {type(data).__name__}")
-        try:
-            mean = np.asarray(data["obs_mean"], dtype=np.float64)
-            var = np.asarray(data["obs_var"], dtype=np.float64)
-            clip_obs, eps = float(data["clip_obs"]), float(data["epsilon"])
-        except KeyError as err:
-            raise ValueError(f"'normalization' lacks {err}") from None
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"'normalization': {err}") from None
-        if mean.shape != (dim,) or var.shape != (dim,):
-            raise ValueError(f"observation-size mismatch: 'normalization' has {mean.shape} mean and {var.shape} var, "
-                             f"the observation has {dim} values")
-        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0) and clip_obs > 0
-                and np.isfinite(clip_obs) and eps >= 0):
-            raise ValueError("'normalization' must hold finite means, non-negative variances, clip_obs > 0")
-        return cls(mean, var, clip_obs, eps)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"obs_mean": [float(v) for v in self.mean], "obs_var": [float(v) for v in self.var],
-                "clip_obs": float(self.clip_obs), "epsilon": float(self.epsilon)}
-
-
 class Policy(Protocol):
     """Raw float32 observations ``(n, dim)`` to actions ``(n, 2)`` in [-1, 1]."""
 
@@ -187,7 +88,7 @@ class TorchPolicy:
 
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
         """SB3's ``model.predict`` on an already normalised observation (the actor is deterministic)."""
-        import torch
+        import torch  # ~1 s to import: only the torch backend needs it
 
         x = np.asarray(obs, dtype=np.float32)
         with torch.inference_mode():
@@ -203,7 +104,7 @@ class OnnxPolicy:
     """``policy.onnx`` run with onnxruntime (normalisation inside the graph)."""
 
     def __init__(self, path: Path, dim: int) -> None:
-        import onnxruntime as ort
+        import onnxruntime as ort  # only the onnx backend needs it
 
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1  # a 2-layer MLP: threads cost more than they gain
@@ -269,8 +170,6 @@ class PolicyController(Controller):
         self._scale = np.array([params.tau_max, params.f_in_max])
         self.terrain = None
         if meta.get("env_id") == JUMP_ID:   # EWIP-Jump-v0's policies also see the step
-            from ..envs.jump import StepTerrain
-
             self.terrain = terrain if terrain is not None else StepTerrain.of((meta.get("env_kwargs") or {}).get("terrain"))
         elif terrain is not None:
             raise ValueError(f"terrain= is for policies trained on {JUMP_ID}; this one was trained on "
@@ -290,8 +189,6 @@ class PolicyController(Controller):
         obs = self._obs.reset(state, ref, ahead=ahead) if self._fresh else self._obs.step(state, ref, ahead=ahead)
         self._fresh = False
         if self.terrain is not None:
-            from ..envs.jump import step_observation
-
             return np.concatenate([obs, step_observation(state, self.terrain, self.params.wheel_radius)]).astype(
                 np.float32)
         return obs.astype(np.float32)  # a copy: the builder reuses its buffer
@@ -349,7 +246,7 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
         if key not in meta:
             raise ValueError(f"{meta_path}: missing {key!r}")
     eh = meta.get("error_history", 0)
-    checks.number(eh, f"{meta_path}: error_history", integer=True, lo=0)
+    schema.number(eh, f"{meta_path}: error_history", integer=True, lo=0)
     return meta
 
 
@@ -412,7 +309,7 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     if "observation_dim" in meta and meta["observation_dim"] != spec.layers[0]:
         raise ValueError(f"{meta_path}: observation_dim {meta['observation_dim']!r} disagrees with the actor's "
                          f"{spec.layers[0]} inputs")
-    _check_folder(folder, meta, meta_path, allow_unhashed)
+    check_folder(folder, meta, meta_path, allow_unhashed)
 
     onnx_path = folder / ONNX_FILE
     if backend == "onnx" and not onnx_path.is_file():
@@ -441,61 +338,6 @@ def _check_backends_agree(torch_policy: "TorchPolicy", onnx_policy: "OnnxPolicy"
     if not gap <= BACKEND_TOLERANCE:
         raise ValueError(f"{folder}: {WEIGHTS_FILE} and {ONNX_FILE} disagree (actions differ by up to {gap:.3g} on "
                          "the same observations): the two files are not the same policy")
-
-
-def file_sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-#: The entries of ``policy.json`` that decide what the policy computes (the observation it is fed, the
-#: normalisation and the actor the torch backend applies); ``settings_sha256`` covers them, as ``files``
-#: covers the weights and the ONNX graph, so the two backends cannot be made to disagree.
-SETTINGS_KEYS = ("algo", "env_id", "env_kwargs", "control_dt", "physics_dt", "error_history", "observation_dim",
-                 "normalize", "actor", "normalization", "onnx", "files")
-
-
-def settings_sha256(meta: dict[str, Any]) -> str:
-    """SHA-256 of the :data:`SETTINGS_KEYS` entries of ``meta``, as canonical JSON."""
-    import hashlib
-
-    settings = {k: meta.get(k) for k in SETTINGS_KEYS}
-    return hashlib.sha256(json.dumps(settings, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-
-
-def _check_folder(folder: Path, meta: dict[str, Any], meta_path: Path, allow_unhashed: bool = False) -> None:
-    """The folder as a whole: no file that is a link out of it, each file's SHA-256 as ``policy.json`` records
-    it and its settings as ``settings_sha256`` records them (as every folder written by :func:`save_policy`
-    does), so an actor and an ONNX graph from different policies cannot be mixed. A folder that records no
-    hashes is refused unless ``allow_unhashed``."""
-    root = folder.resolve()
-    for name in (META_FILE, WEIGHTS_FILE, ONNX_FILE):
-        f = folder / name
-        if f.is_symlink() and root not in f.resolve().parents:
-            raise ValueError(f"{f}: a link leading out of the policy folder ({f.resolve()}); refusing it")
-    files, digest = meta.get("files"), meta.get("settings_sha256")
-    present = [name for name in (WEIGHTS_FILE, ONNX_FILE) if (folder / name).is_file()]
-    unhashed = (digest is None or not isinstance(files, dict)
-                or any(name not in files for name in present))
-    if unhashed and not allow_unhashed:
-        raise ValueError(f"{meta_path}: does not record the SHA-256 of each of its files ('files') and of its "
-                         "settings ('settings_sha256'), so nothing shows they belong together; if you trust the "
-                         f"folder, record them with 'ewip policy rehash {folder}', or load it with "
-                         "allow_unhashed=True")
-    if files is not None:
-        if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
-            raise ValueError(f"{meta_path}: 'files' must map file names to SHA-256 hex digests")
-        for name, sha in files.items():
-            f = folder / name
-            if name not in (WEIGHTS_FILE, ONNX_FILE):
-                raise ValueError(f"{meta_path}: 'files' names {name!r}, which is not part of a policy folder")
-            if f.is_file() and file_sha256(f) != sha:
-                raise ValueError(f"{f}: its SHA-256 differs from the one {META_FILE} records: the file is not the "
-                                 "one this policy was saved with (from another policy, or changed since)")
-    if digest is not None and digest != settings_sha256(meta):
-        raise ValueError(f"{meta_path}: its settings ({', '.join(SETTINGS_KEYS[:-1])}) differ from those it was "
-                         "saved with (settings_sha256): edited since, so the torch and ONNX backends would disagree")
 
 
 def rehash_policy(path: str | Path) -> list[str]:
@@ -527,6 +369,7 @@ def rehash_policy(path: str | Path) -> list[str]:
 
 
 def _load_weights(weights_path: Path, spec: ActorSpec):
+    # safetensors.torch imports torch (~1 s): only the torch backend reads the weights.
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
@@ -549,7 +392,7 @@ def _load_weights(weights_path: Path, spec: ActorSpec):
 
 def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> PolicyController:
     """The pre-format-1 folder: SB3 ``model.zip`` (+ ``vecnormalize.pkl``). Trusted callers only."""
-    import stable_baselines3
+    import stable_baselines3  # several seconds to import, for the trusted pickle path only
 
     meta = _read_meta(folder / META_FILE)
     algo = str(meta["algo"]).upper()
@@ -576,78 +419,3 @@ def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> Polic
                                  float(stats.clip_obs), float(stats.epsilon))
     return PolicyController(SB3Policy(model, norm), meta, norm, trajectory=trajectory, params=params,
                             backend="sb3")
-
-
-# ----------------------------------------------------------------------------- saving
-
-def save_policy(dest: str | Path, spec: ActorSpec, state_dict: dict[str, Any], normalization: Normalization | None,
-                meta: dict[str, Any]) -> Path:
-    """Write the data-only folder: ``policy.json`` (``meta`` + format, actor, normalisation),
-    ``actor.safetensors`` and ``policy.onnx``; returns ``dest``."""
-    from safetensors.torch import save_file
-
-    dest = Path(dest)
-    dest.mkdir(parents=True, exist_ok=True)
-    net = build_actor(spec)
-    net.load_state_dict(state_dict, strict=True)  # checks keys and shapes before anything is written
-    tensors = {k: v.detach().to("cpu").contiguous().clone() for k, v in net.state_dict().items()}
-    save_file(tensors, str(dest / WEIGHTS_FILE), metadata={"format": "ewip-actor", "format_version": "1"})
-    (dest / ONNX_FILE).write_bytes(_onnx_model(spec, tensors, normalization).SerializeToString())
-    full = dict(meta)
-    full.update(format_version=FORMAT_VERSION, observation_dim=spec.layers[0], normalize=normalization is not None,
-                actor=spec.to_dict(), normalization=None if normalization is None else normalization.to_dict(),
-                onnx=ONNX_FILE, files={name: file_sha256(dest / name) for name in (WEIGHTS_FILE, ONNX_FILE)})
-    full["settings_sha256"] = settings_sha256(full)
-    tmp = dest / (META_FILE + ".tmp")
-    tmp.write_text(json.dumps(full, indent=2) + "\n")
-    tmp.replace(dest / META_FILE)
-    return dest
-
-
-def _onnx_model(spec: ActorSpec, tensors: dict[str, Any], normalization: Normalization | None):
-    """The actor as an ONNX graph (opset 17) with the normalisation folded in, written with
-    onnx.helper (plain Gemm/Relu/Tanh/Clip nodes: no exporter, any ONNX runtime runs it)."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
-
-    dim = spec.layers[0]
-    nodes, inits = [], []
-    x = "obs"
-    if normalization is not None:
-        # In float64 like VecNormalize, so the graph's normalised input equals the numpy one.
-        inits += [numpy_helper.from_array(normalization.mean.astype(np.float64), "obs_mean"),
-                  numpy_helper.from_array(np.sqrt(normalization.var + normalization.epsilon), "obs_std"),
-                  numpy_helper.from_array(np.array(-normalization.clip_obs), "clip_lo"),
-                  numpy_helper.from_array(np.array(normalization.clip_obs), "clip_hi")]
-        nodes += [helper.make_node("Cast", ["obs"], ["obs64"], to=TensorProto.DOUBLE),
-                  helper.make_node("Sub", ["obs64", "obs_mean"], ["centred"]),
-                  helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
-                  helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["clipped"]),
-                  helper.make_node("Cast", ["clipped"], ["obs_norm"], to=TensorProto.FLOAT)]
-        x = "obs_norm"
-    n_linear = len(spec.layers) - 1
-    for i in range(n_linear):
-        k = 2 * i  # index of the Linear in build_actor's Sequential
-        w, b = f"{k}.weight", f"{k}.bias"
-        inits += [numpy_helper.from_array(tensors[w].numpy().astype(np.float32), w),
-                  numpy_helper.from_array(tensors[b].numpy().astype(np.float32), b)]
-        nodes.append(helper.make_node("Gemm", [x, w, b], [f"linear{i}"], transB=1))
-        x = f"linear{i}"
-        if i < n_linear - 1:
-            nodes.append(helper.make_node({"relu": "Relu", "tanh": "Tanh"}[spec.activation], [x], [f"hidden{i}"]))
-            x = f"hidden{i}"
-    if spec.output == "tanh":
-        nodes.append(helper.make_node("Tanh", [x], ["action"]))
-    else:
-        inits += [numpy_helper.from_array(np.array(-1.0, np.float32), "one_lo"),
-                  numpy_helper.from_array(np.array(1.0, np.float32), "one_hi")]
-        nodes.append(helper.make_node("Clip", [x, "one_lo", "one_hi"], ["action"]))
-    graph = helper.make_graph(
-        nodes, "ewip_actor",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", dim])],
-        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", spec.layers[-1]])],
-        initializer=inits)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="ewip_bullet")
-    model.ir_version = 8  # readable by onnxruntime >= 1.10
-    onnx.checker.check_model(model)
-    return model

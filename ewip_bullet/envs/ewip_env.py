@@ -108,7 +108,7 @@ amplitude times ``reset_noise_scale``. ``reset(options={"state": s})`` sets the 
 ``s`` instead (shape (10,), finite, within the joint limits: |θ| ≤ π/2 and l in
 [link_length_min, link_length_max], the wheel not below the ground (z ≥ wheel_radius − 1 mm) and
 speeds within :data:`ewip_bullet.task.MAX_SPEED`; ``ValueError`` otherwise). With ``backend="analytic"`` it must
-also roll on the ground (z = R_w, ż = 0, φ̇ = ẋ / R_w: :func:`ewip_bullet.analytic.check_rolling`): the no-slip
+also roll on the ground (z = R_w, ż = 0, φ̇ = ẋ / R_w: :func:`ewip_bullet.robots.ewip.analytic.check_rolling`): the no-slip
 model cannot hold a slipping or airborne start, and refuses it rather than change it (PyBullet keeps it as given).
 
 ## Episode End
@@ -152,9 +152,9 @@ argument                   default                        meaning
 ``max_abs_theta``          π/4                            fall threshold [rad]
 ``max_abs_x``              4.0                            bounds on x [m]
 ``backend``                ``"pybullet"``                 ``"pybullet"``, ``"mujoco"`` (the same URDF
-                                                          in MuJoCo, :mod:`ewip_bullet.mujoco_sim`)
+                                                          in MuJoCo, :mod:`ewip_bullet.robots.ewip.mujoco_sim`)
                                                           or ``"analytic"`` (the no-slip model,
-                                                          :mod:`ewip_bullet.analytic`)
+                                                          :mod:`ewip_bullet.robots.ewip.analytic`)
 ``relative_observation``   False                          observe ``x − x_ref`` in place of ``x``
                                                           and 0 in place of ``φ`` (not in the paper:
                                                           the dynamics depend on neither)
@@ -177,7 +177,7 @@ rebuilds it from the ``env_kwargs`` an exported ``policy.json`` holds, and the `
 wrapper rebuilds it (with the options) from the noisy measurement.
 
 ``render_mode="rgb_array"`` returns 640×480 uint8 frames from PyBullet's TinyRenderer
-(:class:`ewip_bullet.render.Renderer`, imported only when a frame is asked for);
+(:class:`ewip_bullet.media.render.Renderer`, imported only when a frame is asked for);
 ``"human"`` opens PyBullet's GUI. Rendering never runs unless asked for.
 
 ## Version History
@@ -200,19 +200,15 @@ import numpy as np
 import pybullet
 from gymnasium import spaces
 
-from .. import checks, task
+from .. import task
+from ..robots.ewip.params import EWIPParams
+from ..robots.ewip.sim import STATE_DIM, STATE_NAMES, EWIPSim
+from ..trajectory import Trajectory
 from .core import AnalyticRobot, MuJoCoBackend, PyBulletBackend, TaskCore
 from .disturbances import Disturbances
-from ..params import EWIPParams
-from ..sim import STATE_DIM, STATE_NAMES, EWIPSim
-from ..task import DEFAULT_START, Observation, Reward, StartDistribution
-from ..trajectory import PAPER_TRAJECTORY, Trajectory
+from .spec import BACKENDS, EnvSpec
 
-__all__ = ["EWIPEnv"]
-
-
-#: The physics an env can run: PyBullet (the default), MuJoCo (the same URDF), the analytic model.
-BACKENDS = ("pybullet", "mujoco", "analytic")
+__all__ = ["EWIPEnv", "BACKENDS"]
 
 
 class EWIPEnv(gym.Env):
@@ -220,89 +216,46 @@ class EWIPEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
-    def __init__(
-        self,
-        params: EWIPParams = EWIPParams(),
-        trajectory: Trajectory = PAPER_TRAJECTORY,
-        control_dt: float = task.DEFAULT_CONTROL_DT,
-        physics_dt: float = 1e-3,
-        error_history: int = 0,
-        render_mode: str | None = None,
-        reset_noise_scale: float = 1.0,
-        start: StartDistribution = DEFAULT_START,
-        reward: "str | dict | Reward" = "default",
-        max_abs_theta: float = task.FALL_ANGLE,
-        max_abs_x: float = task.MAX_ABS_X,
-        backend: str = "pybullet",
-        relative_observation: bool = False,
-        reference_preview: tuple = (),
-        integral_error: bool = False,
-        action_filter: float = 0.0,
-        **reward_terms: Any,
-    ) -> None:
+    def __init__(self, spec: EnvSpec | None = None, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        """``spec`` (an :class:`~ewip_bullet.envs.spec.EnvSpec`), or the keyword arguments of the table
+        above that build one; ``render_mode`` is this env's own."""
         # --- validate everything before a physics client is opened ----------
-        if not isinstance(params, EWIPParams):
-            raise TypeError(f"params must be an EWIPParams, got {type(params).__name__}")
-        if not isinstance(trajectory, Trajectory):
-            raise TypeError(f"trajectory must be a Trajectory, got {type(trajectory).__name__}")
-        if not isinstance(start, StartDistribution):
-            raise TypeError(f"start must be a StartDistribution, got {type(start).__name__}")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        if backend == "mujoco" and render_mode == "human":
+        spec = EnvSpec.resolve(spec, kwargs, "EWIPEnv")
+        if spec.backend == "mujoco" and render_mode == "human":
             raise ValueError("render_mode='human' is PyBullet's GUI; with backend='mujoco' use 'rgb_array' "
                              "(frames of the MuJoCo state through the project's renderer)")
-        if not (_is_real(physics_dt) and 0 < physics_dt <= 0.05):
-            raise ValueError(f"physics_dt must be in (0, 0.05] s, got {physics_dt!r}")
-        if not (_is_real(control_dt) and control_dt > 0):
-            raise ValueError(f"control_dt must be positive, got {control_dt!r}")
-        n_substeps = round(control_dt / physics_dt)
-        if n_substeps < 1 or abs(n_substeps * physics_dt - control_dt) > 1e-9 * control_dt:
-            raise ValueError(
-                f"control_dt ({control_dt!r}) must be a positive integer multiple of physics_dt ({physics_dt!r})"
-            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if not (_is_real(reset_noise_scale) and reset_noise_scale >= 0):
-            raise ValueError(f"reset_noise_scale must be a non-negative number, got {reset_noise_scale!r}")
-        for name, value in (("max_abs_theta", max_abs_theta), ("max_abs_x", max_abs_x)):
-            # inf is allowed: no bound (the runner uses it for |x|)
-            checks.number(value, name, lo=0, lo_open=True, allow_inf=True)
-        # Observation and Reward check their own arguments (error_history, weights, reward kind).
-        if not isinstance(integral_error, (bool, np.bool_)):
-            raise ValueError(f"integral_error must be true or false, got {integral_error!r}")
-        self.observation_builder = Observation(error_history, relative=relative_observation,
-                                               preview=reference_preview or (),
-                                               integral_dt=float(control_dt) if integral_error else None)
-        self.reward_fn = Reward.from_spec(reward, **reward_terms)
-        self.action_filter = task.ActionFilter.from_options({"action_filter": action_filter, "control_dt": control_dt})
+        #: The env's settings (gymnasium's own ``spec`` is the registry's entry).
+        self.env_spec = spec
+        self.observation_builder = spec.new_observation()
+        self.reward_fn = spec.reward
+        self.action_filter = spec.action_low_pass
 
-        self.params = params
-        self.control_dt = float(control_dt)
-        self.physics_dt = float(physics_dt)
-        self.n_substeps = int(n_substeps)
-        self.error_history = self.observation_builder.error_history
-        self.relative_observation = self.observation_builder.relative
-        self.reference_preview = self.observation_builder.preview
-        self.integral_error = bool(integral_error)
+        self.params = spec.params
+        self.control_dt, self.physics_dt, self.n_substeps = spec.control_dt, spec.physics_dt, spec.n_substeps
+        self.error_history = spec.error_history
+        self.relative_observation = spec.relative_observation
+        self.reference_preview = spec.reference_preview
+        self.integral_error = spec.integral_error
         self.render_mode = render_mode
-        self.reset_noise_scale = float(reset_noise_scale)
-        self.start = start
-        self.backend = backend
-        self.max_abs_theta = float(max_abs_theta)
-        self.max_abs_x = float(max_abs_x)
+        self.reset_noise_scale = spec.reset_noise_scale
+        self.start = spec.start_distribution
+        self.backend = spec.backend
+        self.max_abs_theta, self.max_abs_x = spec.max_abs_theta, spec.max_abs_x
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_dt}
 
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.obs_dim = self.observation_builder.dim
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
-        self.action_scale = (float(params.tau_max), float(params.f_in_max))
+        self.action_scale = spec.action_scale
         # The task itself (reference, episode draws, push, physics step, reward, validity, observation)
         # is the batched core's, run here for one robot: the vector env runs the same code for N.
-        self.core = TaskCore(None, trajectory=trajectory, control_dt=self.control_dt, n_substeps=self.n_substeps,
-                             observation=self.observation_builder, reward=self.reward_fn,
-                             max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
+        definition = task.PlanarTracking(self.reward_fn, self.max_abs_theta, self.max_abs_x)
+        self.core = TaskCore(None, definition=definition, trajectory=spec.trajectory, control_dt=self.control_dt,
+                             n_substeps=self.n_substeps, observation=self.observation_builder,
                              action_scale=self.action_scale, action_filter=self.action_filter)
+        self.core.disturbances = spec.new_disturbances()   # the spec's; wrappers add theirs
 
         self._sim = None
         self._renderer = None
@@ -344,11 +297,11 @@ class EWIPEnv(gym.Env):
 
     def _make_sim(self):
         if self.backend == "analytic":
-            from ..analytic import AnalyticSim
+            from ..robots.ewip.analytic import AnalyticSim  # sympy's import: only for the analytic backend
 
             return AnalyticSim(self.params, num_envs=1, physics_dt=self.physics_dt)
         if self.backend == "mujoco":
-            from ..mujoco_sim import MuJoCoSim
+            from ..robots.ewip.mujoco_sim import MuJoCoSim  # mujoco is optional
 
             return MuJoCoSim(self.params, physics_dt=self.physics_dt)
         return EWIPSim(self.params, physics_dt=self.physics_dt, gui=self.render_mode == "human")
@@ -425,7 +378,7 @@ class EWIPEnv(gym.Env):
             raise ValueError(f"options['state']: z={float(s[1])}: the analytic model's wheel rolls on the ground "
                              f"(z = wheel_radius = {p.wheel_radius} m); an airborne start needs backend='pybullet'")
         if self.backend == "analytic":   # refused, not changed: PyBullet would keep a slipping start as given
-            from ..analytic import check_rolling
+            from ..robots.ewip.analytic import check_rolling  # sympy's import: only for the analytic backend
 
             check_rolling(s, p.wheel_radius, "options['state']")
         if task.diverged(s):
@@ -478,7 +431,7 @@ class EWIPEnv(gym.Env):
             self._render_human()
             return None
         if self._renderer is None:
-            from ..render import Renderer  # lazy: only when a frame is asked for
+            from ..media.render import Renderer  # lazy: only when a frame is asked for
 
             self._renderer = Renderer(self._drawn_sim())
         self._drawn_sim()   # MuJoCo: its PyBullet mirror set to this step's state
@@ -517,6 +470,3 @@ class EWIPEnv(gym.Env):
         if sim is not None:
             sim.close()
 
-
-def _is_real(value) -> bool:
-    return (not isinstance(value, bool)) and isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value)

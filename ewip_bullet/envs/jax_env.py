@@ -1,12 +1,21 @@
 """The E-WIP task on the analytic backend in JAX: N robots as one pure, jittable function.
 
-:class:`JaxEWIPEnv` is the third backend of the one task: the observation, the reward, the fall,
-the start and the validity rules are :mod:`ewip_bullet.task`'s own functions (written over an
-array namespace), and the dynamics are :func:`ewip_bullet.analytic.substep` on the sympy model
-lambdified to ``jax.numpy`` (:func:`ewip_bullet.analytic._compiled`). It takes
-:class:`~ewip_bullet.envs.vector.EWIPVectorEnv`'s arguments (checked by building one) and steps like
-it with ``autoreset_mode="same_step"``: a robot whose episode ended starts its next one within the
-same step, ``info["final_obs"]`` holding its last observation.
+:class:`JaxEWIPEnv` is the third backend of the one task, on the numpy envs' own definitions, each
+written once over an array namespace: the observation, the reward, the fall, the start and the validity
+rules (:mod:`ewip_bullet.task`); the reference (the waypoints' interpolation and
+:func:`~ewip_bullet.trajectory.waypoint_velocity`, at the control instants, held at
+:func:`~ewip_bullet.task.control_steps`); the robot's constants, its rolling state and a control step's
+physics with the push and the joint clamps (:func:`~ewip_bullet.robots.ewip.analytic.robot_constants`,
+:func:`~ewip_bullet.robots.ewip.analytic.rolling_state`, :func:`~ewip_bullet.robots.ewip.analytic.integrate`,
+on the sympy model lambdified to ``jax.numpy``); the push's step (:func:`~ewip_bullet.task.control_step_at`)
+and the robot bank's draws (:meth:`~ewip_bullet.envs.disturbances.Disturbances.draw_robot`). It takes an
+:class:`~ewip_bullet.envs.spec.EnvSpec` (or the keywords that build one, as
+:class:`~ewip_bullet.envs.vector.EWIPVectorEnv`) and steps like that env with
+``autoreset_mode="same_step"``: a robot whose episode ended starts its next one within the same step,
+``info["final_obs"]`` holding its last observation.
+
+The step is written for one robot and vmapped over the batch, as MuJoCo Playground's envs are; each robot
+carries its own random key, from which its episodes, its sensor noise and its autoreset are drawn.
 
 Functional, as gymnax / Brax envs are::
 
@@ -40,39 +49,34 @@ import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
+from gymnasium import spaces
 
-from .. import checks, task
+from .. import schema, task
 from ..limits import MAX_BANK, MAX_ROBOTS
-from ..analytic import _THETA_LIMIT, _compiled, substep
-from ..model import _param_values
-from ..params import EWIPParams
+from ..robots.ewip.analytic import compiled_model, integrate, robot_constants, rolling_state
+from ..robots.ewip.model import _param_values
+from ..robots.ewip.params import EWIPParams
 from ..task import Observation, Reward
-from ..trajectory import PAPER_TRAJECTORY, Trajectory, paper_trajectory
+from ..trajectory import Trajectory, paper_trajectory, waypoint_velocity
+from .spec import EnvSpec
 
 __all__ = ["JaxEWIPEnv", "EnvState"]
 
 class EnvState(NamedTuple):
-    """The batch's state (a pytree; every leaf has N rows)."""
+    """The robots' state (a pytree): one robot's leaves, stacked with a leading axis of N by the vmaps."""
 
-    q: Any              # (N, 6): x, θ, l, ẋ, θ̇, l̇
-    phi_offset: Any     # (N,): φ − x / R_w
-    state: Any          # (N, 10): the last (finite) 10-state
-    k: Any              # (N,) int: control steps since the episode's start
-    ref: Any            # (N,) int: index into the reference bank
-    robot: Any          # (N,) int: index into the robot bank
-    obs: Any            # (N, dim): the true observation
-    obs_noisy: Any      # (N, dim): the observation from the noisy measurement (== obs without noise)
-    prev_action: Any    # (N, 2)
-    push_k: Any         # (N,) int: the control step of the episode's push (−1: none)
-    push_impulse: Any   # (N,)
-    key: Any
-
-
-def _robot_constants(p: EWIPParams) -> dict[str, float]:
-    return {"radius": p.wheel_radius, "mu": p.ground_friction, "l_lo": p.link_length_min, "l_hi": p.link_length_max,
-            "g_total": p.total_mass * p.gravity, "m_p": p.bob_mass, "c_r": 0.5 * p.rod_mass * p.rod_length,
-            "friction_acc": p.wheel_inertia / p.wheel_radius ** 2, "tau_max": p.tau_max, "f_in_max": p.f_in_max,
-            "l_nominal": p.link_length_nominal}
+    q: Any              # (6,): x, θ, l, ẋ, θ̇, l̇
+    phi_offset: Any     # (): φ − x / R_w
+    state: Any          # (10,): the last (finite) 10-state
+    k: Any              # () int: control steps since the episode's start
+    ref: Any            # () int: index into the reference bank
+    robot: Any          # () int: index into the robot bank
+    obs: Any            # (dim,): the true observation
+    obs_noisy: Any      # (dim,): the observation from the noisy measurement (== obs without noise)
+    prev_action: Any    # (2,)
+    push_k: Any         # () int: the control step of the episode's push (−1: none)
+    push_impulse: Any   # ()
+    key: Any            # the robot's own random key
 
 
 def _waypoints(trajectory: Trajectory, width: int) -> np.ndarray:
@@ -86,109 +90,87 @@ def _waypoints(trajectory: Trajectory, width: int) -> np.ndarray:
 
 
 class JaxEWIPEnv:
-    """N E-WIP robots in JAX (see the module docstring). Arguments are :class:`EWIPVectorEnv`'s, plus:
+    """N E-WIP robots in JAX (see the module docstring). ``spec`` (an :class:`~ewip_bullet.envs.spec.EnvSpec`)
+    or the keyword arguments that build one, as :class:`EWIPVectorEnv`'s; and:
 
     Args:
         bank_size: robots and references drawn once for ``robot_randomization`` / ``reference_sampler``.
         bank_seed: the numpy seed of those draws.
     """
 
-    def __init__(self, num_envs: int = 1, *, params: EWIPParams = EWIPParams(), trajectory: Trajectory = PAPER_TRAJECTORY,
-                 disturbances: Sequence[dict[str, Any]] | None = None, bank_size: int = 1024, bank_seed: int = 0,
+    def __init__(self, num_envs: int = 1, spec: EnvSpec | None = None, *, bank_size: int = 1024, bank_seed: int = 0,
                  **kwargs: Any) -> None:
         import jax.numpy as jnp
 
-        from .vector import EWIPVectorEnv
-
-        bank_size = checks.number(bank_size, "bank_size", integer=True, lo=1, hi=MAX_BANK)
-        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)   # 2.7 robots: refused
-        # The numpy vector env checks every argument, with its messages, and parses the disturbances.
-        probe = EWIPVectorEnv(1, params=params, trajectory=trajectory, disturbances=disturbances, **kwargs)
+        spec = EnvSpec.resolve(spec, kwargs, "JaxEWIPEnv", backend="analytic")
+        if spec.backend != "analytic":
+            raise ValueError(f"the JAX env runs the analytic model only, got backend={spec.backend!r}")
+        bank_size = schema.number(bank_size, "bank_size", integer=True, lo=1, hi=MAX_BANK)
+        num_envs = schema.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)   # 2.7 robots: refused
+        #: The env's settings and disturbances.
+        self.env_spec = spec
         self.num_envs = num_envs
+        params, trajectory = spec.params, spec.trajectory
         self.params, self.trajectory = params, trajectory
-        self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
-        self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x
-        self.reward_fn: Reward = probe.reward_fn
-        self.observation_builder: Observation = probe.observation_builder
+        self.control_dt, self.physics_dt, self.n_substeps = spec.control_dt, spec.physics_dt, spec.n_substeps
+        self.max_abs_theta, self.max_abs_x = spec.max_abs_theta, spec.max_abs_x
+        self.reward_fn: Reward = spec.reward
+        self.observation_builder: Observation = spec.new_observation()
         self.observation_dim = self.observation_builder.dim
-        self.single_observation_space, self.single_action_space = probe.single_observation_space, probe.single_action_space
-        self.action_scale = probe.action_scale
-        self.action_filter = probe.action_filter
-        self.start = (probe._start_override or probe.start).scaled(probe.reset_noise_scale)
-        d = probe.core.disturbances   # the disturbances, as the single env's wrappers read them
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (spec.obs_dim,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_scale = spec.action_scale
+        self.action_filter = spec.action_low_pass
+        self.start = spec.episode_start()
+        d = spec.new_disturbances()
         self.push = ({"impulse": d.push_impulse, "time": d.push_time, "probability": d.push_probability}
                      if d.pushes else None)
         self.noise_std = None if d.noise_std is None else jnp.asarray(d.noise_std)
-        family, self.paper_probability = d.family, d.paper_probability
-        ranges, relative = d.robot_ranges, d.relative
-        probe.close()
+        self.paper_probability = d.paper_probability
 
         # The banks: robots, then for each its family reference and its paper trajectory.
         rng = np.random.default_rng(bank_seed)
-        n_bank = bank_size if (ranges or family is not None) else 1
+        n_bank = bank_size if (d.robot_ranges or d.family is not None) else 1
         robots: list[EWIPParams] = []
         refs: list[Trajectory] = []
-        for _ in range(n_bank):
-            robot = params
-            if ranges:
-                robot = params.replace(**{k: (getattr(params, k) * rng.uniform(lo, hi) if relative else rng.uniform(lo, hi))
-                                          for k, (lo, hi) in ranges.items()})
+        for _ in range(n_bank):   # each robot, then its reference: the numpy env's draws, in its order
+            robot, _ = d.draw_robot(rng, params)
             robots.append(robot)
-            refs.append(family.sample(rng, robot) if family is not None else trajectory)
-        if family is not None:
+            refs.append(d.family.sample(rng, robot) if d.family is not None else trajectory)
+        if d.family is not None:
             refs += [paper_trajectory(r) for r in robots]
-        self.sampled_references = family is not None
+        self.sampled_references = d.family is not None
         self.bank_robots, self.bank_references = robots, refs
         width = max(len(r.times) for r in refs)
         wp = np.stack([_waypoints(r, width) for r in refs])
         self._wp_t, self._wp_x, self._wp_z = (jnp.asarray(wp[..., i]) for i in range(3))
+        self._max_steps = jnp.asarray([task.control_steps(r, self.control_dt) for r in refs])
         self._durations = jnp.asarray([r.duration for r in refs])
-        self._max_steps = jnp.asarray([max(1, math.ceil(r.duration / self.control_dt - 1e-9)) for r in refs])
-        consts = [_robot_constants(r) for r in robots]
+        consts = [robot_constants(r) for r in robots]
         self._bank_c = {k: jnp.asarray([c[k] for c in consts]) for k in consts[0]}
-        self._bank_pv = jnp.asarray([_param_values(r) for r in robots]).T  # (9, B)
-        self._fns = _compiled(None, "jax")
+        self._bank_pv = jnp.asarray([_param_values(r) for r in robots])  # (B, 9)
+        self._fns = compiled_model(None, "jax")
         self._scale = jnp.asarray(self.action_scale)
-        self._preview = jnp.asarray(self.observation_builder.preview, dtype=jnp.int32)
 
-    # ------------------------------------------------------------ references
+    # ------------------------------------------------------------ one robot
     def _reference_at(self, ref, k):
-        """``(x_ref, z_ref)`` and ``(ẋ_ref, ż_ref)`` of bank references ``ref`` at control steps ``k`` ((N,) each),
-        as the numpy env's table: x_ref(min(k, max_steps)·control_dt)."""
-        import jax
+        """``(x_ref, z_ref)`` and ``(ẋ_ref, ż_ref)`` of bank reference ``ref`` at control step ``k``, as the
+        numpy env's table (:func:`ewip_bullet.task.reference_table`): at min(k, max_steps)·control_dt."""
         import jax.numpy as jnp
 
-        k = jnp.minimum(k, self._max_steps[ref])
-        t = k * self.control_dt
+        t = jnp.minimum(k, self._max_steps[ref]) * self.control_dt
         ts, xs, zs = self._wp_t[ref], self._wp_x[ref], self._wp_z[ref]
-        interp = jax.vmap(jnp.interp)
-        reference = jnp.stack([interp(t, ts, xs), interp(t, ts, zs)], axis=-1)
-        # Trajectory.velocity: right-continuous slope, 0 from the last waypoint on.
-        seg = jnp.clip(jax.vmap(lambda a, v: jnp.searchsorted(a, v, side="right"))(ts, t) - 1, 0, ts.shape[1] - 2)
-        take = lambda a, i: jnp.take_along_axis(a, i[:, None], axis=1)[:, 0]  # noqa: E731
-        dt = take(ts, seg + 1) - take(ts, seg)
-        moving = t < self._durations[ref]
-        vx = jnp.where(moving, (take(xs, seg + 1) - take(xs, seg)) / dt, 0.0)
-        vz = jnp.where(moving, (take(zs, seg + 1) - take(zs, seg)) / dt, 0.0)
-        return reference, jnp.stack([vx, vz], axis=-1)
+        reference = jnp.stack([jnp.interp(t, ts, xs), jnp.interp(t, ts, zs)])
+        return reference, waypoint_velocity(jnp, t, ts, xs, zs)
 
     def _ahead(self, ref, k):
-        """The preview: x_ref at min(k + p, max_steps), as ``Observation.ahead_from_table``."""
-        import jax
+        """The preview's x_ref values at step ``k`` (:meth:`Observation.preview_steps`, as the numpy env's)."""
         import jax.numpy as jnp
 
         if not self.observation_builder.preview:
             return None
-        idx = jnp.minimum(k[:, None] + self._preview, self._max_steps[ref][:, None])
-        return jax.vmap(jnp.interp)(idx * self.control_dt, self._wp_t[ref], self._wp_x[ref])
-
-    # ------------------------------------------------------------------ reset
-    def _state10(self, q, phi_offset, radius):
-        import jax.numpy as jnp
-
-        x, th, l, xd, thd, ld = q
-        zero = 0.0 * x
-        return jnp.stack([x, radius + zero, th, x / radius + phi_offset, l, xd, zero, thd, xd / radius, ld], axis=-1)
+        steps = self.observation_builder.preview_steps(k, self._max_steps[ref])
+        return jnp.interp(steps * self.control_dt, self._wp_t[ref], self._wp_x[ref])
 
     def _measure(self, key, state):
         import jax
@@ -197,60 +179,50 @@ class JaxEWIPEnv:
             return state
         return state + self.noise_std * jax.random.normal(key, state.shape, state.dtype)
 
-    def _new_episodes(self, key) -> EnvState:
-        """A fresh episode for every robot, each drawn from its own part of ``key``."""
+    def _new_episode(self, key) -> EnvState:
+        """One robot's next episode, drawn from ``key``: robot, reference, start, push (the numpy env's order)."""
         import jax
         import jax.numpy as jnp
 
-        n = self.num_envs
-        keys = jax.random.split(key, 8)
-        robot = jax.random.randint(keys[0], (n,), 0, len(self.bank_robots))
+        # One draw of every uniform the episode needs (threefry calls are what a CPU step pays for: one
+        # vector, not a split and a call per draw); the robot's key from then on is folded from ``key``.
+        r = jax.random.uniform(key, (10 if self.push is not None else 6,))
+        n_robots = len(self.bank_robots)
+        robot = jnp.minimum(jnp.floor(r[0] * n_robots).astype(jnp.int32), n_robots - 1)
         ref = robot
         if self.sampled_references:
-            paper = jax.random.uniform(keys[1], (n,)) < self.paper_probability
-            ref = robot + jnp.where(paper, len(self.bank_robots), 0)
+            paper = r[1] < self.paper_probability
+            ref = robot + jnp.where(paper, n_robots, 0)
         c = {k: v[robot] for k, v in self._bank_c.items()}
-        u = jax.random.uniform(keys[2], (n, 3), minval=-1.0, maxval=1.0)
-        u_l = jax.random.uniform(keys[3], (n,), minval=-1.0, maxval=1.0)
-        s = self.start.from_uniform(u, u_l, c["radius"], c["l_nominal"], c["l_lo"], c["l_hi"])
-        q = (s[:, 0], s[:, 2], s[:, 4], s[:, 5], s[:, 7], s[:, 9])
-        phi_offset = s[:, 3] - s[:, 0] / c["radius"]
-        state = self._state10(q, phi_offset, c["radius"])
-        k = jnp.zeros(n, dtype=jnp.int32)
-        push_k, push_impulse = -jnp.ones(n, dtype=jnp.int32), jnp.zeros(n)
+        u, u_l = 2.0 * r[2:5] - 1.0, 2.0 * r[5] - 1.0
+        start = self.start.from_uniform(u, u_l, c["radius"], c["l_nominal"], c["l_lo"], c["l_hi"])
+        q = jnp.stack([start[0], start[2], start[4], start[5], start[7], start[9]])
+        phi_offset = start[3] - start[0] / c["radius"]
+        state = rolling_state(jnp, tuple(q), phi_offset, c["radius"])
+        push_k, push_impulse = jnp.int32(-1), 0.0 * phi_offset
         if self.push is not None:
             p = self.push
             if p["time"] is not None:
-                when = jax.random.uniform(keys[4], (n,), minval=p["time"][0], maxval=p["time"][1])
+                when = p["time"][0] + (p["time"][1] - p["time"][0]) * r[6]
             else:
                 when = 0.5 * self._durations[ref]
-            size = jax.random.uniform(keys[5], (n,), minval=p["impulse"][0], maxval=p["impulse"][1])
-            sign = jnp.where(jax.random.bernoulli(keys[6], 0.5, (n,)), 1.0, -1.0)
-            happens = jax.random.uniform(keys[7], (n,)) < p["probability"]
-            push_k = jnp.where(happens, jnp.ceil(when / self.control_dt - 1e-9).astype(jnp.int32), -1)
+            size = p["impulse"][0] + (p["impulse"][1] - p["impulse"][0]) * r[7]
+            sign = jnp.where(r[8] < 0.5, 1.0, -1.0)
+            happens = r[9] < p["probability"]
+            push_k = jnp.where(happens, task.control_step_at(when, self.control_dt), -1)
             push_impulse = size * sign
+        k = jnp.int32(0)
         reference, _ = self._reference_at(ref, k)
         ahead = self._ahead(ref, k)
         obs = self.observation_builder.initial(state, reference, ahead)
-        obs_noisy = self.observation_builder.initial(self._measure(keys[7], state), reference, ahead) \
-            if self.noise_std is not None else obs
-        return EnvState(jnp.stack(q, axis=1), phi_offset, state, k, ref, robot, obs, obs_noisy, jnp.zeros((n, 2)),
-                        push_k, push_impulse, None)
+        obs_noisy = self.observation_builder.initial(self._measure(jax.random.fold_in(key, 2), state), reference,
+                                                     ahead) if self.noise_std is not None else obs
+        return EnvState(q, phi_offset, state, k, ref, robot, obs, obs_noisy, jnp.zeros(2), push_k, push_impulse,
+                        jax.random.fold_in(key, 1))
 
-    def reset(self, key):
-        """New episodes for all robots: ``(state, obs)``."""
-        import jax
-        import jax.numpy as jnp
-
-        key, sub = jax.random.split(key)
-        s = self._new_episodes(sub)._replace(key=key)
-        return s, s.obs_noisy.astype(jnp.float32)
-
-    # ------------------------------------------------------------------- step
-    def step(self, s: EnvState, action):
-        """One control step of all robots (actions ``(N, 2)`` in [-1, 1], clipped). Returns
-        ``(state, obs, reward, terminated, truncated, info)``; ``info`` holds the reward terms,
-        ``tracking_error_x``, ``state``, ``model_invalid``, ``physics_error`` and ``final_obs``."""
+    def _step_one(self, s: EnvState, action, any_push):
+        """One control step of one robot; ``any_push`` (not per robot) says whether some robot is pushed now:
+        then, as :class:`AnalyticSim`, every robot's first physics step runs the model with the bob force."""
         import jax
         import jax.numpy as jnp
 
@@ -258,31 +230,13 @@ class JaxEWIPEnv:
         if self.action_filter is not None:   # as the numpy core: the robot gets the filtered action
             a = self.action_filter(a, s.prev_action)
         c = {k: v[s.robot] for k, v in self._bank_c.items()}
-        pv = tuple(self._bank_pv[:, s.robot])
         physical = a * self._scale
-        tau = jnp.clip(physical[:, 0], -c["tau_max"], c["tau_max"])
-        f_in = jnp.clip(physical[:, 1], -c["f_in_max"], c["f_in_max"])
-        dt = self.physics_dt
-        # The push: an impulse over the first physics step of its control step.
-        push = jnp.where(s.k == s.push_k, s.push_impulse, 0.0)
-        q0 = tuple(s.q.T)
-        # As AnalyticSim: the model with the bob force for the whole batch only on a step with a push.
-        q, invalid = jax.lax.cond(
-            jnp.any(push != 0.0),
-            lambda: substep(jnp, self._fns, pv, c, q0, tau, f_in, (push / dt, 0.0 * push), dt),
-            lambda: substep(jnp, self._fns, pv, c, q0, tau, f_in, None, dt))
-
-        def body(_, carry):
-            q, invalid = carry
-            q, bad = substep(jnp, self._fns, pv, c, q, tau, f_in, None, dt)
-            return q, invalid | bad
-
-        q, invalid = jax.lax.fori_loop(1, self.n_substeps, body, (q, invalid))
-        x, th, l, xd, thd, ld = q
-        q = (x, jnp.clip(th, -_THETA_LIMIT, _THETA_LIMIT), jnp.clip(l, c["l_lo"], c["l_hi"]), xd, thd, ld)
-        state = self._state10(q, s.phi_offset, c["radius"])
+        push = jnp.where(s.k == s.push_k, s.push_impulse, 0.0)   # over the first physics step of its control step
+        q, invalid = integrate(jnp, self._fns, tuple(self._bank_pv[s.robot]), c, tuple(s.q), physical[0], physical[1],
+                               (push, 0.0 * push), any_push, self.physics_dt, self.n_substeps, jnp.bool_(False))
+        state = rolling_state(jnp, q, s.phi_offset, c["radius"])
         broken = task.diverged(state)
-        state = jnp.where(broken[:, None], s.state, state)
+        state = jnp.where(broken, s.state, state)
         k = s.k + 1
         reference, ref_vel = self._reference_at(s.ref, k)
         reward, terminated, terms, invalid = task.step_outcome(
@@ -291,19 +245,39 @@ class JaxEWIPEnv:
         truncated = ~terminated & (k >= self._max_steps[s.ref])
         ahead = self._ahead(s.ref, k)
         obs = self.observation_builder.advance(s.obs, state, reference, ahead)
-        key, k_noise, k_reset = jax.random.split(s.key, 3)
-        if self.noise_std is not None:
-            measured = self._measure(k_noise, state)
-            obs_noisy = self.observation_builder.advance(s.obs_noisy, measured, reference, ahead)
-        else:
+        if self.noise_std is None:   # the key moves on only at a reset (the next episode's fold)
+            key = k_reset = s.key
             obs_noisy = obs
-        done = terminated | truncated
-        info = {**terms, "tracking_error_x": reference[:, 0] - state[:, 0], "state": state,
-                "model_invalid": invalid, "physics_error": broken, "push": push,
-                "final_obs": obs_noisy.astype(jnp.float32)}
-        stepped = EnvState(jnp.stack(q, axis=1), s.phi_offset, state, k, s.ref, s.robot, obs, obs_noisy, a,
+        else:
+            key, k_noise, k_reset = jax.random.split(s.key, 3)
+            obs_noisy = self.observation_builder.advance(s.obs_noisy, self._measure(k_noise, state), reference, ahead)
+        info = {**terms, "tracking_error_x": reference[0] - state[0], "state": state, "model_invalid": invalid,
+                "physics_error": broken, "push": push, "final_obs": obs_noisy.astype(jnp.float32)}
+        stepped = EnvState(jnp.stack(q), s.phi_offset, state, k, s.ref, s.robot, obs, obs_noisy, a,
                            s.push_k, s.push_impulse, None)
-        fresh = self._new_episodes(k_reset)
-        new = jax.tree.map(lambda f, o: jnp.where(done.reshape(done.shape + (1,) * (o.ndim - 1)), f, o), fresh, stepped)
-        new = new._replace(key=key)
+        # The autoreset (same step): a robot whose episode ended starts its next, drawn from its own key.
+        done = terminated | truncated
+        fresh = self._new_episode(k_reset)
+        key = jax.random.wrap_key_data(jnp.where(done, jax.random.key_data(fresh.key), jax.random.key_data(key)))
+        fresh = fresh._replace(key=None)   # None: a key is no array to select (its data is, above)
+        new = jax.tree.map(lambda f, o: jnp.where(done, f, o), fresh, stepped)._replace(key=key)
         return new, new.obs_noisy.astype(jnp.float32), reward, terminated, truncated, info
+
+    # ------------------------------------------------------------ the batch
+    def reset(self, key):
+        """New episodes for all robots: ``(state, obs)``."""
+        import jax
+        import jax.numpy as jnp
+
+        s = jax.vmap(self._new_episode)(jax.random.split(key, self.num_envs))
+        return s, s.obs_noisy.astype(jnp.float32)
+
+    def step(self, s: EnvState, action):
+        """One control step of all robots (actions ``(N, 2)`` in [-1, 1], clipped): the one-robot step, vmapped.
+        Returns ``(state, obs, reward, terminated, truncated, info)``; ``info`` holds the reward terms,
+        ``tracking_error_x``, ``state``, ``model_invalid``, ``physics_error``, ``push`` and ``final_obs``."""
+        import jax
+        import jax.numpy as jnp
+
+        any_push = jnp.any((s.k == s.push_k) & (s.push_impulse != 0.0))
+        return jax.vmap(self._step_one, in_axes=(0, 0, None))(s, action, any_push)

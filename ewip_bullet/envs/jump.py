@@ -67,10 +67,11 @@ import numpy as np
 import pybullet
 from gymnasium import spaces
 
-from .. import checks
-from ..sim import EWIPSim
+from .. import schema
+from ..robots.ewip.sim import EWIPSim
 from ..task import SUCCESS_TOLERANCE, final_x_error
 from .ewip_env import EWIPEnv
+from .spec import JUMP_ENV_KWARGS
 
 __all__ = ["StepTerrain", "EWIPJumpEnv", "JUMP_EXTRA_OBS", "add_step", "step_observation"]
 
@@ -94,11 +95,11 @@ class StepTerrain:
     restitution: float = dataclasses.field(default=0.0, metadata={"lo": 0.0, "hi": 1.0})
 
     def __post_init__(self) -> None:
-        checks.number(self.height, "StepTerrain.height", lo=0.0, hi=0.2)
-        checks.number(self.edge_x, "StepTerrain.edge_x")
+        schema.number(self.height, "StepTerrain.height", lo=0.0, hi=0.2)
+        schema.number(self.edge_x, "StepTerrain.edge_x")
         if self.friction is not None:
-            checks.number(self.friction, "StepTerrain.friction", lo=0.0)
-        checks.number(self.restitution, "StepTerrain.restitution", lo=0.0, hi=1.0)
+            schema.number(self.friction, "StepTerrain.friction", lo=0.0)
+        schema.number(self.restitution, "StepTerrain.restitution", lo=0.0, hi=1.0)
 
     def ground(self, x: float) -> float:
         """The ground's height under ``x`` [m]."""
@@ -110,7 +111,7 @@ class StepTerrain:
             return cls()
         if isinstance(spec, cls):
             return spec
-        return checks.parse_dataclass(cls, spec, "terrain")
+        return schema.parse_dataclass(cls, spec, "terrain")
 
 
 def step_observation(state, terrain: StepTerrain, wheel_radius: float) -> np.ndarray:
@@ -149,11 +150,9 @@ class EWIPJumpEnv(EWIPEnv):
             raise ValueError("EWIP-Jump-v0 runs in PyBullet only: the analytic model assumes the wheel rolls on "
                              "flat ground without slipping, so it can neither jump nor meet a step")
         self.terrain = StepTerrain.of(terrain)
-        self.stall_time = checks.number(stall_time, "stall_time", lo=0.0, lo_open=True)
-        self.stall_speed = checks.number(stall_speed, "stall_speed", lo=0.0)
+        self.stall_time = schema.number(stall_time, "stall_time", lo=0.0, lo_open=True)
+        self.stall_speed = schema.number(stall_speed, "stall_speed", lo=0.0)
         self._terrain_dirty = False
-        from . import JUMP_ENV_KWARGS
-
         super().__init__(**{**JUMP_ENV_KWARGS, **kwargs})   # EWIPJumpEnv() is gymnasium.make("EWIP-Jump-v0")
         base = self.obs_dim
         self.obs_dim = base + len(JUMP_EXTRA_OBS)

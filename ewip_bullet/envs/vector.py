@@ -2,7 +2,7 @@
 
 ``gymnasium.make_vec("EWIP-EH-v0", num_envs=N, vectorization_mode="vector_entry_point",
 backend="analytic", **kwargs)`` returns an :class:`EWIPVectorEnv`. It steps all N robots as
-numpy arrays (:class:`ewip_bullet.analytic.AnalyticSim`) and takes :class:`EWIPEnv`'s
+numpy arrays (:class:`ewip_bullet.robots.ewip.analytic.AnalyticSim`) and takes :class:`EWIPEnv`'s
 arguments. The task is :class:`~ewip_bullet.envs.core.TaskCore`'s, the very code :class:`EWIPEnv`
 runs for one robot, so a policy sees the same task on either env and either backend; this class
 adds only the batch's API (spaces, seeds per robot, autoreset).
@@ -33,16 +33,17 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from .. import checks, task
+from .. import schema, task
 from ..limits import MAX_ROBOTS
-from ..params import EWIPParams
-from ..task import DEFAULT_START, STATE_DIM, Reward, StartDistribution
-from ..trajectory import PAPER_TRAJECTORY, Trajectory
+from ..robots.ewip.analytic import AnalyticSim, check_rolling
+from ..task import STATE_DIM, Reward, StartDistribution
+from ..trajectory import Trajectory
 from .core import AnalyticBatch, TaskCore
 from .disturbances import Episode
-from .wrappers import apply_wrappers, check_wrapper_specs
+from .spec import EnvSpec
 
 __all__ = ["EWIPVectorEnv", "make_vector_env"]
 
@@ -52,38 +53,18 @@ class EWIPVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        params: EWIPParams = EWIPParams(),
-        trajectory: Trajectory = PAPER_TRAJECTORY,
-        control_dt: float = task.DEFAULT_CONTROL_DT,
-        physics_dt: float = 1e-3,
-        error_history: int = 0,
-        reset_noise_scale: float = 1.0,
-        start: StartDistribution = DEFAULT_START,
-        reward: "str | dict | task.Reward" = "default",
-        max_abs_theta: float = task.FALL_ANGLE,
-        max_abs_x: float = task.MAX_ABS_X,
-        backend: str = "analytic",
-        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-        disturbances: Sequence[dict[str, Any]] | None = None,
-        render_mode: str | None = None,
-        relative_observation: bool = False,
-        reference_preview: Sequence[int] = (),
-        integral_error: bool = False,
-        action_filter: float = 0.0,
-        **reward_kwargs: Any,
-    ) -> None:
-        from ..analytic import AnalyticSim
-        from .ewip_env import EWIPEnv
-
-        if backend != "analytic":
-            raise ValueError(f"the vectorized env runs the analytic backend only, got backend={backend!r}; "
+    def __init__(self, num_envs: int = 1, spec: EnvSpec | None = None, *,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        """``spec`` (an :class:`~ewip_bullet.envs.spec.EnvSpec`, disturbances included), or :class:`EWIPEnv`'s
+        keyword arguments and ``disturbances=[...]`` that build one (``backend`` defaults to ``"analytic"``)."""
+        spec = EnvSpec.resolve(spec, kwargs, "EWIPVectorEnv", backend="analytic")
+        if spec.backend != "analytic":
+            raise ValueError(f"the vectorized env runs the analytic backend only, got backend={spec.backend!r}; "
                              "for PyBullet use vectorization_mode='sync' or 'async'")
         if render_mode is not None:
             raise ValueError("the vectorized analytic env does not render; use EWIPEnv (backend='pybullet')")
-        num_envs = checks.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)
+        num_envs = schema.number(num_envs, "num_envs", integer=True, lo=1, hi=MAX_ROBOTS)
         aliases = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
         try:
             self.autoreset_mode = AutoresetMode(aliases.get(autoreset_mode, autoreset_mode))
@@ -93,48 +74,35 @@ class EWIPVectorEnv(VectorEnv):
         if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode {self.autoreset_mode.value!r} is not supported (next_step or same_step)")
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        # One single env checks every argument the two share, with the same messages; its spaces
-        # and action scale are this env's. The single env's wrappers then read ``disturbances`` on it:
-        # the same checks, messages and defaults, into the same Disturbances the episodes are drawn from.
-        probe = EWIPEnv(params=params, trajectory=trajectory, control_dt=control_dt, physics_dt=physics_dt,
-                        error_history=error_history, reset_noise_scale=reset_noise_scale, start=start,
-                        reward=reward, max_abs_theta=max_abs_theta, max_abs_x=max_abs_x, backend="analytic",
-                        relative_observation=relative_observation, reference_preview=reference_preview,
-                        integral_error=integral_error, action_filter=action_filter, **reward_kwargs)
-        try:
-            specs = check_wrapper_specs(disturbances, "disturbances")
-            apply_wrappers(probe, [{name: args} for name, args in specs], "disturbances")
-        finally:
-            probe.close()
-        self._start_override: StartDistribution | None = (
-            probe.start if any(name == "start_states" for name, _ in specs) else None)
+        #: The env's settings and disturbances.
+        self.env_spec = spec
         self.num_envs = int(num_envs)
-        self.params = params
-        self.trajectory = trajectory
-        self.control_dt, self.physics_dt, self.n_substeps = probe.control_dt, probe.physics_dt, probe.n_substeps
-        self.error_history = probe.error_history
-        self.relative_observation, self.reference_preview = probe.relative_observation, probe.reference_preview
-        self.integral_error = probe.integral_error
-        self.action_filter = probe.action_filter
-        self.reset_noise_scale = probe.reset_noise_scale
-        self.start = start
-        self.max_abs_theta, self.max_abs_x = probe.max_abs_theta, probe.max_abs_x
-        self.reward_fn: Reward = probe.reward_fn
-        self.action_scale = probe.action_scale
-        self.single_observation_space = probe.observation_space
-        self.single_action_space = probe.action_space
+        self.params, self.trajectory, self.start = spec.params, spec.trajectory, spec.start
+        self.control_dt, self.physics_dt, self.n_substeps = spec.control_dt, spec.physics_dt, spec.n_substeps
+        self.error_history = spec.error_history
+        self.relative_observation, self.reference_preview = spec.relative_observation, spec.reference_preview
+        self.integral_error = spec.integral_error
+        self.action_filter = spec.action_low_pass
+        self.reset_noise_scale = spec.reset_noise_scale
+        self.max_abs_theta, self.max_abs_x = spec.max_abs_theta, spec.max_abs_x
+        self.reward_fn: Reward = spec.reward
+        self.action_scale = spec.action_scale
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (spec.obs_dim,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self._scale = np.array(self.action_scale)
+        self._episode_start = spec.episode_start()   # each reset draws from it (a start_states disturbance's)
 
         # The task is the batched core's (the code EWIPEnv runs for one robot), here for N on the analytic model.
-        self.core = TaskCore(self.num_envs, trajectory=trajectory, control_dt=self.control_dt,
-                             n_substeps=self.n_substeps, observation=probe.observation_builder,
-                             reward=self.reward_fn, max_abs_theta=self.max_abs_theta, max_abs_x=self.max_abs_x,
-                             action_scale=self.action_scale, action_filter=self.action_filter)
+        definition = task.PlanarTracking(self.reward_fn, self.max_abs_theta, self.max_abs_x)
+        self.core = TaskCore(self.num_envs, definition=definition, trajectory=spec.trajectory,
+                             control_dt=self.control_dt, n_substeps=self.n_substeps,
+                             observation=spec.new_observation(), action_scale=self.action_scale,
+                             action_filter=self.action_filter)
         self.observation_builder = self.core.observation
-        self.core.disturbances = probe.disturbances
-        self.sim = AnalyticSim(params, num_envs=self.num_envs, physics_dt=self.physics_dt)
+        self.core.disturbances = spec.new_disturbances()
+        self.sim = AnalyticSim(spec.params, num_envs=self.num_envs, physics_dt=self.physics_dt)
         self.core.backend = AnalyticBatch(self.sim)
 
         n = self.num_envs
@@ -150,19 +118,17 @@ class EWIPVectorEnv(VectorEnv):
         return list(self.core.trajectories)
 
     # ------------------------------------------------------------------ reset
-    def _draw(self, i: int, start: StartDistribution, fixed_start: np.ndarray | None) -> Episode:
-        """Robot ``i``'s next episode, from its own generator."""
+    def draw_episode(self, i: int, start: StartDistribution, fixed_start: np.ndarray | None) -> Episode:
+        """Robot ``i``'s next episode, from its own generator (a subclass may replay given episodes: the JAX
+        env's parity test does)."""
         return self.core.draw(self._rngs[i], i, self.params, start, fixed_start=fixed_start)
 
     def _reset_rows(self, rows: np.ndarray, starts: np.ndarray | None = None) -> None:
         """Draw a new episode for each robot in ``rows`` from its own generator, in the one order of
         :class:`Disturbances` (robot, reference, start, push), and start it. ``starts`` ((N, 10))
         replaces the start draw (``options["state"]``)."""
-        dist = (self._start_override or self.start).scaled(self.reset_noise_scale)
-        episodes = {int(i): self._draw(int(i), dist, None if starts is None else starts[i]) for i in rows}
+        episodes = {int(i): self.draw_episode(int(i), self._episode_start, None if starts is None else starts[i]) for i in rows}
         if starts is not None:   # a given start is refused, not changed, where the no-slip model cannot hold it
-            from ..analytic import check_rolling
-
             for i, ep in episodes.items():
                 check_rolling(ep.start, ep.params.wheel_radius, f"options['state'] (robot {i})")
         if self.core.disturbances.robot_ranges:   # one call: each set_params re-derives the batch's arrays

@@ -43,27 +43,12 @@ import math
 from typing import Any, Mapping, Sequence
 
 import gymnasium as gym
-import numpy as np
 
-from .._validate import require_known_keys
-from ..params import EWIPParams
-from ..task import STATE_DIM, StartDistribution
-from ..trajectory import ReferenceFamily
+from .disturbances import (NOISE_STD, pair, read_observation_noise, read_push, read_reference_sampler,
+                           read_robot_randomization, read_start_states)
 
 __all__ = ["ObservationNoise", "RandomPush", "RobotRandomization", "StartStates", "ReferenceSampler",
            "StepRandomization", "WRAPPERS", "apply_wrappers", "NOISE_STD"]
-
-#: Default sensor-noise standard deviations of the 10-state (x, z, θ, φ, l, then the rates), in SI units.
-NOISE_STD = (0.002, 0.0005, 0.005, 0.01, 0.002, 0.01, 0.005, 0.02, 0.05, 0.01)
-
-
-def _pair(value: Any, name: str, positive: bool = False) -> tuple[float, float]:
-    ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
-    if not ok or value[0] > value[1] or (positive and value[0] < 0):
-        raise ValueError(f"{name} must be [lo, hi] with lo <= hi{' and lo >= 0' if positive else ''}, got {value!r}")
-    return float(value[0]), float(value[1])
-
 
 class ObservationNoise(gym.Wrapper):
     """Sensor noise: ``measured = state + scale · std · N(0, 1)`` each control step.
@@ -80,15 +65,11 @@ class ObservationNoise(gym.Wrapper):
 
     def __init__(self, env: gym.Env, std: Sequence[float] = NOISE_STD, scale: float = 1.0) -> None:
         super().__init__(env)
-        std = np.asarray(std, dtype=float)
-        if std.shape != (STATE_DIM,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-            raise ValueError(f"ObservationNoise: std must be 10 non-negative numbers, got {std.tolist()}")
-        if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale >= 0):
-            raise ValueError(f"ObservationNoise: scale must be a non-negative number, got {scale!r}")
-        self.std = std * float(scale)
         # The env measures and builds the observation of the measurement (one definition for one robot
         # and a batch), from the episode's generator after its draws.
-        env.unwrapped.disturbances.noise_std = self.std
+        d = env.unwrapped.disturbances
+        read_observation_noise(d, env.unwrapped.params, std, scale)
+        self.std = d.noise_std
 
 
 class RandomPush(gym.Wrapper):
@@ -107,14 +88,10 @@ class RandomPush(gym.Wrapper):
     def __init__(self, env: gym.Env, impulse: Sequence[float] = (0.02, 0.04), time: Sequence[float] | None = None,
                  probability: float = 1.0) -> None:
         super().__init__(env)
-        self.impulse = _pair(impulse, "RandomPush: impulse", positive=True)
-        self.time = None if time is None else _pair(time, "RandomPush: time", positive=True)
-        if not (isinstance(probability, (int, float)) and 0.0 <= probability <= 1.0):
-            raise ValueError(f"RandomPush: probability must be in [0, 1], got {probability!r}")
-        self.probability = float(probability)
         # The env draws the push with the episode and applies it (one definition for one robot and a batch).
         d = env.unwrapped.disturbances
-        d.push_impulse, d.push_time, d.push_probability = self.impulse, self.time, self.probability
+        read_push(d, env.unwrapped.params, impulse, time, probability)
+        self.impulse, self.time, self.probability = d.push_impulse, d.push_time, d.push_probability
 
     @property
     def push_time(self) -> float:
@@ -141,24 +118,10 @@ class RobotRandomization(gym.Wrapper):
 
     def __init__(self, env: gym.Env, relative: bool = True, **ranges: Sequence[float]) -> None:
         super().__init__(env)
-        if not ranges:
-            raise ValueError("RobotRandomization: name at least one EWIPParams field with a range")
-        known = {f.name for f in dataclasses.fields(EWIPParams)}
-        unknown = set(ranges) - known
-        if unknown:
-            raise ValueError(f"RobotRandomization: unknown EWIPParams field(s) {sorted(unknown)}")
-        self.ranges = {k: _pair(v, f"RobotRandomization: {k}") for k, v in ranges.items()}
-        self.relative = bool(relative)
-        self.nominal: EWIPParams = env.unwrapped.params
-        self.nominal.replace(**{k: self._value(k, hi) for k, (_, hi) in self.ranges.items()})  # checks the ranges
         d = env.unwrapped.disturbances   # the env draws the robot with the episode
-        if d.robot_ranges and d.relative != self.relative:
-            raise ValueError("RobotRandomization: two randomizations, one relative and one not; use one")
-        d.robot_ranges.update(self.ranges)
-        d.relative, d.nominal_params = self.relative, self.nominal
-
-    def _value(self, name: str, draw: float) -> float:
-        return getattr(self.nominal, name) * draw if self.relative else draw
+        read_robot_randomization(d, env.unwrapped.params, relative, **ranges)
+        self.ranges = {k: d.robot_ranges[k] for k in ranges}
+        self.relative, self.nominal = d.relative, d.nominal_params
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -178,8 +141,9 @@ class StartStates(gym.Wrapper):
 
     def __init__(self, env: gym.Env, **distribution: Any) -> None:
         super().__init__(env)
-        self.distribution = StartDistribution.from_dict(distribution, "StartStates")
-        env.unwrapped.start = self.distribution
+        d = env.unwrapped.disturbances
+        read_start_states(d, env.unwrapped.params, **distribution)
+        self.distribution = env.unwrapped.start = d.start
 
 
 class ReferenceSampler(gym.Wrapper):
@@ -193,16 +157,9 @@ class ReferenceSampler(gym.Wrapper):
 
     def __init__(self, env: gym.Env, paper_probability: float = 0.0, **family: Any) -> None:
         super().__init__(env)
-        require_known_keys(family, (f.name for f in dataclasses.fields(ReferenceFamily)), "ReferenceSampler")
-        try:
-            self.family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in family.items()})
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"ReferenceSampler: {err}") from None
-        if not (isinstance(paper_probability, (int, float)) and 0.0 <= paper_probability <= 1.0):
-            raise ValueError(f"ReferenceSampler: paper_probability must be in [0, 1], got {paper_probability!r}")
-        self.paper_probability = float(paper_probability)
         d = env.unwrapped.disturbances   # the env draws the reference with the episode
-        d.family, d.paper_probability = self.family, self.paper_probability
+        read_reference_sampler(d, env.unwrapped.params, paper_probability, **family)
+        self.family, self.paper_probability = d.family, d.paper_probability
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -224,8 +181,8 @@ class StepRandomization(gym.Wrapper):
         if not hasattr(u, "set_terrain"):
             raise ValueError(f"StepRandomization: the env has no step to randomize ({type(u).__name__}); "
                              "it is for EWIP-Jump-v0")
-        self.height = _pair(height, "StepRandomization: height")
-        self.edge = _pair(edge, "StepRandomization: edge")
+        self.height = pair(height, "StepRandomization: height")
+        self.edge = pair(edge, "StepRandomization: edge")
         self.nominal = u.terrain
         for h in self.height:   # the range checked against StepTerrain's, now
             dataclasses.replace(self.nominal, height=h)

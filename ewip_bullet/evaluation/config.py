@@ -13,13 +13,18 @@ from anywhere with ``--policy-root`` pointing at it.
 from __future__ import annotations
 
 import inspect
+import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Union
 
-from ..checks import check_value, load_yaml_file, parse_dataclass, require_known_keys
+import numpy as np
+
+from ..envs import JUMP_ENV_ID
+from ..envs.jump import StepTerrain
 from ..envs.wrappers import check_wrapper_specs
 from ..limits import MAX_VIDEO_SIDE
+from ..schema import check_value, load_yaml_file, parse_dataclass, require_known_keys
 from ..trajectory import PAPER_TRAJECTORY, ReferenceFamily, Trajectory, paper_trajectory
 from .robustness import RobustnessSpec, scenario
 
@@ -92,8 +97,6 @@ def _trajectory_from(data: Any, where: str) -> Trajectory:
     if isinstance(data, dict) and set(data) == {"waypoints"}:
         return Trajectory.from_waypoints(data["waypoints"], name="custom")
     if isinstance(data, dict) and set(data) <= {"sampled", "seed"} and "sampled" in data:
-        import numpy as np
-
         family = ReferenceFamily(**{k: tuple(v) if isinstance(v, list) else v for k, v in (data["sampled"] or {}).items()})
         return family.sample(np.random.default_rng(check_value(data.get("seed", 0), int, f"{where}.seed")), name="sampled")
     raise ValueError(f"{where}: trajectory must be 'paper', {{hold, move, distance}}, {{waypoints: [[t, x, z], ...]}} "
@@ -143,7 +146,7 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ValueError(f"{path}: controller names must be unique, got {names}")
-    from ..video import slugify
+    from ..media.video import slugify   # media loads OpenCV (cv2): a config names its files with it
 
     files: dict[str, str] = {}
     for n in names:  # logs and videos are named after them: two names may not make one file name
@@ -156,8 +159,6 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
     if "trajectory" in data:
         kwargs["trajectory"] = _trajectory_from(data["trajectory"], f"{path}: trajectory")
     if data.get("terrain") is not None:
-        from ..envs.jump import StepTerrain
-
         kwargs["terrain"] = parse_dataclass(StepTerrain, data["terrain"], f"{path}: terrain")
     if any(s.kind == "jump" for s in specs) and "terrain" not in kwargs:
         raise ValueError(f"{path}: a 'jump' controller needs a terrain (terrain: {{height: 0.04, edge_x: 1.0}})")
@@ -189,8 +190,8 @@ def load_eval_config(path: str | Path, policy_root: str | Path | None = None) ->
 
 
 def _controller_class(kind: str):
+    # The controllers load the MPC's solvers (seconds): only building or checking one needs them.
     from ..controllers import LQRController, MPCController, load_policy
-
     from ..controllers.jump import JumpController
 
     return {"mpc": MPCController, "lqr": LQRController, "policy": load_policy, "jump": JumpController}[kind]
@@ -210,10 +211,6 @@ def _check_options(spec: ControllerSpec, where: str) -> None:
 
 def _trained_on_the_step(path) -> bool:
     """Whether the policy folder ``path`` was trained on EWIP-Jump-v0 (so it observes the step too)."""
-    import json
-
-    from ..envs import JUMP_ENV_ID
-
     try:
         return json.loads((Path(path) / "policy.json").read_text()).get("env_id") == JUMP_ENV_ID
     except (OSError, ValueError, AttributeError):

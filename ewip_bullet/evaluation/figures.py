@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import csv
 import math
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
-from ..params import EWIPParams
-from ..plotting import pyplot, save_figure
+from ..media.plotting import pyplot, save_figure
+from ..robots.ewip.params import EWIPParams
 from ..runner import EpisodeLog
 from ..task import rest_state
 from .config import EvalConfig, HeatmapSpec
@@ -122,8 +123,6 @@ def map_similarity(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
 
 def write_similarity(scores: Sequence[dict[str, Any]], out: Path) -> str:
     """Write ``torque_map_similarity.csv`` / ``.md``; returns the Markdown table."""
-    import csv
-
     keys = ["figure", "controller", "reference", "correlation", "rms_difference"]
     with open(out / "torque_map_similarity.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys)

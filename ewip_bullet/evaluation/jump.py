@@ -17,8 +17,9 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..controllers.jump import JumpController
 from ..envs.jump import StepTerrain
-from ..params import EWIPParams
+from ..robots.ewip.params import EWIPParams
 from ..runner import EpisodeLog, run_episode
 from ..task import DEFAULT_START, SUCCESS_TOLERANCE
 
@@ -76,8 +77,6 @@ def tune_jump(grid: dict[str, Sequence[float]], heights: Sequence[float] = (0.02
     """Grid search of :class:`~ewip_bullet.controllers.jump.JumpController`'s timing: every combination
     of ``grid`` (parameter → values) over ``heights`` × ``seeds``; rows ``{**params, success_rate,
     mean_peak_clearance}``, best first (success rate, then the lower final error)."""
-    from ..controllers.jump import JumpController
-
     seeds = list(seeds)
     names = list(grid)
     out = []

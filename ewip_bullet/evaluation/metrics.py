@@ -12,12 +12,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..params import EWIPParams
+from ..robots.ewip.params import EWIPParams
 from ..runner import EpisodeLog, run_episode
 from ..task import SETTLE_BAND
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 
-__all__ = ["METRIC_COLUMNS", "metrics", "write_metrics", "compare"]
+__all__ = ["METRIC_COLUMNS", "metrics", "write_metrics", "compare", "markdown_cell"]
 
 METRIC_COLUMNS = (
     ("controller", "controller", "{}"),
@@ -73,6 +73,12 @@ def metrics(log: EpisodeLog) -> dict[str, Any]:
     }
 
 
+def markdown_cell(text: Any) -> str:
+    """``text`` as a cell of a Markdown pipe table: a literal ``|`` (as in ``max |θ|``) escaped, so that it does not
+    end the cell (:func:`ewip_bullet.pages.layout.markdown_table` reads it back)."""
+    return str(text).replace("|", "\\|")
+
+
 def write_metrics(rows: Sequence[dict[str, Any]], out: Path) -> str:
     """Write ``metrics.csv`` and ``metrics.md`` into ``out``; returns the Markdown table."""
     keys = [k for k, _, _ in METRIC_COLUMNS]
@@ -80,13 +86,13 @@ def write_metrics(rows: Sequence[dict[str, Any]], out: Path) -> str:
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
         writer.writerows([{k: r[k] for k in keys} for r in rows])
-    head = "| " + " | ".join(h for _, h, _ in METRIC_COLUMNS) + " |"
+    head = "| " + " | ".join(markdown_cell(h) for _, h, _ in METRIC_COLUMNS) + " |"
     lines = [head, "|" + "---|" * len(METRIC_COLUMNS)]
     for r in rows:
         cells = []
         for k, _, fmt in METRIC_COLUMNS:
             v = r[k]
-            cells.append("—" if isinstance(v, float) and math.isnan(v) else fmt.format(v))
+            cells.append("—" if isinstance(v, float) and math.isnan(v) else markdown_cell(fmt.format(v)))
         lines.append("| " + " | ".join(cells) + " |")
     table = "\n".join(lines)
     (out / "metrics.md").write_text(table + "\n")

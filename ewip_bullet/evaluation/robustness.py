@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence, Union
 
 import numpy as np
 
-from ..params import EWIPParams
+from ..robots.ewip.params import EWIPParams
 from ..runner import run_episode
 from ..task import DEFAULT_START
 from ..trajectory import PAPER_TRAJECTORY, Trajectory

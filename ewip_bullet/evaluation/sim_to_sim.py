@@ -4,7 +4,7 @@
     ewip sim2sim --config eval/tracking.yaml --starts 2 --held-out 12 --paper --paper-starts 8 \\
         --protocol tracking --out docs/data/sim_to_sim_tracking.csv
 
-The episodes are :func:`ewip_bullet.statistics.evaluate.evaluate_controllers`' rows with an ``engine``
+The episodes are :func:`ewip_bullet.statistics.episodes.evaluate_controllers`' rows with an ``engine``
 column; the table has, per controller and evaluation (the paper trajectory, the held-out references),
 each engine's success rate and median RMS x error and their ratio.
 """
@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..statistics.evaluate import EvalPlan, evaluate_controllers
+from ..statistics.episodes import EvalPlan, evaluate_controllers
 from ..statistics.tables import EPISODE_FIELDS, write_table
 
 ENGINES = ("pybullet", "mujoco")

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from ..evaluation.metrics import METRIC_COLUMNS
-from ..video import slugify
+from ..media.video import slugify
+from ..training.runfolder import code_commit
 from .layout import definition_list, document, figures, fmt, markdown_table, section, table, video_grid, write_page
 
 __all__ = ["write_eval_page", "PAGE_NAME"]
@@ -142,8 +143,6 @@ def _engine(config) -> str:
 
 
 def _commit() -> str:
-    from ..training.trainer import code_commit
-
     return code_commit(Path(__file__))
 
 

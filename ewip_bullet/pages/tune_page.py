@@ -16,8 +16,8 @@ __all__ = ["write_tune_page"]
 def write_tune_page(folder: str | os.PathLike, name: str, summary: Sequence[dict[str, Any]],
                     figures: dict[str, Path], metric: str = "score") -> Path:
     """Write ``folder/index.html`` for the tune ``name``: ``summary`` as
-    :func:`~ewip_bullet.tune.summary_rows` gives it (one row per variant), ``figures`` each variant's
-    figure (:func:`~ewip_bullet.tune.tuning_figure`), ``metric`` what the score is."""
+    :func:`~ewip_bullet.experiments.tune_report.summary_rows` gives it (one row per variant), ``figures`` each variant's
+    figure (:func:`~ewip_bullet.experiments.tune_report.tuning_figure`), ``metric`` what the score is."""
     folder = Path(folder)
     if not summary:
         raise ValueError(f"tune {name}: no variants to show")

@@ -38,7 +38,7 @@ from .aggregate import (
     score_matrix,
     statistics_table,
 )
-from .evaluate import (
+from .episodes import (
     EVALUATION_VERSION,
     EvalPlan,
     evaluate_controllers,

@@ -6,7 +6,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .tables import _evaluation_of
+from .tables import evaluation_of
 
 #: Metrics aggregated, with the episode-table column each comes from.
 METRICS = ("rms_x_error", "final_x_error", "success_rate", "energy", "smoothness")
@@ -45,7 +45,7 @@ def score_matrix(rows: Sequence[dict[str, Any]], metric: str) -> np.ndarray:
 
 
 def _iqm(scores: np.ndarray) -> np.ndarray:
-    from rliable import metrics
+    from rliable import metrics  # rliable (arch, pandas: seconds) only when statistics are computed
 
     return np.array([metrics.aggregate_iqm(scores)])
 
@@ -58,7 +58,7 @@ def interval_estimate(scores: np.ndarray, reps: int = 2000, seed: int = 0, aggre
                       ) -> tuple[float, float, float]:
     """IQM (or the mean: ``aggregate="mean"``, for rates) and its 95 % stratified bootstrap CI (rliable)
     of a (runs × tasks) matrix."""
-    from rliable import library as rly
+    from rliable import library as rly  # as in _iqm: only when statistics are computed
 
     scores = np.asarray(scores, dtype=float)
     if scores.ndim != 2 or scores.size == 0 or not np.all(np.isfinite(scores)):
@@ -115,7 +115,7 @@ def _groups(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str, str], l
     """Episode rows by (protocol, config, variant, evaluation): what one statistics row aggregates."""
     groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
-        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or _evaluation_of(r["reference"]))
+        key = (r["protocol"], r["config"], r["variant"], r.get("evaluation") or evaluation_of(r["reference"]))
         groups.setdefault(key, []).append(r)
     return groups
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..plotting import pyplot, save_figure
+from ..media.plotting import pyplot, save_figure
 from .aggregate import AGGREGATE, HIGHER_IS_BETTER
 from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
@@ -22,7 +22,7 @@ def plot_statistics(stats: Sequence[dict[str, Any]], path: Path, metrics: Sequen
     stay readable beside the failures."""
 
     plt = pyplot()
-    from matplotlib.ticker import LogLocator, NullFormatter
+    from matplotlib.ticker import LogLocator, NullFormatter  # matplotlib is imported on first use (pyplot())
 
     stats = [r for r in stats if r["evaluation"] in evaluations] or list(stats)
     labels = sorted({(r["protocol"], r["config"], r["variant"], r["evaluation"]) for r in stats})

@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .evaluate import _study_runs
+from .episodes import study_runs
 from .tables import HELD_OUT_EVALUATION, PAPER_EVALUATION
 
 
@@ -50,7 +50,7 @@ def ship_median_seed(study_dir: str | Path, episodes: Sequence[dict[str, Any]], 
     mine = [r for r in episodes if r["variant"] == name and r["config"] == cfg]
     if not mine:
         raise ValueError(f"ship: no episodes of {name!r} ({cfg}) to pick a seed from")
-    _, pending = _study_runs(Path(study_dir))
+    _, pending = study_runs(Path(study_dir))
     unfinished = [p for p in pending if p.split("/")[0] == variant]
     if unfinished:
         raise ValueError(f"ship {variant}: runs not finished ({', '.join(unfinished)}): the median of the seeds "

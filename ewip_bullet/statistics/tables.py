@@ -1,4 +1,4 @@
-"""Episode tables on disk: their columns, reading them checked as data (through :mod:`ewip_bullet.csvtable`),
+"""Episode tables on disk: their columns, reading them checked as data (through :mod:`ewip_bullet.records.csvtable`),
 and atomic writing."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from ..csvtable import read_table
+from ..records.csvtable import read_table
 from ..task import SUCCESS_TOLERANCE
 
 EPISODE_FIELDS = ("protocol", "config", "variant", "seed", "episode", "evaluation", "reference", "rms_x_error",
@@ -40,7 +40,7 @@ def read_episodes(paths: Iterable[str | Path]) -> list[dict[str, str]]:
         for line, r in table:
             for key, default in OPTIONAL_FIELDS.items():
                 if r.get(key) in (None, ""):
-                    r[key] = default if default is not None else _evaluation_of(r["reference"])
+                    r[key] = default if default is not None else evaluation_of(r["reference"])
             _check_episode_row(r, f"{path}, line {line}")
             key = tuple(r[k] for k in ("protocol", "config", "variant", "seed", "evaluation", "reference", "episode"))
             if key in seen:
@@ -85,7 +85,8 @@ def _check_episode_row(r: dict[str, str], where: str) -> None:
             raise ValueError(f"{where}: seed must be an integer, got {r['seed']!r}") from None
 
 
-def _evaluation_of(reference: str) -> str:
+def evaluation_of(reference: str) -> str:
+    """The evaluation an episode row's ``reference`` belongs to: the held-out references or the paper trajectory."""
     return HELD_OUT_EVALUATION if reference.startswith("held_out") else PAPER_EVALUATION
 
 

@@ -2,9 +2,11 @@
 
 * :mod:`.config` — strict RL-Zoo-like YAML configs keyed by algorithm;
 * :mod:`.ddpg` — SB3 DDPG with separate actor and critic learning rates;
-* :mod:`.callbacks` — episode logging, evaluation on the paper trajectory, checkpoints;
+* :mod:`.trainer` — one training run end to end (``ewip train``), by either learner;
+* :mod:`.harness` — the run harness both learners share: run folder, evaluations, best models, signals;
+* :mod:`.sb3` and :mod:`.jax` — the Stable-Baselines3 and the jitted learner;
+* :mod:`.callbacks` — the SB3 learner's episode logging and its hand-over to the harness;
 * :mod:`.checkpoint` — atomic checkpoints for ``--resume``;
-* :mod:`.trainer` — one training run end to end;
 * :mod:`.export` — copy a run's model into ``policies/<variant>/``.
 """
 

@@ -2,7 +2,8 @@
 
 A checkpoint is a folder ``checkpoints/step_<N>/`` holding
 
-* ``model.zip`` — the SB3 model (weights, optimiser states, counters);
+* ``model.zip`` — the SB3 model (weights, optimiser states, counters; :mod:`.sb3`), or ``learner.npz`` — the
+  jitted learner's state (:mod:`.jax.trainer`);
 * ``replay_buffer.npz`` — the filled part of the replay buffer (off-policy only);
 * ``normalization.json`` — the observation/return normalisation statistics (if used), as data
   (:mod:`.normstats`; checkpoints of older runs hold SB3's pickled ``vecnormalize.pkl``);
@@ -15,9 +16,11 @@ newest complete one; a kill at any moment leaves the previous checkpoint usable.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
+import zipfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -41,40 +44,21 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _write_model_files(model, folder: Path) -> None:
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from .normstats import NORMALIZATION_FILE, save_statistics
-
-    model.save(folder / "model.zip")
-    env = model.get_env()
-    if isinstance(env, VecNormalize):
-        save_statistics(env, folder / NORMALIZATION_FILE)
-
-
-def save_model_dir(model, folder: Path, policy_meta: dict[str, Any] | None = None) -> None:
-    """Save ``model.zip`` (+ ``normalization.json``) into ``folder``, replacing it whole; with ``policy_meta``
-    (algorithm, env id and kwargs, control period, …) also its deterministic actor as a data-only policy
-    (``policy.json``, ``actor.safetensors``, ``policy.onnx``), which export, ``--init-from`` and the
-    evaluations read without unpickling anything."""
+def replace_folder(folder: Path, write_files: Callable[[Path], None]) -> Path:
+    """Write ``folder`` whole or not at all: ``write_files`` fills ``<folder>.tmp``, which then takes
+    ``folder``'s place (a saved model, either learner)."""
     folder = Path(folder)
     tmp = folder.with_name(folder.name + ".tmp")
     old = folder.with_name(folder.name + ".old")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    _write_model_files(model, tmp)
-    if policy_meta is not None:
-        from ..controllers.policy import save_policy
-        from .export import sb3_actor
-        from .normstats import observation_normalization
-
-        spec, state_dict = sb3_actor(model)
-        save_policy(tmp, spec, state_dict, observation_normalization(model.get_env()), policy_meta)
+    write_files(tmp)
     if folder.exists():
         shutil.rmtree(old, ignore_errors=True)
         os.replace(folder, old)
     os.replace(tmp, folder)
     shutil.rmtree(old, ignore_errors=True)
+    return folder
 
 
 def save_replay_buffer(buffer, path: Path) -> None:
@@ -131,21 +115,8 @@ def write_checkpoint(run_dir: Path, steps: int, state: RunState, write_files: Ca
     return final
 
 
-def save_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2,
-                    extra: dict[str, Any] | None = None) -> Path:
-    """Write a complete SB3 checkpoint atomically (:func:`write_checkpoint`); returns its folder."""
-    def files(folder: Path) -> None:
-        _write_model_files(model, folder)
-        if getattr(model, "replay_buffer", None) is not None:
-            save_replay_buffer(model.replay_buffer, folder / "replay_buffer.npz")
-
-    return write_checkpoint(run_dir, model.num_timesteps, state, files, keep, extra)
-
-
 def manifest(folder: Path) -> dict[str, dict[str, Any]]:
     """Size and SHA-256 of each file in a checkpoint folder (recorded in its ``state.json``)."""
-    import hashlib
-
     return {p.name: {"bytes": p.stat().st_size, "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
             for p in sorted(Path(folder).iterdir()) if p.is_file() and p.name != "state.json"}
 
@@ -154,8 +125,6 @@ def _intact(path: Path) -> bool:
     """Whether a checkpoint folder's files read back whole (a disk filling up or a copy cut short can
     leave a renamed folder with a truncated file): against the manifest its ``state.json`` records, or,
     for older checkpoints, by reading the archives."""
-    import zipfile
-
     try:
         state = json.loads((path / "state.json").read_text())
         state["num_timesteps"]

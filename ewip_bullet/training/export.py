@@ -26,7 +26,17 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers.policy import ActorSpec, Normalization, load_policy, pickle_refused, save_policy, trusted
+from ..controllers.policy import (
+    META_FILE,
+    ActorSpec,
+    Normalization,
+    load_policy,
+    pickle_refused,
+    save_policy,
+    trusted,
+)
+from .checkpoint import latest_checkpoint
+from .normstats import NORMALIZATION_FILE
 
 #: Models a run saves, in the order tried when the requested one is missing.
 CHOICES = ("best_success", "first_success", "best_model", "final_model", "warm_start")
@@ -56,8 +66,6 @@ def export_policy(run_dir: str | Path, dest: str | Path, which: str = "best_succ
     evaluation: dict[str, Any] | None = run.get(_STATE_KEY.get(chosen, ""), None)
     if evaluation is None and chosen in _STATE_KEY:
         # A run still going (or killed): its latest checkpoint holds the evaluations so far.
-        from .checkpoint import latest_checkpoint
-
         ckpt = latest_checkpoint(run_dir)
         if ckpt is not None:
             evaluation = json.loads((ckpt / "state.json").read_text()).get(_STATE_KEY[chosen])
@@ -94,8 +102,6 @@ def copy_policy_folder(src: str | Path, dest: str | Path, meta: dict[str, Any]) 
     """Write ``dest`` from the data-only folder ``src`` (a run's saved model) with ``meta`` as its provenance:
     ``src`` is loaded as any policy folder (its recorded hashes checked, torch and ONNX compared), then its
     actor and normalisation are written again, so ``policy.json`` describes them."""
-    from ..controllers.policy import META_FILE
-
     src = Path(src)
     ctrl = load_policy(src)
     spec = ActorSpec.from_dict(json.loads((src / META_FILE).read_text())["actor"])
@@ -113,7 +119,6 @@ def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any], trust_p
     so the folder stays data only."""
     import stable_baselines3
 
-    from .normstats import NORMALIZATION_FILE
 
     src, dest = Path(src), Path(dest)
     if not trusted(trust_pickle):

@@ -8,7 +8,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .trainer import write_summary
+from ..controllers import load_policy
+from ..runner import run_episode
+from .summary import write_summary
 
 
 def runs_table(run_dirs: list[Path]) -> str:
@@ -27,9 +29,6 @@ def runs_table(run_dirs: list[Path]) -> str:
 
 
 def policies_table(root: Path) -> str:
-    from ..controllers import load_policy
-    from ..runner import run_episode
-
     rows = ["| policy | model | env steps | episodes | wall-clock [min] | RMS x error [cm] | final \\|x − 2\\| [cm] "
             "| max \\|θ\\| [rad] | fell |", "|---|---|---|---|---|---|---|---|---|"]
     for v in ("ddpg", "ddpg_eh", "ppo", "ppo_eh"):

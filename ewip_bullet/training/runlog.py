@@ -1,6 +1,6 @@
 """A run's logs, for either learner: the fields of ``episodes.csv`` and ``evaluations.csv``, appending and
-trimming them, and the evaluation on the paper trajectory. No Stable-Baselines3 here, so the jitted
-learner's runs do not import it."""
+trimming them, and the evaluation on the paper trajectory (the runner's episodes and the evaluation's
+metrics, as every other table). No Stable-Baselines3 here, so the jitted learner's runs do not import it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..task import SUCCESS_TOLERANCE, final_x_error, is_success, rms_x_error
+from ..envs import ENV_IDS, JUMP_ENV_ID, JUMP_ENV_KWARGS
+from ..evaluation.metrics import metrics
+from ..runner import run_episode
+from ..task import SUCCESS_TOLERANCE, control_steps, is_success
+from ..trajectory import PAPER_TRAJECTORY
+from .env_factory import make_eval_env
 
 #: Reward terms the env reports in ``info`` each step; episode sums are logged.
 REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
@@ -51,39 +56,63 @@ def truncate_csv(path: Path, keep: Callable[[dict[str, str]], bool]) -> None:
 
 
 
-_append_rows = append_rows
-
-
 def success_key(res: dict[str, Any]) -> tuple[bool, float]:
     """The order of successful evaluations for ``best_success`` (both learners): ending within half the goal
     tolerance first (a margin against a marginal pass), then the lowest RMS x error."""
     return (abs(res["final_error_x"]) >= 0.5 * SUCCESS_TOLERANCE, res["tracking_rms_x"])
 
 
-def evaluate_paper(env, act: Callable[[np.ndarray], np.ndarray], eval_episodes: int = 1) -> dict[str, Any]:
-    """The training evaluation on the paper trajectory: ``eval_episodes`` deterministic episodes of
-    ``act`` (raw observation → action), the first from rest and the others from the env's start noise
-    (seeds 1, 2, …). Both learners' runs use it. Returns ``return``, ``length``, ``fell``,
-    ``final_error_x``, ``tracking_rms_x`` (means) and ``success`` (every episode succeeded)."""
-    u = env.unwrapped
+#: The eval env's settings that the run sets itself (the controller's period, the physics step, the engine, the
+#: terrain, the paper trajectory, its start) or that the policy applies (its action filter, as it ran in training).
+_SET_BY_THE_RUN = ("control_dt", "physics_dt", "backend", "terrain", "trajectory", "reset_noise_scale",
+                   "action_filter", "render_mode")
+
+
+def evaluation_starts(env_id: str, env_kwargs: dict[str, Any], eval_episodes: int) -> tuple[list[np.ndarray], Any]:
+    """The starts of a training evaluation, the eval env's own draws: from rest, then from its start noise
+    (seeds 1, 2, …); and the eval env itself (closed), whose settings the runs share."""
+    env = make_eval_env(env_id, env_kwargs)
+    try:
+        u = env.unwrapped
+        starts = []
+        for k in range(eval_episodes):
+            u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
+            env.reset(seed=k)
+            starts.append(np.array(u.last_episode.start, dtype=float))
+        return starts, u
+    finally:
+        env.close()
+
+
+def evaluate_paper(controller, env_id: str, env_kwargs: dict[str, Any], eval_episodes: int = 1) -> dict[str, Any]:
+    """The training evaluation on the paper trajectory (both learners): ``eval_episodes`` runs of the
+    deterministic ``controller`` (a :class:`~ewip_bullet.controllers.policy.PolicyController`) through
+    :func:`~ewip_bullet.runner.run_episode` in the config's env (its ``env_kwargs``: the reward, the bounds),
+    from :func:`evaluation_starts`, with :func:`~ewip_bullet.evaluation.metrics.metrics`' figures. Returns
+    ``return`` (the env's rewards summed), ``length`` (steps), ``fell`` (the env ended the episode: a fall, a
+    blow-up, a stall, past the bound on |x|), ``final_error_x``, ``tracking_rms_x`` (means) and ``success``
+    (every episode succeeded)."""
+    starts, u = evaluation_starts(env_id, env_kwargs, eval_episodes)
+    registered = {**ENV_IDS, JUMP_ENV_ID: JUMP_ENV_KWARGS}.get(env_id, {})   # gym.make's defaults of the id
+    options = {k: v for k, v in {**registered, **env_kwargs}.items() if k not in _SET_BY_THE_RUN}
+    options["max_abs_x"] = u.max_abs_x   # the training env's bound, which the runner leaves out by default
+    dt = float(controller.control_dt)
+    steps = control_steps(PAPER_TRAJECTORY, dt)  # the env's episode, in whole steps
+    duration = None if steps == round(PAPER_TRAJECTORY.duration / dt) else steps * dt
     episodes = []
-    for k in range(eval_episodes):
-        u.reset_noise_scale = 0.0 if k == 0 else 1.0  # the first from rest, as the paper's runs
-        obs, info = env.reset(seed=k)
-        total, n, fell = 0.0, 0, False
-        errors = [float(info.get("tracking_error_x", math.nan))]   # t = 0 too, as every other table
-        while True:
-            obs, r, term, trunc, info = env.step(act(obs))
+    for k, start in enumerate(starts):
+        log = run_episode(controller, PAPER_TRAJECTORY, initial_state=start, seed=k, duration=duration,
+                          physics_dt=u.physics_dt, backend=u.backend, terrain=getattr(u, "terrain", None),
+                          env_options=options)
+        row = metrics(log)
+        fell = bool(log.fell or log.info.get("stalled") or log.info.get("terminated"))
+        # A step that blew up has no tracking error: the episode's RMS is undefined.
+        rms = math.nan if "physics_error" in log.info else row["rms_x_error"]
+        total = 0.0
+        for r in log.rewards:   # in step order, as the return accumulates
             total += float(r)
-            n += 1
-            errors.append(float(info.get("tracking_error_x", math.nan)))
-            if term or trunc:
-                fell = bool(term)
-                break
-        err = final_x_error(info["state"][0], u.trajectory)
-        episodes.append((total, n, rms_x_error(errors), fell, err, is_success(fell, err)))
+        episodes.append((total, len(log.rewards), rms, fell, row["final_x_error"],
+                         is_success(fell, row["final_x_error"])))
     total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
     return {"return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
             "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}
-
-

@@ -15,12 +15,12 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ..envs.vector import EWIPVectorEnv
+from .runlog import REWARD_TERMS
 
 __all__ = ["SB3VecEnv", "INFO_KEYS"]
 
 #: Per-step info entries passed on to SB3 (the episode logger's reward terms and tracking error).
-INFO_KEYS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error", "cost_velocity_error",
-             "cost_total", "reward_alive", "reward_penalty", "tracking_error_x", "model_invalid")
+INFO_KEYS = (*REWARD_TERMS, "tracking_error_x", "model_invalid")
 
 
 class SB3VecEnv(VecEnv):

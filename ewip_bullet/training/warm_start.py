@@ -37,9 +37,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .. import checks
+from .. import schema
 
-__all__ = ["WarmStart", "EXPERTS", "parse_warm_start", "warm_start_ppo", "collect", "fit_actor"]
+__all__ = ["WarmStart", "EXPERTS", "parse_warm_start", "warm_start_ppo", "collect", "fit_actor", "actor_mean"]
 
 #: The experts a warm start can imitate: name -> the env ids it is made for.
 EXPERTS = {"jump": ("EWIP-Jump-v0",)}
@@ -82,7 +82,7 @@ def parse_warm_start(spec: Any, where: str, env_id: str, algo: str) -> WarmStart
         return None
     if not isinstance(spec, dict):
         raise ValueError(f"{where}: warm_start must be a mapping, got {spec!r}")
-    ws = checks.parse_dataclass(WarmStart, spec, f"{where}: warm_start")
+    ws = schema.parse_dataclass(WarmStart, spec, f"{where}: warm_start")
     if algo != "ppo":
         raise ValueError(f"{where}: warm_start is for ppo (it fits the Gaussian policy's mean), not {algo}")
     if env_id not in EXPERTS[ws.expert]:
@@ -94,7 +94,7 @@ def parse_warm_start(spec: Any, where: str, env_id: str, algo: str) -> WarmStart
 # ----------------------------------------------------------------------------- data
 
 def _expert(ws: WarmStart, u) -> Any:
-    from ..controllers.jump import JumpController
+    from ..controllers.jump import JumpController   # the controllers load the MPC's solvers (seconds)
 
     return JumpController(trajectory=u.trajectory, params=u.params, control_dt=u.control_dt,
                           edge_x=u.terrain.edge_x, **ws.expert_kwargs)
@@ -136,7 +136,7 @@ def collect(env, ws: WarmStart, seed: int, learner: Callable[[np.ndarray], np.nd
 
 def _normalizer(obs: np.ndarray, venv, var_floor: float):
     """``(mean, var, f)``: the data's statistics and the VecNormalize map they give (identity without one)."""
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize   # SB3 loads torch: only an SB3 run needs it
 
     if not (isinstance(venv, VecNormalize) and venv.norm_obs):
         return None, None, lambda o: np.asarray(o, dtype=np.float32)
@@ -152,7 +152,9 @@ def _normalizer(obs: np.ndarray, venv, var_floor: float):
 
 # ----------------------------------------------------------------------------- fitting
 
-def _actor_mean(policy, x):
+def actor_mean(policy, x):
+    """An SB3 actor-critic policy's mean action (before any squashing) for observations ``x``, with gradients:
+    what the warm start fits to the demonstrations."""
     latent = policy.mlp_extractor.forward_actor(policy.extract_features(x, policy.pi_features_extractor))
     return policy.action_net(latent)
 
@@ -166,7 +168,7 @@ def fit_actor(policy, obs: np.ndarray, act: np.ndarray, weight: np.ndarray, ws: 
               rng: np.random.Generator) -> float:
     """Weighted least squares of the policy's mean on the (normalised) ``obs`` -> ``act``; returns the
     last epoch's mean loss."""
-    import torch
+    import torch   # torch: heavy, only an SB3 run needs it
 
     params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
     opt = torch.optim.Adam(params, lr=ws.learning_rate)
@@ -178,7 +180,7 @@ def fit_actor(policy, obs: np.ndarray, act: np.ndarray, weight: np.ndarray, ws: 
         loss_sum, count = 0.0, 0
         for i in range(0, n, ws.batch_size):
             idx = order[i:i + ws.batch_size]
-            err = ((_actor_mean(policy, x[idx]) - y[idx]) ** 2).sum(-1)
+            err = ((actor_mean(policy, x[idx]) - y[idx]) ** 2).sum(-1)
             loss = (w[idx] * err).sum() / w[idx].sum()
             opt.zero_grad()
             loss.backward()
@@ -191,7 +193,7 @@ def fit_actor(policy, obs: np.ndarray, act: np.ndarray, weight: np.ndarray, ws: 
 
 def _fit_values(policy, obs: np.ndarray, target: np.ndarray, epochs: int, ws: WarmStart,
                 rng: np.random.Generator) -> float:
-    import torch
+    import torch   # torch: heavy, only an SB3 run needs it
 
     params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
     opt = torch.optim.Adam(params, lr=ws.learning_rate)
@@ -230,8 +232,7 @@ def warm_start_ppo(model, venv, ws: WarmStart, env_fn: Callable[[], Any], seed: 
     """Warm-start the SB3 PPO ``model`` (and its ``VecNormalize`` ``venv``) by behaviour cloning and DAgger
     of ``ws.expert`` in envs made by ``env_fn`` (the module docstring). Writes ``warm_start.csv`` (one row per
     round) into ``out``; returns a summary (rounds, samples, wall-clock)."""
-    import torch
-    from stable_baselines3.common.vec_env import VecNormalize
+    import torch   # torch: heavy, only an SB3 run needs it
 
     t0 = time.monotonic()
     policy = model.policy
@@ -255,7 +256,7 @@ def warm_start_ppo(model, venv, ws: WarmStart, env_fn: Callable[[], Any], seed: 
 
         def learner(o):
             with torch.no_grad():
-                return _actor_mean(policy, torch.as_tensor(norm(o)[None])).numpy()[0]
+                return actor_mean(policy, torch.as_tensor(norm(o)[None])).numpy()[0]
 
         policy.set_training_mode(False)
         loss = fit_actor(policy, *dataset(), ws, rng)
@@ -279,39 +280,56 @@ def warm_start_ppo(model, venv, ws: WarmStart, env_fn: Callable[[], Any], seed: 
     finally:
         env.close()
 
-    if isinstance(venv, VecNormalize) and venv.norm_obs and mean is not None:
-        venv.obs_rms.mean = mean.copy()
-        venv.obs_rms.var = var.copy()
-        venv.obs_rms.count = 1e6  # the data's statistics, not washed out by PPO's first batches
-    if ws.log_std is not None and hasattr(policy, "log_std"):
-        with torch.no_grad():
-            policy.log_std.fill_(ws.log_std)
-    value_loss = None
-    if ws.freeze_normalization and isinstance(venv, VecNormalize):
-        venv.training = False
-    if ws.value_epochs > 0:
-        # The critic on the discounted returns (of the learner's episodes when DAgger ran, as PPO will see).
-        source = learner_eps or episodes
-        returns = [_discounted(e["reward"], gamma) for e in source]
-        scale = 1.0
-        if isinstance(venv, VecNormalize) and venv.norm_reward:
-            all_r = np.concatenate(returns)
-            venv.ret_rms.mean = np.float64(0.0)
-            venv.ret_rms.var = np.float64(np.var(all_r))
-            venv.ret_rms.count = float(len(all_r))
-            scale = 1.0 / np.sqrt(venv.ret_rms.var + venv.epsilon)
-        target = np.concatenate(returns) * scale
-        value_loss = _fit_values(policy, norm(np.concatenate([e["obs"] for e in source])), target,
-                                 ws.value_epochs, ws, rng)
+    _hand_over(policy, venv, ws, mean, var)
+    value_loss = _fit_critic(policy, venv, ws, learner_eps or episodes, norm, gamma, rng) \
+        if ws.value_epochs > 0 else None
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        with open(out / "warm_start.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=WARM_START_FIELDS)
-            w.writeheader()
-            w.writerows(rows)
+        _write_rounds(Path(out), rows)
     summary = {"expert": ws.expert, "rounds": rows, "samples": rows[-1]["samples"], "value_loss": value_loss,
                "wall_s": round(time.monotonic() - t0, 1), "settings": dataclasses.asdict(ws)}
     if verbose:
         print(f"[warm start] done in {summary['wall_s']:.0f} s, {summary['samples']} samples", flush=True)
     return summary
+
+
+def _hand_over(policy, venv, ws: WarmStart, mean, var) -> None:
+    """What PPO starts from besides the cloned actor: the data's observation statistics in its ``VecNormalize``
+    (counted as 1e6 samples, so that PPO's first batches do not wash them out), the exploration's ``log_std``,
+    and the statistics frozen where asked."""
+    import torch   # torch: heavy, only an SB3 run needs it
+    from stable_baselines3.common.vec_env import VecNormalize   # SB3 loads torch: only an SB3 run needs it
+
+    if isinstance(venv, VecNormalize) and venv.norm_obs and mean is not None:
+        venv.obs_rms.mean = mean.copy()
+        venv.obs_rms.var = var.copy()
+        venv.obs_rms.count = 1e6
+    if ws.log_std is not None and hasattr(policy, "log_std"):
+        with torch.no_grad():
+            policy.log_std.fill_(ws.log_std)
+    if ws.freeze_normalization and isinstance(venv, VecNormalize):
+        venv.training = False
+
+
+def _fit_critic(policy, venv, ws: WarmStart, source: list[dict[str, Any]], norm, gamma: float, rng) -> float:
+    """Fit the critic to the discounted returns of ``source`` (the learner's episodes when DAgger ran, as PPO
+    will see them), scaled as ``VecNormalize`` will scale PPO's rewards; returns the last loss."""
+    from stable_baselines3.common.vec_env import VecNormalize   # SB3 loads torch: only an SB3 run needs it
+
+    returns = [_discounted(e["reward"], gamma) for e in source]
+    scale = 1.0
+    if isinstance(venv, VecNormalize) and venv.norm_reward:
+        all_r = np.concatenate(returns)
+        venv.ret_rms.mean = np.float64(0.0)
+        venv.ret_rms.var = np.float64(np.var(all_r))
+        venv.ret_rms.count = float(len(all_r))
+        scale = 1.0 / np.sqrt(venv.ret_rms.var + venv.epsilon)
+    target = np.concatenate(returns) * scale
+    return _fit_values(policy, norm(np.concatenate([e["obs"] for e in source])), target, ws.value_epochs, ws, rng)
+
+
+def _write_rounds(out: Path, rows: list[dict[str, Any]]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "warm_start.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=WARM_START_FIELDS)
+        w.writeheader()
+        w.writerows(rows)

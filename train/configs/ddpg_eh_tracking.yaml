@@ -4,8 +4,8 @@
 # Changed from ddpg_eh_analytic, and why: the tracking protocol's env (see ppo_eh_tracking_v2);
 # gamma 0.98 (a 2.5 s horizon at 0.05 s); action_rate_weight 0.1 (an action change at 0.05 s is
 # five of PPO's steps); no stop at the first success.
+extends: ddpg_eh_analytic.yaml
 ddpg:
-  env_id: EWIP-EH-v0
   env_kwargs:
     control_dt: 0.05
     relative_observation: true
@@ -20,8 +20,6 @@ ddpg:
     action_rate_weight: 0.1
     x_precision_weight: 0.5
     x_precision_scale: 0.1
-  backend: analytic
-  n_envs: 16
   wrappers:
     - reference_sampler: {paper_probability: 0.2}
     - start_states: {theta: 0.04, theta_dot: 0.1, x: 0.02}
@@ -29,20 +27,7 @@ ddpg:
     - push: {impulse: [0.01, 0.04], probability: 0.5}
     - observation_noise: {}
   n_timesteps: 500000             # ~11 min on one core (~800 env steps/s: 4 updates per 16 steps)
-  normalize: {norm_obs: true, norm_reward: false}
-  learning_rate_actor: 1.0e-4
-  learning_rate_critic: 1.0e-3
-  buffer_size: 1000000
   gamma: 0.98
-  batch_size: 256
-  tau: 0.005
-  learning_starts: 5000
-  train_freq: 1
-  gradient_steps: 4
-  noise_type: normal
-  noise_std: 0.1
-  policy_kwargs:
-    net_arch: [128, 128]
   eval_freq: 50000
   eval_episodes: 2
   checkpoint_freq: 100000

@@ -1,8 +1,8 @@
 # PPO-EH for the tracking protocol: any reference of the ReferenceFamily, with domain randomization,
 # trained on the batched analytic backend, judged in PyBullet (ewip_bullet.statistics.evaluate_policy).
 # Changed from ppo_eh_analytic, and why:
+extends: ppo_eh_analytic.yaml
 ppo:
-  env_id: EWIP-EH-v0
   env_kwargs:
     control_dt: 0.01
     relative_observation: true    # new: x - x_ref in place of x, 0 in place of phi. The dynamics depend on
@@ -12,7 +12,6 @@ ppo:
                                   # from the paper's eq. 28 (the MPC has a preview too): a move that starts
                                   # with a velocity step is announced before it starts, so the policy can
                                   # lean into it instead of falling at each first move
-  backend: analytic
   n_envs: 32
   wrappers:                       # new: the tracking protocol's task and its domain randomization
     - reference_sampler: {paper_probability: 0.2}   # the default family (holds 0.5-3 s, moves 0.3-3 m at
@@ -22,20 +21,8 @@ ppo:
     - push: {impulse: [0.01, 0.04], probability: 0.5}   # up to the robustness scenario's 0.04 N*s, mid-run
     - observation_noise: {}                             # the default sensor noise (NOISE_STD)
   n_timesteps: 30000000           # an upper bound: runs are cut by --max-minutes
-  normalize: {norm_obs: true, norm_reward: true}
-  learning_rate: 3.0e-4
-  gamma: 0.99
   n_steps: 128
   batch_size: 512
-  n_epochs: 10
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs:
-    log_std_init: -1.5
-    net_arch: {pi: [64, 64], vf: [64, 64]}
   eval_freq: 1000000              # changed from 100000: a PyBullet evaluation costs ~2 s of the one core
   eval_episodes: 2                # changed from 1: from rest and from start noise
   checkpoint_freq: 1000000

@@ -5,8 +5,8 @@
 #   ppo_eh_tracking (9.6 M steps, 24 min) survived the paper trajectory in PyBullet but lagged 0.3-1 m behind:
 #   with x_error_weight 0.75 and alive_bonus 0.3 the saturated cost is flat (tanh > 0.95) beyond ~0.5 m of
 #   error, so a lagging robot gets no gradient toward the reference.
+extends: ppo_eh_tracking.yaml
 ppo:
-  env_id: EWIP-EH-v0
   env_kwargs:
     control_dt: 0.01
     relative_observation: true    # new: x - x_ref in place of x, 0 in place of phi. The dynamics depend on
@@ -19,31 +19,4 @@ ppo:
     x_error_weight: 0.3           # changed from 0.75, with alive_bonus 0.5: the cost of a 1 m lag is 0.3 of a
     velocity_error_weight: 0.25   # saturation level of 0.5 (tanh 0.6), so the reward still rises as the lag shrinks
     alive_bonus: 0.5              # changed from 0.3 (the level the cost saturates at); a fall (50) = 100 steps
-  backend: analytic
-  n_envs: 32
-  wrappers:                       # new: the tracking protocol's task and its domain randomization
-    - reference_sampler: {paper_probability: 0.2}   # the default family (holds 0.5-3 s, moves 0.3-3 m at
-                                                    # 0.1-0.8 m/s, 1-3 segments); the paper trajectory 1 in 5
-    - start_states: {theta: 0.04, theta_dot: 0.1, x: 0.02}   # twice the evaluation's start noise
-    - robot_randomization: {bob_mass: [0.8, 1.2], ground_friction: [0.7, 1.3]}   # the robustness scenarios' range
-    - push: {impulse: [0.01, 0.04], probability: 0.5}   # up to the robustness scenario's 0.04 N*s, mid-run
-    - observation_noise: {}                             # the default sensor noise (NOISE_STD)
-  n_timesteps: 30000000           # an upper bound: runs are cut by --max-minutes
-  normalize: {norm_obs: true, norm_reward: true}
-  learning_rate: 3.0e-4
   gamma: 0.995                   # changed from 0.99: a 2 s horizon (catching up a lag takes seconds)
-  n_steps: 128
-  batch_size: 512
-  n_epochs: 10
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
-  use_sde: true
-  sde_sample_freq: 4
-  policy_kwargs:
-    log_std_init: -1.5
-    net_arch: {pi: [64, 64], vf: [64, 64]}
-  eval_freq: 1000000              # changed from 100000: a PyBullet evaluation costs ~2 s of the one core
-  eval_episodes: 2                # changed from 1: from rest and from start noise
-  checkpoint_freq: 1000000
-  stop_on_success: false          # changed: the paper trajectory is one member of the task, not the goal

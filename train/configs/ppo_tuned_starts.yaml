@@ -7,32 +7,6 @@
 # (the reference is unchanged, so a start at 2 m is "ahead" during the hold), which puts
 # those states in the data from the first update.
 # The reward as ppo_tuned_shaped.yaml (its comments say why); the rest as ppo_tuned.yaml.
+extends: ppo_tuned_shaped.yaml
 ppo:
-  env_id: EWIP-v0
-  env_kwargs:
-    control_dt: 0.01
-    x_error_weight: 0.15          # changed from the env's 0.75 (the paper's): see above
-    velocity_error_weight: 0.1    # changed from the env's 0.5 (the paper's): see above
-    saturate_cost: false          # changed from the env's true: see above
-  n_timesteps: 20000000
   start_x_range: [-0.5, 2.5]      # added: exploring starts, see above (evaluation still starts at x = 0)
-  n_envs: 8                       # changed from 1: more decorrelated data per update
-  vec_env: dummy                  # in-process: on 2 shared cores worker processes only add IPC
-  normalize: {norm_obs: true, norm_reward: true}  # changed: scale observations (mm errors vs ~20 rad
-                                  # wheel angle) and returns (the -50 fall vs <= 0.3 per step)
-  learning_rate: 3.0e-4           # changed from 1e-4: SB3's default, ~3x faster progress per update
-  gamma: 0.99
-  n_steps: 256                    # x 8 envs = 2048 steps per rollout
-  batch_size: 256
-  n_epochs: 10                    # changed from 3: more use of each (costly) rollout
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0                   # changed from 0.01: entropy bonus keeps the noise PPO is criticised for
-  use_sde: true                   # changed: state-dependent exploration held for 4 steps (40 ms):
-  sde_sample_freq: 4              # white noise at 100 Hz is filtered out by the plant, and jitters
-  policy_kwargs:
-    log_std_init: -1.0
-    net_arch: {pi: [64, 64], vf: [64, 64]}
-  eval_freq: 20000
-  checkpoint_freq: 200000
-  stop_on_success: true           # the aim: the first policy that completes the trajectory

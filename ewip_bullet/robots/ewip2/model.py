@@ -25,7 +25,7 @@ sum acts through the mean constraint; their vertical accelerations are neglected
 
 Inputs ``(tau_l, tau_r, f_in_l, f_in_r)`` as in :mod:`.sim`: each motor torque between its wheel and the body, each
 leg force between its leg and the body along the leg (a force pair on the leg's axis, so it does work only through
-l). With equal legs and equal inputs the model is the planar model (``ewip_bullet.model``) of one side, exactly.
+l). With equal legs and equal inputs the model is the planar model (``ewip_bullet.robots.ewip.model``) of one side, exactly.
 
 :func:`backend` generates ``d(q, u)/dt`` for numpy or JAX from the one derivation; :func:`linearize` gives the model
 about upright at any height, for the controllers.
@@ -82,6 +82,10 @@ def equations() -> dict:
     constants' symbols, in :func:`_param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
     ``forcing_full(q, u, a, p)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; ``constraints(q, u, p)`` (3×1,
     zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients on u: it is linear in u).
+
+    One function of ~95 lines on purpose: the derivation is one chain of sympy objects (symbols, frames, points,
+    bodies, loads, constraints) built in order and read top to bottom, as a derivation on paper is; split, each
+    part would take and return a dozen of them.
     """
     t = me.dynamicsymbols._t
     q = me.dynamicsymbols(" ".join(Q_NAMES))
@@ -369,7 +373,7 @@ def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[floa
              scrub_friction: float = SCRUB_FRICTION) -> tuple[np.ndarray, np.ndarray]:
     """Integrate from the 20-state ``state0`` for ``duration`` s (DOP853); returns ``(t, states)``, 20-states.
 
-    As ``ewip_bullet.model.simulate``: ``action_fn(t)`` gives ``(tau_l, tau_r, f_in_l, f_in_r)``, or pass a constant;
+    As ``ewip_bullet.robots.ewip.model.simulate``: ``action_fn(t)`` gives ``(tau_l, tau_r, f_in_l, f_in_r)``, or pass a constant;
     with ``breakpoints`` (the switching times of piecewise-constant inputs) the integrator restarts there and reads
     ``action_fn`` once per segment. ``scrub_friction`` as in :func:`derivatives`.
     """

@@ -1,6 +1,6 @@
 """Parameters of the two-wheeled extendable robot (EWIP2), derived from the planar robot's.
 
-Each side of the robot is the planar E-WIP of :class:`~ewip_bullet.params.EWIPParams`: its wheel, its link
+Each side of the robot is the planar E-WIP of :class:`~ewip_bullet.robots.ewip.params.EWIPParams`: its wheel, its link
 (the rod), its travel and its actuator limits. The body carries the two bobs: their mass, and as its pitch
 inertia their two pitch inertias, so that with equal legs and equal inputs the robot is two planar E-WIPs
 side by side. Only what the planar robot lacks is new here: the track width. Every other number is read
@@ -12,8 +12,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ... import checks
-from ...params import EWIPParams
+from ... import schema
+from ..ewip.params import EWIPParams
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class EWIP2Params:
     def __post_init__(self) -> None:
         if not isinstance(self.side, EWIPParams):
             raise TypeError(f"EWIP2Params.side must be an EWIPParams, got {type(self.side).__name__}")
-        checks.number(self.track_width, "EWIP2Params.track_width", lo=0.0, lo_open=True)
+        schema.number(self.track_width, "EWIP2Params.track_width", lo=0.0, lo_open=True)
         # The two bobs (one body) and the two wheels must not overlap.
         clearance = max(2 * self.side.bob_radius, self.side.wheel_width)
         if self.track_width <= clearance:

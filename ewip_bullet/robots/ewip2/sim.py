@@ -1,6 +1,6 @@
 """The two-wheeled robot in PyBullet: a floating base on a friction ground, on its own physics client.
 
-State vector (SI units). It extends the planar robot's (``ewip_bullet/sim.py``) to 3D: the planar x, z, θ,
+State vector (SI units). It extends the planar robot's (``ewip_bullet/robots/ewip/sim.py``) to 3D: the planar x, z, θ,
 φ and l keep their meaning, per side where there are two.
 
 =====  ===========  ==========================================================================
@@ -43,7 +43,7 @@ from typing import Sequence
 import numpy as np
 import pybullet
 
-from ...sim import _Client
+from ..ewip.sim import ClientOwner, _Client
 from .params import EWIP2Params
 from .urdf import JOINT_NAMES, SIDES, build_urdf
 
@@ -79,12 +79,89 @@ def rest_state(params: EWIP2Params = EWIP2Params(), l_l: float | None = None, l_
     return s
 
 
-class EWIP2Sim:
+def check_state(state: Sequence[float], params: EWIP2Params) -> np.ndarray:
+    """``state`` as a float array, checked to be a 20-state this robot can hold; a ``ValueError`` names what is not."""
+    state = np.asarray(state, dtype=float)
+    if state.shape != (STATE_DIM,):
+        raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
+    if not np.all(np.isfinite(state)):
+        bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(state))]
+        raise ValueError(f"state must be finite, got non-finite {', '.join(bad)}")
+    side = params.side
+    bounds = (
+        ("theta", -math.pi / 2, math.pi / 2, "open: the Euler rates are undefined at ±π/2"),
+        ("roll", -math.pi, math.pi, "closed"),
+        ("l_l", side.link_length_min, side.link_length_max, "the leg's travel"),
+        ("l_r", side.link_length_min, side.link_length_max, "the leg's travel"),
+    )
+    for name, lo, hi, why in bounds:
+        value = float(state[STATE_NAMES.index(name)])
+        inside = lo < value < hi if why.startswith("open") else lo <= value <= hi
+        if not inside:
+            raise ValueError(f"state {name}={value!r} is outside [{lo:g}, {hi:g}] ({why})")
+    return state
+
+
+def check_substeps(n_substeps) -> None:
+    """Refuse a step count that is not an integer >= 1."""
+    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
+        raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
+
+
+def base_from_state(state: np.ndarray):
+    """The floating base and joints that hold the 20-state ``state``, in any engine.
+
+    Returns ``(position, rot, v_base, omega, joints)``: the body's origin (its centre of mass) [m], its rotation
+    matrix (body to world), the origin's velocity [m/s] and the body's angular velocity [rad/s], both in the world
+    frame, and each joint's ``(q, q_dot)`` in :data:`~.urdf.JOINT_NAMES`' order (wheel angles relative to the leg).
+    """
+    (x, y, z, psi, theta, roll, phi_l, phi_r, l_l, l_r,
+     x_d, y_d, z_d, psi_d, theta_d, roll_d, phi_l_d, phi_r_d, l_l_d, l_r_d) = state.tolist()
+    rot = euler_matrix(psi, theta, roll)
+    # The body's origin (its centre of mass, PyBullet's base position) sits above the wheel-centre midpoint
+    # by the mean leg length along the body's z.
+    to_mid = rot @ np.array([0.0, 0.0, -(l_l + l_r) / 2])
+    omega = _euler_rates_to_omega(psi, theta, psi_d, theta_d, roll_d)
+    v_base = np.array([x_d, y_d, z_d]) - np.cross(omega, to_mid) - rot @ np.array([0.0, 0.0, -(l_l_d + l_r_d) / 2])
+    position = np.array([x, y, z]) - to_mid
+    joints = ((phi_l - theta, phi_l_d - theta_d), (phi_r - theta, phi_r_d - theta_d), (l_l, l_l_d), (l_r, l_r_d))
+    return position, rot, v_base, omega, joints
+
+
+def state_from_base(position, rot: np.ndarray, v_base, omega, joints) -> np.ndarray:
+    """The 20-state of a floating base and joints (:func:`base_from_state`'s inverse; ψ read back in (−π, π])."""
+    (a_l, a_l_d), (a_r, a_r_d), (l_l, l_l_d), (l_r, l_r_d) = joints
+    psi = math.atan2(rot[1, 0], rot[0, 0])
+    theta = math.asin(max(-1.0, min(1.0, -rot[2, 0])))
+    roll = math.atan2(rot[2, 1], rot[2, 2])
+    omega = np.array(omega)
+    to_mid = rot @ np.array([0.0, 0.0, -(l_l + l_r) / 2])
+    mid = np.array(position) + to_mid
+    v_mid = np.array(v_base) + np.cross(omega, to_mid) + rot @ np.array([0.0, 0.0, -(l_l_d + l_r_d) / 2])
+    # Euler rates from the angular velocity: in the yawed frame, ω = ψ̇ e_z + θ̇ e_y + roll̇ (cos θ, 0, −sin θ).
+    cp, sp = math.cos(psi), math.sin(psi)
+    w_x, w_y = cp * omega[0] + sp * omega[1], -sp * omega[0] + cp * omega[1]
+    theta_d = w_y
+    roll_d = w_x / math.cos(theta)
+    psi_d = omega[2] + roll_d * math.sin(theta)
+    return np.array([
+        mid[0], mid[1], mid[2], psi, theta, roll, theta + a_l, theta + a_r, l_l, l_r,
+        v_mid[0], v_mid[1], v_mid[2], psi_d, theta_d, roll_d, theta_d + a_l_d, theta_d + a_r_d, l_l_d, l_r_d,
+    ])
+
+
+def wheel_centres_from_base(position, rot: np.ndarray, legs, params: EWIP2Params) -> np.ndarray:
+    """World positions [m] of the left and right wheel centres, shape (2, 3), of a base pose and leg lengths."""
+    half = params.track_width / 2
+    return np.array([np.array(position) + rot @ np.array([0.0, sign * half, -l]) for (_, sign), l in zip(SIDES, legs)])
+
+
+class EWIP2Sim(ClientOwner):
     """A PyBullet world holding one two-wheeled robot, free in space, on a flat friction ground.
 
     Args:
         params: the robot; its URDF is generated from these values.
-        physics_dt: the physics step [s] (1 kHz by default, as the planar :class:`~ewip_bullet.sim.EWIPSim`).
+        physics_dt: the physics step [s] (1 kHz by default, as the planar :class:`~ewip_bullet.robots.ewip.sim.EWIPSim`).
         gui: open PyBullet's GUI instead of the headless DIRECT client (a ``RuntimeError`` on Linux without
             ``DISPLAY``: PyBullet would end the process).
 
@@ -148,43 +225,15 @@ class EWIP2Sim:
         """:func:`rest_state` of this robot."""
         return rest_state(self.params, l_l, l_r)
 
-    def _check_state(self, state: np.ndarray) -> None:
-        if state.shape != (STATE_DIM,):
-            raise ValueError(f"state must have shape ({STATE_DIM},), got {state.shape}")
-        if not np.all(np.isfinite(state)):
-            bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(state))]
-            raise ValueError(f"state must be finite, got non-finite {', '.join(bad)}")
-        side = self.params.side
-        bounds = (
-            ("theta", -math.pi / 2, math.pi / 2, "open: the Euler rates are undefined at ±π/2"),
-            ("roll", -math.pi, math.pi, "closed"),
-            ("l_l", side.link_length_min, side.link_length_max, "the leg's travel"),
-            ("l_r", side.link_length_min, side.link_length_max, "the leg's travel"),
-        )
-        for name, lo, hi, why in bounds:
-            value = float(state[STATE_NAMES.index(name)])
-            inside = lo < value < hi if why.startswith("open") else lo <= value <= hi
-            if not inside:
-                raise ValueError(f"state {name}={value!r} is outside [{lo:g}, {hi:g}] ({why})")
-
     def reset(self, state: Sequence[float]) -> np.ndarray:
         """Set the 20-state exactly and zero the clock; returns the state read back (ψ wrapped to (−π, π])."""
-        state = np.asarray(state, dtype=float)
-        self._check_state(state)
+        state = check_state(state, self.params)
         c = self._require_client()
-        (x, y, z, psi, theta, roll, phi_l, phi_r, l_l, l_r,
-         x_d, y_d, z_d, psi_d, theta_d, roll_d, phi_l_d, phi_r_d, l_l_d, l_r_d) = state.tolist()
-        rot = euler_matrix(psi, theta, roll)
-        # The body's origin (its centre of mass, PyBullet's base position) sits above the wheel-centre midpoint
-        # by the mean leg length along the body's z.
-        to_mid = rot @ np.array([0.0, 0.0, -(l_l + l_r) / 2])
-        omega = _euler_rates_to_omega(psi, theta, psi_d, theta_d, roll_d)
-        v_body = np.array([x_d, y_d, z_d]) - np.cross(omega, to_mid) - rot @ np.array([0.0, 0.0, -(l_l_d + l_r_d) / 2])
-        position = np.array([x, y, z]) - to_mid
+        position, _, v_base, omega, joints = base_from_state(state)
+        psi, theta, roll = state[3:6].tolist()
         orientation = c.getQuaternionFromEuler([roll, theta, psi])  # PyBullet's order is also Rz·Ry·Rx
         c.resetBasePositionAndOrientation(self.robot_id, position.tolist(), orientation)
-        c.resetBaseVelocity(self.robot_id, v_body.tolist(), omega.tolist())
-        joints = ((phi_l - theta, phi_l_d - theta_d), (phi_r - theta, phi_r_d - theta_d), (l_l, l_l_d), (l_r, l_r_d))
+        c.resetBaseVelocity(self.robot_id, v_base.tolist(), omega.tolist())
         for j, (q, q_d) in zip(self._joint_ids, joints):
             c.resetJointState(self.robot_id, j, targetValue=q, targetVelocity=q_d)
         self.time = 0.0
@@ -194,27 +243,10 @@ class EWIP2Sim:
         """The current 20-state (the table of this module)."""
         cid, robot = self.client_id, self.robot_id
         position, quaternion = pybullet.getBasePositionAndOrientation(robot, physicsClientId=cid)
-        v_body, omega = pybullet.getBaseVelocity(robot, physicsClientId=cid)
-        joints = pybullet.getJointStates(robot, self._joint_ids, physicsClientId=cid)
-        (a_l, a_l_d), (a_r, a_r_d), (l_l, l_l_d), (l_r, l_r_d) = ((j[0], j[1]) for j in joints)
+        v_base, omega = pybullet.getBaseVelocity(robot, physicsClientId=cid)
+        joints = [j[:2] for j in pybullet.getJointStates(robot, self._joint_ids, physicsClientId=cid)]
         rot = np.array(pybullet.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
-        psi = math.atan2(rot[1, 0], rot[0, 0])
-        theta = math.asin(max(-1.0, min(1.0, -rot[2, 0])))
-        roll = math.atan2(rot[2, 1], rot[2, 2])
-        omega = np.array(omega)
-        to_mid = rot @ np.array([0.0, 0.0, -(l_l + l_r) / 2])
-        mid = np.array(position) + to_mid
-        v_mid = np.array(v_body) + np.cross(omega, to_mid) + rot @ np.array([0.0, 0.0, -(l_l_d + l_r_d) / 2])
-        # Euler rates from the angular velocity: in the yawed frame, ω = ψ̇ e_z + θ̇ e_y + roll̇ (cos θ, 0, −sin θ).
-        cp, sp = math.cos(psi), math.sin(psi)
-        w_x, w_y = cp * omega[0] + sp * omega[1], -sp * omega[0] + cp * omega[1]
-        theta_d = w_y
-        roll_d = w_x / math.cos(theta)
-        psi_d = omega[2] + roll_d * math.sin(theta)
-        return np.array([
-            mid[0], mid[1], mid[2], psi, theta, roll, theta + a_l, theta + a_r, l_l, l_r,
-            v_mid[0], v_mid[1], v_mid[2], psi_d, theta_d, roll_d, theta_d + a_l_d, theta_d + a_r_d, l_l_d, l_r_d,
-        ])
+        return state_from_base(position, rot, v_base, omega, joints)
 
     def wheel_centres(self) -> np.ndarray:
         """World positions [m] of the left and right wheel centres, shape (2, 3), from the current base pose
@@ -223,9 +255,7 @@ class EWIP2Sim:
         position, quaternion = pybullet.getBasePositionAndOrientation(robot, physicsClientId=cid)
         rot = np.array(pybullet.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
         legs = [j[0] for j in pybullet.getJointStates(robot, self._joint_ids[2:], physicsClientId=cid)]
-        half = self.params.track_width / 2
-        return np.array([np.array(position) + rot @ np.array([0.0, sign * half, -l])
-                         for (_, sign), l in zip(SIDES, legs)])
+        return wheel_centres_from_base(position, rot, legs, self.params)
 
     # --------------------------------------------------------------- dynamics
     def clip_action(self, action: Sequence[float]) -> np.ndarray:
@@ -240,8 +270,7 @@ class EWIP2Sim:
 
     def step(self, action: Sequence[float], n_substeps: int = 1) -> None:
         """Hold ``action = (tau_l, tau_r, f_in_l, f_in_r)`` (clipped) for ``n_substeps`` physics steps."""
-        if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-            raise ValueError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
+        check_substeps(n_substeps)
         # A wheel joint's torque acts +tau on the wheel and -tau on its leg, which the prismatic joint passes
         # to the body: the motor sits between wheel and body. Order: left wheel, right wheel, left leg, right leg.
         forces = self.clip_action(action).tolist()
@@ -253,34 +282,16 @@ class EWIP2Sim:
             step(physicsClientId=cid)
         self.time += n_substeps * self.physics_dt
 
-    # -------------------------------------------------------------- lifecycle
-    @property
-    def client_id(self) -> int:
-        """The PyBullet physics-client id of this simulation (pass it as ``physicsClientId``)."""
-        if self._cid is None:
-            raise RuntimeError("this EWIP2Sim is closed")
-        return self._cid
-
-    def _require_client(self) -> _Client:
-        return _Client(self.client_id)
-
-    def close(self) -> None:
-        """Disconnect the physics client (idempotent)."""
-        if self._cid is not None:
-            cid, self._cid = self._cid, None
-            pybullet.disconnect(physicsClientId=cid)
-
-    def __enter__(self) -> "EWIP2Sim":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass
+    def apply_impulse_to_body(self, impulse: float) -> None:
+        """A horizontal impulse [N·s] on the body along its heading (> 0 pushes it forward), over the next
+        physics step (a push; the planar robot's is on its bob)."""
+        if not math.isfinite(impulse):
+            raise ValueError(f"impulse must be finite, got {impulse!r}")
+        c = self._require_client()
+        position, quaternion = c.getBasePositionAndOrientation(self.robot_id)
+        psi = pybullet.getEulerFromQuaternion(quaternion)[2]
+        force = [impulse / self.physics_dt * math.cos(psi), impulse / self.physics_dt * math.sin(psi), 0.0]
+        c.applyExternalForce(self.robot_id, -1, force, list(position), pybullet.WORLD_FRAME)
 
 
 def _euler_rates_to_omega(psi: float, theta: float, psi_d: float, theta_d: float, roll_d: float) -> np.ndarray:

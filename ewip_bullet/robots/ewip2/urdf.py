@@ -17,7 +17,7 @@ joint              type        meaning
 ``right_leg``      prismatic   the same at (0, −track/2, 0)
 =================  ==========  ===============================================================
 
-Each side is the planar robot's (``ewip_bullet/urdf.py``): the leg link is the planar rod, with its frame
+Each side is the planar robot's (``ewip_bullet/robots/ewip/urdf.py``): the leg link is the planar rod, with its frame
 at the wheel centre and its mass from there up along the rod, and the wheel is the planar wheel,
 colliding as a sphere of the wheel's radius (its contact point is then always right below the wheel
 centre, as the planar robot's). The body is the two bobs: their mass, their pitch inertia, their collision
@@ -31,7 +31,8 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from ...urdf import _COLORS, _collision, _inertial, _num, _vec, _visual
+from ..urdf_elements import COLORS as _COLORS, add_collision as _collision, add_inertial as _inertial
+from ..urdf_elements import add_visual as _visual, number as _num, vector as _vec
 from .params import EWIP2Params
 
 #: Names of the movable joints, in the order of the state's wheel angles and leg lengths
