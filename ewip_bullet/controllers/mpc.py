@@ -83,7 +83,7 @@ BACKENDS = ("daqp", "cvxpy")
 
 # DAQP's exit flags as CVXPY's DAQP interface reads them (cvxpy/reductions/solvers/qp_solvers/daqp_qpif.py),
 # so both backends report the same status; CVXPY raises SolverError on "solver_error", and so do we.
-_DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -2: cp.SOLVER_ERROR, -3: cp.UNBOUNDED,
+DAQP_STATUS = {1: cp.OPTIMAL, 2: cp.OPTIMAL, -1: cp.INFEASIBLE, -2: cp.SOLVER_ERROR, -3: cp.UNBOUNDED,
                 -4: cp.USER_LIMIT, -5: cp.SOLVER_ERROR, -6: cp.INFEASIBLE}
 
 
@@ -109,7 +109,7 @@ def condensed_matrices(Ad: np.ndarray, Bd: np.ndarray, horizon: int, control_hor
     return Phi, G
 
 
-class _DaqpQP:
+class DaqpQP:
     """A DPP problem's QP at DAQP's level, taken once from CVXPY's canonicalisation.
 
     ``problem.get_problem_data(cp.DAQP)`` gives the data CVXPY's DAQP interface passes to ``daqp.solve``.
@@ -317,7 +317,7 @@ class MPCController(Controller):
         self.problem = self._cvxpy_problem(self.qp)
 
         self._plan_index = np.minimum(np.arange(p), m - 1)  # the blocking T as row indices into the moves
-        self._fast: _DaqpQP | None = None  # backend "daqp": built on the first solve (that is its compile)
+        self._fast: DaqpQP | None = None  # backend "daqp": built on the first solve (that is its compile)
 
         self._fallback = LQRController(trajectory, params, self.control_dt)
         self.compile_time: float | None = None
@@ -494,13 +494,13 @@ class MPCController(Controller):
 
     def _solve_daqp(self, x0: np.ndarray, ref: np.ndarray, u_prev: np.ndarray) -> tuple[str, np.ndarray | None]:
         if self._fast is None:
-            self._fast = _DaqpQP(self.problem, [self._x0, self._ref, self._u_prev], [self._U, self._eps],
+            self._fast = DaqpQP(self.problem, [self._x0, self._ref, self._u_prev], [self._U, self._eps],
                                  self.solver_options)
         try:
             z, _, flag, info = self._fast.solve(np.concatenate([x0, ref, u_prev]))
         except Exception as exc:  # noqa: BLE001 — a failed solve must never stop the controller
             return f"error:{type(exc).__name__}", None
-        status = _DAQP_STATUS.get(int(flag), cp.SOLVER_ERROR)
+        status = DAQP_STATUS.get(int(flag), cp.SOLVER_ERROR)
         if status == cp.SOLVER_ERROR:  # what CVXPY raises for it, so both backends report it alike
             return "error:SolverError", None
         z = np.asarray(z, dtype=float)

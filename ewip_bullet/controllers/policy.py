@@ -37,14 +37,18 @@ import numpy as np
 
 from .. import schema
 from ..envs.jump import StepTerrain, step_observation
+from ..envs import EWIP2_ENV_IDS
 from ..robots.ewip.params import EWIPParams
+from ..robots.ewip2.learning import ACTION_DIM as VELOCITY_ACTION_DIM, VelocityPolicy
+from ..robots.ewip2.params import EWIP2Params
+from ..robots.ewip2.task import VelocityObservation
 from ..task import STATE_DIM, ActionFilter, Observation
 from ..trajectory import PAPER_TRAJECTORY, Trajectory
 from .base import Controller
 from .policy_folder import (FORMAT_VERSION, META_FILE, ONNX_FILE, SETTINGS_KEYS, WEIGHTS_FILE, ActorSpec,
                             Normalization, build_actor, check_folder, file_sha256, save_policy, settings_sha256)
 
-__all__ = ["PolicyController", "load_policy", "save_policy", "build_actor", "Normalization", "ActorSpec",
+__all__ = ["PolicyController", "policy_controller", "is_velocity_policy", "load_policy", "save_policy", "build_actor", "Normalization", "ActorSpec",
            "PickleRefusedError", "FORMAT_VERSION", "BACKENDS", "TRUST_PICKLE_ENV", "trusted", "pickle_refused",
            "rehash_policy"]
 
@@ -217,7 +221,39 @@ _JUMP_EXTRA = 3
 
 
 def _observation_dim(meta: dict[str, Any]) -> int:
+    if is_velocity_policy(meta):
+        return VelocityObservation(int(meta.get("error_history", 0))).dim
     return _observation_builder(meta).dim + (_JUMP_EXTRA if meta.get("env_id") == JUMP_ID else 0)
+
+
+def _action_dim(meta: dict[str, Any]) -> int:
+    return VELOCITY_ACTION_DIM if is_velocity_policy(meta) else 2
+
+
+def is_velocity_policy(meta: dict[str, Any]) -> bool:
+    """Whether ``policy.json`` is a two-wheeled velocity-task policy's (``EWIP2-Velocity-v0`` / ``-EH-v0``)."""
+    return meta.get("env_id") in EWIP2_ENV_IDS
+
+
+def policy_controller(policy: Policy, meta: dict[str, Any], normalization: Normalization | None = None,
+                      trajectory: Trajectory = PAPER_TRAJECTORY, params=None, backend: str = "torch",
+                      terrain=None):
+    """The controller of a trained ``policy`` for the robot its ``meta`` (``policy.json``) names: a
+    :class:`PolicyController` for the planar robot's envs, a
+    :class:`~ewip_bullet.robots.ewip2.learning.VelocityPolicy` for the two-wheeled velocity task
+    (``params`` then an ``EWIP2Params``; ``trajectory`` and ``terrain`` are the planar robot's)."""
+    robot = EWIP2Params if is_velocity_policy(meta) else EWIPParams
+    if params is not None and not isinstance(params, robot):
+        raise ValueError(f"this policy was trained on {meta.get('env_id')!r}, whose robot takes {robot.__name__}; "
+                         f"params is a {type(params).__name__}")
+    if is_velocity_policy(meta):
+        if terrain is not None:
+            raise ValueError(f"terrain= is for policies trained on {JUMP_ID}; this one was trained on "
+                             f"{meta.get('env_id')!r}")
+        return VelocityPolicy(policy, meta, normalization, params=EWIP2Params() if params is None else params,
+                              backend=backend)
+    return PolicyController(policy, meta, normalization, trajectory=trajectory,
+                            params=EWIPParams() if params is None else params, backend=backend, terrain=terrain)
 
 
 def _observation_builder(meta: dict[str, Any]) -> Observation:
@@ -250,15 +286,18 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
     return meta
 
 
-def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, params: EWIPParams = EWIPParams(),
+def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, params=None,
                 backend: str = "torch", trust_pickle: bool = False, terrain=None,
-                allow_unhashed: bool = False) -> PolicyController:
-    """Load a policy folder as a controller.
+                allow_unhashed: bool = False):
+    """Load a policy folder as a controller: a :class:`PolicyController` for the planar robot's envs, a
+    :class:`~ewip_bullet.robots.ewip2.learning.VelocityPolicy` for the two-wheeled velocity task
+    (:func:`policy_controller`).
 
     Args:
         path: the folder, or a file in it (``policy.json``; ``model.zip`` / ``.pkl`` only when trusted).
         trajectory: the reference to track (the paper's, which the policies were trained on, by default).
-        params: the robot (scales the normalised action to N·m and N).
+        params: the robot (scales the normalised action to N·m and N; default: the nominal one of the robot
+            the policy was trained on).
         backend: ``"torch"`` (``actor.safetensors``) or ``"onnx"`` (``policy.onnx`` with onnxruntime).
         terrain: for a policy trained on EWIP-Jump-v0, the step it meets (a ``StepTerrain``; default: its
             training env's), whose distance, height and clearance it observes.
@@ -304,8 +343,9 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
     if spec.layers[0] != dim:
         raise ValueError(f"{meta_path}: observation-size mismatch: the actor observes {spec.layers[0]} values, "
                          f"error_history {meta.get('error_history', 0)} implies {dim}")
-    if spec.layers[-1] != 2:
-        raise ValueError(f"{meta_path}: the actor outputs {spec.layers[-1]} values, the robot takes 2")
+    if spec.layers[-1] != _action_dim(meta):
+        raise ValueError(f"{meta_path}: the actor outputs {spec.layers[-1]} values, the robot takes "
+                         f"{_action_dim(meta)}")
     if "observation_dim" in meta and meta["observation_dim"] != spec.layers[0]:
         raise ValueError(f"{meta_path}: observation_dim {meta['observation_dim']!r} disagrees with the actor's "
                          f"{spec.layers[0]} inputs")
@@ -319,8 +359,8 @@ def load_policy(path: str | Path, trajectory: Trajectory = PAPER_TRAJECTORY, par
         onnx_policy = OnnxPolicy(onnx_path, dim)
         _check_backends_agree(torch_policy, onnx_policy, norm, dim, folder)
     policy: Policy = onnx_policy if backend == "onnx" else torch_policy
-    return PolicyController(policy, meta, norm, trajectory=trajectory, params=params, backend=backend,
-                            terrain=terrain)
+    return policy_controller(policy, meta, norm, trajectory=trajectory, params=params, backend=backend,
+                             terrain=terrain)
 
 
 #: Largest difference of the two backends' actions (in [-1, 1]) on the same observation: float32 rounding.
@@ -390,7 +430,7 @@ def _load_weights(weights_path: Path, spec: ActorSpec):
     return net
 
 
-def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> PolicyController:
+def _load_sb3(folder: Path, trajectory: Trajectory, params):
     """The pre-format-1 folder: SB3 ``model.zip`` (+ ``vecnormalize.pkl``). Trusted callers only."""
     import stable_baselines3  # several seconds to import, for the trusted pickle path only
 
@@ -403,7 +443,7 @@ def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> Polic
     if not zip_path.is_file():
         raise FileNotFoundError(f"{zip_path}: no such file")
     model = cls.load(zip_path, device="cpu", print_system_info=False)
-    dim = _observation_builder(meta).dim
+    dim = _observation_dim(meta)
     got = int(np.prod(model.observation_space.shape))
     if got != dim:
         raise ValueError(f"{zip_path}: observation-size mismatch: the model observes {got} values, "
@@ -417,5 +457,5 @@ def _load_sb3(folder: Path, trajectory: Trajectory, params: EWIPParams) -> Polic
             norm = Normalization(np.asarray(stats.obs_rms.mean, dtype=np.float64),
                                  np.asarray(stats.obs_rms.var, dtype=np.float64),
                                  float(stats.clip_obs), float(stats.epsilon))
-    return PolicyController(SB3Policy(model, norm), meta, norm, trajectory=trajectory, params=params,
-                            backend="sb3")
+    return policy_controller(SB3Policy(model, norm), meta, norm, trajectory=trajectory, params=params,
+                             backend="sb3")

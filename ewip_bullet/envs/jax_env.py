@@ -54,7 +54,7 @@ from gymnasium import spaces
 from .. import schema, task
 from ..limits import MAX_BANK, MAX_ROBOTS
 from ..robots.ewip.analytic import compiled_model, integrate, robot_constants, rolling_state
-from ..robots.ewip.model import _param_values
+from ..robots.ewip.model import param_values
 from ..robots.ewip.params import EWIPParams
 from ..task import Observation, Reward
 from ..trajectory import Trajectory, paper_trajectory, waypoint_velocity
@@ -148,7 +148,7 @@ class JaxEWIPEnv:
         self._durations = jnp.asarray([r.duration for r in refs])
         consts = [robot_constants(r) for r in robots]
         self._bank_c = {k: jnp.asarray([c[k] for c in consts]) for k in consts[0]}
-        self._bank_pv = jnp.asarray([_param_values(r) for r in robots])  # (B, 9)
+        self._bank_pv = jnp.asarray([param_values(r) for r in robots])  # (B, 9)
         self._fns = compiled_model(None, "jax")
         self._scale = jnp.asarray(self.action_scale)
 

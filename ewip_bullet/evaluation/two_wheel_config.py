@@ -30,8 +30,11 @@ __all__ = ["ROBOT", "MIN_DURATION", "CONTROLLER_KINDS", "FAMILIES", "PATH_SHAPES
 
 #: The ``robot`` key's value that makes a config the two-wheeled robot's.
 ROBOT = "ewip2"
-#: The controller kinds (:mod:`~ewip_bullet.robots.ewip2.control`'s classes).
-CONTROLLER_KINDS = ("lqr", "mpc")
+#: The controller kinds: :mod:`~ewip_bullet.robots.ewip2.control`'s classes, and a trained policy folder of the
+#: velocity task (:class:`~ewip_bullet.robots.ewip2.learning.VelocityPolicy`).
+CONTROLLER_KINDS = ("lqr", "mpc", "policy")
+#: A ``policy`` controller's options: its folder (required) and what runs its actor (``torch`` or ``onnx``).
+POLICY_OPTIONS = ("path", "backend")
 #: The command families of :func:`~ewip_bullet.robots.ewip2.commands.command_suite`, in its order.
 FAMILIES = tuple(command_suite(EWIP2Params()))
 #: The paths a config may name.
@@ -44,8 +47,9 @@ _NOT_OPTIONS = ("self", "commands", "params", "limits")
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """One controller: ``kind`` ``lqr`` or ``mpc``; ``options``: keyword arguments of its class
-    (``{horizon: 25, q: [...]}``)."""
+    """One controller: ``kind`` ``lqr`` or ``mpc``, with ``options`` the keyword arguments of its class
+    (``{horizon: 25, q: [...]}``); or ``policy``, a policy trained on ``EWIP2-Velocity-v0`` / ``-EH-v0``, with
+    ``options`` ``{path: <policy folder>, backend: torch | onnx}``."""
 
     name: str = field(metadata={"non_empty": True})
     kind: str = field(metadata={"choices": CONTROLLER_KINDS})
@@ -131,12 +135,36 @@ def _controller_class(kind: str):
 
 
 def _check_options(spec: ControllerSpec, where: str) -> None:
-    """Options must be keyword arguments of the controller's class, other than what the evaluation gives it."""
+    """Options must be keyword arguments of the controller's class, other than what the evaluation gives it (a
+    policy's: :data:`POLICY_OPTIONS`, its folder required)."""
+    if spec.kind == "policy":
+        unknown = sorted(set(spec.options) - set(POLICY_OPTIONS))
+        if unknown:
+            raise ValueError(f"{where} ({spec.name}): unknown option(s) {unknown} for kind policy; "
+                             f"allowed: {list(POLICY_OPTIONS)}")
+        if not isinstance(spec.options.get("path"), str) or not spec.options["path"]:
+            raise ValueError(f"{where} ({spec.name}): kind policy needs options.path, the policy folder")
+        return
     allowed = set(inspect.signature(_controller_class(spec.kind)).parameters) - set(_NOT_OPTIONS)
     unknown = sorted(set(spec.options) - allowed)
     if unknown:
         raise ValueError(f"{where} ({spec.name}): unknown option(s) {unknown} for kind {spec.kind}; "
                          f"allowed: {sorted(allowed)}")
+
+
+def _load_velocity_policy(spec: ControllerSpec, params: EWIP2Params):
+    """A ``policy`` controller's folder, loaded; one trained on another task is refused by name."""
+    from ..controllers.policy import is_velocity_policy, load_policy  # imported on use: torch
+
+    path = Path(spec.options["path"])
+    try:
+        controller = load_policy(path, params=params, backend=spec.options.get("backend", "torch"))
+    except (FileNotFoundError, ValueError) as err:
+        raise ValueError(f"controller {spec.name!r}: {err}") from err
+    if not is_velocity_policy(controller.meta):
+        raise ValueError(f"controller {spec.name!r}: {path} was trained on {controller.meta.get('env_id')!r}, not "
+                         f"the two-wheeled velocity task (EWIP2-Velocity-v0 / -EH-v0)")
+    return controller
 
 
 def build_controllers(config: TwoWheelConfig, params: EWIP2Params = EWIP2Params()) -> list:
@@ -145,10 +173,14 @@ def build_controllers(config: TwoWheelConfig, params: EWIP2Params = EWIP2Params(
     placeholder = command_suite(params)["hold"]
     out = []
     for spec in config.controllers:
-        try:
-            controller = _controller_class(spec.kind)(placeholder, params, **spec.options)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"controller {spec.name!r}: bad options {spec.options}: {err}") from err
+        if spec.kind == "policy":
+            controller = _load_velocity_policy(spec, params)
+            controller.commands = placeholder
+        else:
+            try:
+                controller = _controller_class(spec.kind)(placeholder, params, **spec.options)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"controller {spec.name!r}: bad options {spec.options}: {err}") from err
         controller.name = spec.name
         out.append(controller)
     return out

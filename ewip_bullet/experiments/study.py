@@ -150,7 +150,7 @@ def _load_yaml(path: Path, what: str, extends: bool = False) -> Any:
         raise StudyError(str(e)) from None
 
 
-def _display_path(path: Path) -> str:
+def display_path(path: Path) -> str:
     """``path`` relative to the working directory where it lies below it, else absolute."""
     try:
         return str(path.resolve().relative_to(Path.cwd().resolve()))
@@ -198,7 +198,7 @@ def load_study(path: str | Path, out: str | Path) -> Study:
                                var.overrides)
         merged = deep_merge(base, overrides)
         try:
-            parse_config(merged, source=f"{where} ({_display_path(config_path)} + overrides)")
+            parse_config(merged, source=f"{where} ({display_path(config_path)} + overrides)")
         except ConfigError as e:
             raise StudyError(str(e)) from None
         if var.seeds is not None:
@@ -336,7 +336,7 @@ def summary_row(run: Run, result: dict[str, Any] | None) -> dict[str, Any]:
     if minutes is None and result is not None:
         minutes = round(result["wall_s"] / 60, 2)
     return {
-        "variant": run.variant, "seed": run.seed, "config": _display_path(run.config_path),
+        "variant": run.variant, "seed": run.seed, "config": display_path(run.config_path),
         "overrides": json.dumps(run.overrides, sort_keys=True), "status": status, "action": run.action,
         "env_steps": summ.get("env_steps", meta.get("num_timesteps")), "episodes": summ.get("episodes"),
         "minutes": minutes,
@@ -346,7 +346,7 @@ def summary_row(run: Run, result: dict[str, Any] | None) -> dict[str, Any]:
         "return": _float(last.get("return")),
         "first_success_steps": first.get("env_steps"), "best_success_rms_x_error": best.get("tracking_rms_x"),
         "mean_max_reward": _float(summ.get("mean_max_reward")),
-        "run_dir": _display_path(run.run_dir), "log": _display_path(run.log_path) if run.log_path.exists() else "",
+        "run_dir": display_path(run.run_dir), "log": display_path(run.log_path) if run.log_path.exists() else "",
     }
 
 
@@ -474,7 +474,7 @@ def _run_study(study: Study, out: Path, address: str | None, max_concurrent: int
     rows = [summary_row(r, results.get(i)) for i, r in enumerate(study.runs)]
     write_summary_csv(out / "summary.csv", rows)
     failed = [rows[i] for i in order if rows[i]["status"] not in DONE_STATUSES]
-    record = {"name": study.name, "study_file": _display_path(study.path), "study": study.spec,
+    record = {"name": study.name, "study_file": display_path(study.path), "study": study.spec,
               "out": str(out), "ray_address": ray_address or None, "requested_address": address,
               "max_concurrent": max_concurrent, "only": None if only is None else
               [f"{study.runs[i].variant}:{study.runs[i].seed}" for i in only], "started": started, "ended": _now(),
@@ -519,5 +519,5 @@ def print_plan(study: Study, only: list[int] | None = None) -> None:
     print(f"[study] {study.name}: {len(study.runs)} runs ({study.num_cpus:g} CPU each)"
           + (f"; --only selects {len(order)}, in this order" if only is not None else ""))
     for r in (study.runs[i] for i in order):
-        print(f"  {r.action:6s} {r.variant}/seed_{r.seed}  {_display_path(r.config_path)}"
-              f"  overrides={json.dumps(r.overrides, sort_keys=True)}  -> {_display_path(r.run_dir)}")
+        print(f"  {r.action:6s} {r.variant}/seed_{r.seed}  {display_path(r.config_path)}"
+              f"  overrides={json.dumps(r.overrides, sort_keys=True)}  -> {display_path(r.run_dir)}")

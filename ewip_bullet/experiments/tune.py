@@ -65,7 +65,7 @@ from ..statistics.episodes import EvalPlan, evaluate_policy
 from ..statistics.tables import EPISODE_FIELDS, write_table
 from ..training.runstate import write_json_atomic
 from .space import TuneError, point_hash, trial_config
-from .study import _display_path, init_ray, log_tail
+from .study import display_path, init_ray, log_tail
 from .trials import ENDED, TrialTable, read_trials, write_trials
 from .tune_report import write_report
 from .tune_spec import JudgeSpec, Tune, Variant
@@ -200,7 +200,7 @@ def _tracker(table: TrialTable, variant: Variant, by_point: dict[str, int]):
                 by_point[h] = max([r["trial"] for r in table.of(variant.name)] + [-1]) + 1
             old = next((r for r in table.of(variant.name) if r["trial"] == by_point[h]), None)
             return old or {"variant": variant.name, "trial": by_point[h], "status": "running",
-                           "run_dir": _display_path(variant.folder / h), "env_steps": 0, "score": None,
+                           "run_dir": display_path(variant.folder / h), "env_steps": 0, "score": None,
                            "success": None, "rms_x_error": None, "judged": False, "minutes": None,
                            "settings": point, "results": []}
 
@@ -357,10 +357,10 @@ def _record(tune: Tune, address: str | None, max_concurrent: int, only: list[str
         old = {}
     runs = old.get("invocations", []) + [{"started": _now(), "address": address, "max_concurrent": max_concurrent,
                                           "only": only, "python": sys.executable}]
-    write_json_atomic(path, {"name": tune.name, "tune_file": _display_path(tune.path), "tune": tune.raw,
+    write_json_atomic(path, {"name": tune.name, "tune_file": display_path(tune.path), "tune": tune.raw,
                              "sampler": "optuna TPESampler", "sampler_seed": tune.spec.sampler_seed,
                              "scheduler": "ASHA", "metric": f"{METRIC} = success rate - mean RMS x error [m] - 2 x fall rate",
-                             "variants": {v.name: {"config": _display_path(v.config_path),
-                                                   "space": _display_path(v.space_path), "budget": v.budget}
+                             "variants": {v.name: {"config": display_path(v.config_path),
+                                                   "space": display_path(v.space_path), "budget": v.budget}
                                           for v in tune.variants},
                              "invocations": runs})

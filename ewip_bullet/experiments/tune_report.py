@@ -14,7 +14,7 @@ import yaml
 
 from ..statistics.tables import write_table
 from .space import TuneError, trial_config
-from .study import _display_path
+from .study import display_path
 from .trials import ENDED, read_trials
 from .tune_spec import Tune, Variant
 
@@ -72,9 +72,9 @@ def write_best(tune: Tune, folder: Path, force: bool = False) -> list[Path]:
         if path.exists() and not force:
             raise TuneError(f"{path} exists; pass --force to replace it")
         header = (f"# The best of {sum(r['variant'] == v.name for r in rows)} trials of the tune {tune.name} "
-                  f"({_display_path(tune.path)}), trial {best['trial']}:\n# score {best['score']:.4f} (success "
+                  f"({display_path(tune.path)}), trial {best['trial']}:\n# score {best['score']:.4f} (success "
                   f"{best['success']:.2f}, mean RMS x error {best['rms_x_error']:.4f} m over {tune.spec.judge.starts} "
-                  f"PyBullet starts).\n# A variant of {_display_path(v.config_path)}; searched: "
+                  f"PyBullet starts).\n# A variant of {display_path(v.config_path)}; searched: "
                   f"{', '.join(d.key for d in v.dims)}.\n")
         path.write_text(header + yaml.safe_dump(config, sort_keys=False))
         written.append(path)
@@ -165,4 +165,4 @@ def print_plan(tune: Tune) -> None:
     for v in tune.variants:
         ended = sum(r["variant"] == v.name and r["status"] in ENDED for r in rows)
         print(f"  {v.name:10s} {v.algo:5s} budget {v.budget:,} steps  {len(v.dims)} settings searched "
-              f"({', '.join(d.key for d in v.dims)})  {ended} ended  -> {_display_path(v.folder)}")
+              f"({', '.join(d.key for d in v.dims)})  {ended} ended  -> {display_path(v.folder)}")

@@ -13,7 +13,7 @@ from typing import Any
 from ..schema import deep_merge, load_yaml_file, parse_dataclass
 from ..training.config import ConfigError, parse_config
 from .space import Dimension, TuneError, check_space, parse_space
-from .study import _display_path
+from .study import display_path
 
 __all__ = ["JudgeSpec", "TuneVariantSpec", "TuneSpec", "Variant", "Tune", "load_tune"]
 
@@ -103,7 +103,7 @@ def load_tune(path: str | Path, out: str | Path) -> Tune:
         if space_algo != algo:
             raise TuneError(f"{where}: the space {space_path} is for {space_algo}, the config for {algo}")
         try:
-            cfg = parse_config(base, source=f"{where} ({_display_path(config_path)})")
+            cfg = parse_config(base, source=f"{where} ({display_path(config_path)})")
         except ConfigError as err:
             raise TuneError(str(err)) from None
         if cfg.learner != "jax":

@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any, Union
 
 from .. import schema
-from ..envs import ENV_IDS, JUMP_ENV_ID, EnvSpec, EWIPEnv
+from ..envs import ENV_IDS, EWIP2_ENV_IDS, JUMP_ENV_ID, EnvSpec, EWIPEnv
 from ..envs.jax_env import JaxEWIPEnv
 from ..envs.vector import EWIPVectorEnv
 from ..envs.wrappers import check_wrapper_specs
@@ -306,15 +306,18 @@ def _check_combinations(algo: str, s: RunSettings, hp: dict[str, Any], warm_star
     def refuse(msg: str) -> None:
         raise ConfigError(f"{where}: {msg}")
 
-    known_envs = sorted(ENV_IDS) + [JUMP_ENV_ID]
+    known_envs = sorted(ENV_IDS) + [JUMP_ENV_ID] + sorted(EWIP2_ENV_IDS)
     if s.env_id not in known_envs:
         refuse(f"env_id must be an E-WIP env, one of {known_envs}; got {s.env_id!r}")
     if "backend" in s.env_kwargs:
         refuse("choose the backend with the run key 'backend', not env_kwargs")
-    try:   # the env's settings checked as the envs check them, without building one
-        EnvSpec.from_kwargs(s.env_id, **{k: v for k, v in s.env_kwargs.items() if k not in ENV_OWN_KWARGS})
-    except (TypeError, ValueError) as err:
-        refuse(f"env_kwargs: {err}")
+    if s.env_id in EWIP2_ENV_IDS:
+        _check_velocity_task(s, warm_start, refuse)
+    else:
+        try:   # the env's settings checked as the envs check them, without building one
+            EnvSpec.from_kwargs(s.env_id, **{k: v for k, v in s.env_kwargs.items() if k not in ENV_OWN_KWARGS})
+        except (TypeError, ValueError) as err:
+            refuse(f"env_kwargs: {err}")
     if algo in ("ppo", "sac") and s.noise_type is not None:
         refuse(f"noise_type is for DDPG/TD3 ({algo.upper()} explores with its own policy)")
     if s.env_id == JUMP_ENV_ID and (s.backend != "pybullet" or s.learner != "sb3"):
@@ -331,6 +334,26 @@ def _check_combinations(algo: str, s: RunSettings, hp: dict[str, Any], warm_star
     act = (hp.get("policy_kwargs") or {}).get("activation_fn")
     if s.learner == "sb3" and act is not None and act not in _ACTIVATIONS:
         refuse(f"policy_kwargs.activation_fn must be one of {_ACTIVATIONS}, got {act!r}")
+
+
+def _check_velocity_task(s: RunSettings, warm_start: Any, refuse) -> None:
+    """The two-wheeled velocity task's rules: Stable-Baselines3 in PyBullet (the jitted learner's JAX env is the
+    planar robot's), its disturbances as the env's own arguments (``push``, ``terrain``, ``reset_noise_scale``;
+    the wrappers are the planar robot's), and ``env_kwargs`` as the env checks them (one env built and closed)."""
+    if s.learner != "sb3" or s.backend != "pybullet":
+        refuse(f"{s.env_id} trains with learner: sb3 and backend: pybullet (the JAX env and the analytic model are "
+               f"the planar robot's)")
+    if s.wrappers:
+        refuse(f"wrappers are the planar robot's; {s.env_id} takes its disturbances as env_kwargs (push, terrain, "
+               f"reset_noise_scale)")
+    if warm_start is not None:
+        refuse(f"warm_start's experts are the planar robot's, not {s.env_id}'s")
+    from ..envs.ewip2_env import EWIP2VelocityEnv   # builds a PyBullet world: only for this task's configs
+
+    try:
+        EWIP2VelocityEnv(**{**EWIP2_ENV_IDS[s.env_id], **s.env_kwargs}).close()
+    except (TypeError, ValueError) as err:
+        refuse(f"env_kwargs: {err}")
 
 
 def check_learner_values(algo: str, hp: dict[str, Any], learner: str, where: str) -> None:

@@ -22,7 +22,7 @@ from ..controllers.policy import PolicyController, load_policy
 from .config import ConfigError, TrainConfig
 from .export import export_policy
 from .runfolder import OpenedRun, close_run, open_run
-from .runlog import EPISODE_FIELDS, EVAL_FIELDS, append_rows, evaluate_paper, success_key
+from .runlog import append_rows, training_task
 from .summary import report, write_summary
 
 #: Env options that change what an observation means: a source policy must have the config's.
@@ -134,6 +134,7 @@ class Run:
 
     def __init__(self, cfg: TrainConfig, seed: int, out: Path, opened: OpenedRun, options: RunOptions) -> None:
         self.cfg, self.seed, self.out, self.options = cfg, int(seed), Path(out), options
+        self.task = training_task(cfg.env_id)   # what this env's runs log and how they are judged
         self.meta, self.state, self.ckpt = opened.meta, opened.state, opened.ckpt
         self.done_steps, self.segment, self.env_info = opened.done_steps, opened.segment, opened.env_info
         #: What the data-only actor of each saved model records.
@@ -159,7 +160,7 @@ class Run:
 
     def log_episodes(self, rows: list[dict[str, Any]]) -> None:
         """Append finished training episodes to ``episodes.csv``."""
-        append_rows(self.out / "episodes.csv", EPISODE_FIELDS, rows)
+        append_rows(self.out / "episodes.csv", self.task.episode_fields, rows)
 
     # ----------------------------------------------------------------------------- while learning
 
@@ -181,13 +182,14 @@ class Run:
         return stop
 
     def _evaluate(self, learner: Learner, steps: int) -> bool:
-        """Evaluate the model on the paper trajectory in PyBullet, log it, keep the best models. True: stop."""
-        state, cfg = self.state, self.cfg
+        """Evaluate the model (the task's evaluation: the paper trajectory, or the command suite) in PyBullet,
+        log it, keep the best models. True: stop."""
+        state, cfg, task = self.state, self.cfg, self.task
         controller = learner.controller(self.model_meta("eval_model", steps))
-        res = evaluate_paper(controller, cfg.env_id, cfg.env_kwargs, cfg.eval_episodes)
+        res = task.evaluate(controller, cfg.env_id, cfg.env_kwargs, cfg.eval_episodes)
         res = self.last_evaluation = {"timesteps": steps, "episodes": state.episodes,
                                       "wall_s": round(state.wall_s, 2), **res}
-        append_rows(self.out / "evaluations.csv", EVAL_FIELDS, [res])
+        append_rows(self.out / "evaluations.csv", task.eval_fields, [res])
         keep = []
         if state.best_eval is None or res["return"] > state.best_eval["return"]:
             state.best_eval = res
@@ -196,16 +198,16 @@ class Run:
             if state.first_success is None:
                 state.first_success = res
                 keep.append("first_success")
-            if state.best_success is None or success_key(res) < success_key(state.best_success):
+            if state.best_success is None or task.success_key(res) < task.success_key(state.best_success):
                 state.best_success = res
                 keep.append("best_success")
         for name in keep:
             learner.save_model(self.out / name, self.model_meta(name, steps))
         if self.options.verbose:
+            figures = " ".join(f"{k}={res[k]:+.3f}" for k in task.success_figures)
             print(f"[eval] steps={res['timesteps']} episodes={res['episodes']} wall={res['wall_s']:.0f}s "
-                  f"return={res['return']:.2f} len={res['length']} fell={res['fell']} "
-                  f"final_err={res['final_error_x']:+.3f} rms={res['tracking_rms_x']:.3f} success={res['success']}",
-                  flush=True)
+                  f"return={res['return']:.2f} len={res['length']} fell={res['fell']} {figures} "
+                  f"success={res['success']}", flush=True)
         if cfg.stop_on_success and res["success"]:
             print("[eval] success: stopping (stop_on_success)", flush=True)
             return True

@@ -7,13 +7,15 @@ from __future__ import annotations
 import csv
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from ..envs import ENV_IDS, JUMP_ENV_ID, JUMP_ENV_KWARGS
+from ..envs import ENV_IDS, EWIP2_ENV_IDS, JUMP_ENV_ID, JUMP_ENV_KWARGS
 from ..evaluation.metrics import metrics
+from ..robots.ewip2 import learning as velocity
 from ..runner import run_episode
 from ..task import SUCCESS_TOLERANCE, control_steps, is_success
 from ..trajectory import PAPER_TRAJECTORY
@@ -116,3 +118,37 @@ def evaluate_paper(controller, env_id: str, env_kwargs: dict[str, Any], eval_epi
     total, n, rms, fell, err, ok = (np.mean([e[i] for e in episodes]) for i in range(6))
     return {"return": float(total), "length": int(round(n)), "fell": int(any(e[3] for e in episodes)),
             "final_error_x": float(err), "tracking_rms_x": float(rms), "success": int(all(e[5] for e in episodes))}
+
+
+@dataclass(frozen=True)
+class TrainingTask:
+    """What a training run logs and judges of its env's task, for either learner: the reward terms the env
+    reports (their episode sums go to ``episodes.csv``, with the RMS of ``episode_error`` as ``episode_rms``),
+    the columns of ``evaluations.csv``, the evaluation (``evaluate(controller, env_id, env_kwargs,
+    eval_episodes)``), the order of successful evaluations and the figures a summary keeps of one."""
+
+    reward_terms: tuple[str, ...]
+    episode_error: str
+    episode_rms: str
+    eval_fields: tuple[str, ...]
+    evaluate: Callable[..., dict[str, Any]]
+    success_key: Callable[[dict[str, Any]], tuple]
+    success_figures: tuple[str, ...]
+
+    @property
+    def episode_fields(self) -> tuple[str, ...]:
+        return ("episode", "timesteps", "wall_s", "return", "length", "terminated", self.episode_rms,
+                *self.reward_terms)
+
+
+#: The planar robot's tasks (EWIP-v0, EWIP-EH-v0, EWIP-Jump-v0): the paper trajectory.
+PLANAR_TASK = TrainingTask(REWARD_TERMS, "tracking_error_x", "tracking_rms_x", EVAL_FIELDS, evaluate_paper,
+                           success_key, ("tracking_rms_x", "final_error_x"))
+#: The two-wheeled robot's velocity task (EWIP2-Velocity-v0, -EH-v0): the command suite.
+VELOCITY_TASK = TrainingTask(velocity.REWARD_TERMS, velocity.EPISODE_ERROR, "tracking_rms_v", velocity.EVAL_FIELDS,
+                             velocity.evaluate, velocity.success_key, ("rms_v", "rms_omega", "rms_h"))
+
+
+def training_task(env_id: str) -> TrainingTask:
+    """The :class:`TrainingTask` of a config's ``env_id``."""
+    return VELOCITY_TASK if env_id in EWIP2_ENV_IDS else PLANAR_TASK

@@ -20,7 +20,7 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-from ..controllers.policy import PolicyController, SB3Policy, save_policy
+from ..controllers.policy import PolicyController, SB3Policy, policy_controller, save_policy
 from ..envs import ENV_IDS
 from ..envs.vector import EWIPVectorEnv
 from .callbacks import EpisodeLogger, RunCallback
@@ -149,7 +149,7 @@ class SB3Learner:
         self.model, self.venv, self.out, self.state = model, venv, run.out, run.state
         self.resumed = run.ckpt is not None
         self.options = run.options
-        self.episodes = EpisodeLogger(run.out / "episodes.csv", run.state)
+        self.episodes = EpisodeLogger(run.out / "episodes.csv", run.state, run.task)
         self._learned = False
 
     @property
@@ -166,11 +166,11 @@ class SB3Learner:
                          reset_num_timesteps=not self.resumed, progress_bar=progress_bar,
                          log_interval=1 if run.cfg.algo == "ppo" else 10)
 
-    def controller(self, meta: dict[str, Any]) -> PolicyController:
-        """The live model behind the shipped policy's controller: the observation it builds, the training
-        envs' normalisation statistics as they stand, ``model.predict``."""
+    def controller(self, meta: dict[str, Any]):
+        """The live model behind the shipped policy's controller (:func:`policy_controller`: the robot's): the
+        observation it builds, the training envs' normalisation statistics as they stand, ``model.predict``."""
         norm = observation_normalization(self.venv)
-        return PolicyController(SB3Policy(self.model, norm), meta, normalization=norm)
+        return policy_controller(SB3Policy(self.model, norm), meta, normalization=norm)
 
     def save_model(self, folder: Path, meta: dict[str, Any]) -> None:
         save_model_dir(self.model, folder, meta)

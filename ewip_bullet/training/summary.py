@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .runfolder import load_json
-from .runlog import success_key
+from .runlog import training_task
 from .runstate import write_json_atomic
 
 #: Episodes averaged for the "mean max reward" column (MATLAB RL Toolbox's default
@@ -48,10 +48,10 @@ def write_summary(run_dir: Path) -> dict[str, Any]:
     eps = _read_csv(run_dir / "episodes.csv")
     evals = _read_csv(run_dir / "evaluations.csv")
     returns = [float(r["return"]) for r in eps]
+    task = training_task(str(meta.get("env_id", "")))
     first = next((e for e in evals if int(e["success"])), None)
     successes = [e for e in evals if int(e["success"])]
-    best_success = min(successes, key=lambda e: success_key(_floats(e, "final_error_x", "tracking_rms_x")),
-                       default=None)
+    best_success = min(successes, key=lambda e: task.success_key(_floats(e, *task.success_figures)), default=None)
     best_eval = max(evals, key=lambda e: float(e["return"])) if evals else None
     summary = {
         "variant": meta.get("variant"), "algo": meta.get("algo"), "config": meta.get("config_path"),
@@ -67,11 +67,9 @@ def write_summary(run_dir: Path) -> dict[str, Any]:
         "best_eval_return": float(best_eval["return"]) if best_eval else None,
         "first_success": None if first is None else {
             "env_steps": int(first["timesteps"]), "episodes": int(first["episodes"]),
-            "wall_clock_min": round(float(first["wall_s"]) / 60, 2),
-            "tracking_rms_x": float(first["tracking_rms_x"]), "final_error_x": float(first["final_error_x"])},
+            "wall_clock_min": round(float(first["wall_s"]) / 60, 2), **_floats(first, *task.success_figures)},
         "best_success": None if best_success is None else {
-            "env_steps": int(best_success["timesteps"]), "tracking_rms_x": float(best_success["tracking_rms_x"]),
-            "final_error_x": float(best_success["final_error_x"])},
+            "env_steps": int(best_success["timesteps"]), **_floats(best_success, *task.success_figures)},
         "status": meta.get("status"),
     }
     write_json_atomic(run_dir / "summary.json", summary)

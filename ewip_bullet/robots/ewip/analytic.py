@@ -61,7 +61,7 @@ STATE_DIM = 10
 _THETA_LIMIT = np.pi / 2
 
 
-_PARAM_NAMES = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")  # model._param_values' order
+_PARAM_NAMES = ("m_w", "m_r", "m_p", "R_w", "I_w", "I_r", "I_p", "L_r", "g")  # model.param_values' order
 
 
 @lru_cache(maxsize=8)
@@ -72,7 +72,7 @@ def compiled_model(params: EWIPParams | None, module: str = "numpy") -> dict[str
     fast path). ``accel(θ, l, θ̇, l̇, τ, F_in)`` and ``accel_push(…, Fx, Fz)`` (an external
     force [N] on the bob centre, world frame) return ``[ẍ, θ̈, l̈, sin θ, cos θ]``;
     ``minv_theta(θ, l)`` and ``minv_l(θ, l)`` return the columns M(q)⁻¹ e_θ and M(q)⁻¹ e_l.
-    With ``None`` every function takes the nine model parameters (``model._param_values``'
+    With ``None`` every function takes the nine model parameters (``model.param_values``'
     order) as extra trailing arguments, scalars or (N,) arrays. ``module="jax"`` generates the
     same expressions for ``jax.numpy`` (the JAX env's dynamics: one sympy source for both).
     """
@@ -81,7 +81,7 @@ def compiled_model(params: EWIPParams | None, module: str = "numpy") -> dict[str
     syms = tuple(s[n] for n in _PARAM_NAMES)
     mass, forcing = eq["mass_matrix"], eq["forcing"]
     if params is not None:
-        values = dict(zip(syms, model._param_values(params)))
+        values = dict(zip(syms, model.param_values(params)))
         mass, forcing = mass.subs(values), forcing.subs(values)
         syms = ()
     th, l = s["theta"], s["l"]
@@ -348,7 +348,7 @@ class AnalyticSim:
             self._pv: tuple[np.ndarray, ...] = ()
             c = {k: float(v) for k, v in robot_constants(ps[0]).items()}
         else:
-            self._pv = tuple(np.array(v) for v in zip(*(model._param_values(p) for p in ps)))
+            self._pv = tuple(np.array(v) for v in zip(*(model.param_values(p) for p in ps)))
             each = [robot_constants(p) for p in ps]
             c = {k: np.array([ci[k] for ci in each]) for k in each[0]}
         self._c = c

@@ -109,7 +109,6 @@ def param_values(p: EWIPParams) -> tuple[float, ...]:
             p.bob_inertia, p.rod_length, p.gravity)
 
 
-_param_values = param_values  # the name envs/jax_env.py and robots/ewip/analytic.py still import
 
 
 def _check(state: Sequence[float], action: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:

@@ -81,8 +81,8 @@ class ClientOwner:
             raise RuntimeError(f"this {type(self).__name__} is closed")
         return self._cid
 
-    def _require_client(self) -> "_Client":
-        return _Client(self.client_id)
+    def _require_client(self) -> "BulletClient":
+        return BulletClient(self.client_id)
 
     def close(self) -> None:
         """Disconnect the physics client (idempotent)."""
@@ -130,7 +130,7 @@ class EWIPSim(ClientOwner):
         self._cid: int | None = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         if self._cid < 0:
             raise RuntimeError("could not connect to PyBullet (only one GUI client may exist at a time)")
-        c = _Client(self._cid)
+        c = BulletClient(self._cid)
         c.setGravity(0, 0, -params.gravity)
         # Position correction by split impulse keeps contact penetration from
         # feeding energy back as bounce; many solver iterations make the rolling
@@ -230,7 +230,7 @@ class EWIPSim(ClientOwner):
         c.applyExternalForce(self.robot_id, self.link_ids["bob"], force, pos, pybullet.WORLD_FRAME)
 
 
-class _Client:
+class BulletClient:
     """Calls pybullet functions with this simulation's ``physicsClientId`` bound."""
 
     __slots__ = ("cid",)

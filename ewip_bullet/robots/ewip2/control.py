@@ -341,7 +341,7 @@ class MPCVelocityController(VelocityController):
     (a height step) the tail must break its constraints somewhere, and that must not buy a violation now, at the
     inputs applied. One QP per grid height (the nearest to the commanded h is solved), each built once in
     CVXPY (DPP, parameters: the error state, the feedforward torques, the height and the traction bounds) and solved
-    through the planar MPC's DAQP fast path (:class:`ewip_bullet.controllers.mpc._DaqpQP`: CVXPY's DAQP data read
+    through the planar MPC's DAQP fast path (:class:`ewip_bullet.controllers.mpc.DaqpQP`: CVXPY's DAQP data read
     once, each step one matrix-vector product and a DAQP solve). When a solve fails the LQR part alone acts.
 
     Args:
@@ -406,7 +406,7 @@ class MPCVelocityController(VelocityController):
 
     # ----------------------------------------------------------------- building
     def _build_qp(self, height: float, Ad: np.ndarray, Bd: np.ndarray, options: dict) -> dict:
-        from ...controllers.mpc import _DaqpQP, condensed_matrices, cp
+        from ...controllers.mpc import DaqpQP, condensed_matrices, cp
 
         n, nu = Bd.shape
         p, m = self.horizon, self.control_horizon
@@ -473,7 +473,7 @@ class MPCVelocityController(VelocityController):
         problem = cp.Problem(cp.Minimize(objective), constraints)
         if not problem.is_dpp():  # pragma: no cover - a construction error
             raise RuntimeError("the MPC's problem is not DPP; CVXPY would recompile it every step")
-        fast = _DaqpQP(problem, [e0, tau_ff, h, traction_hi, traction_lo], [C, eps], options)
+        fast = DaqpQP(problem, [e0, tau_ff, h, traction_hi, traction_lo], [C, eps], options)
         return {"K": K, "fast": fast, "problem": problem,
                 "first_step": (Tx[[0, p]], Tcm[[0, p]], Nx[[0, p]], Nc[[0, p]])}
 
@@ -491,7 +491,7 @@ class MPCVelocityController(VelocityController):
         return self._kappa * self.static_load * (1.0 - math.sqrt(1.0 - lateral**2))
 
     def _feedback(self, e: np.ndarray, command: Command) -> np.ndarray:
-        from ...controllers.mpc import _DAQP_STATUS, cp
+        from ...controllers.mpc import DAQP_STATUS, cp
 
         k = int(np.argmin(np.abs(self.heights - command.h)))
         qp = self._qps[k]
@@ -503,7 +503,7 @@ class MPCVelocityController(VelocityController):
         room = self._kappa * self.static_load - self.traction_reserve(command)
         theta = np.concatenate([e, self._u_ff[:2], [command.h], room - reference, -(room + reference)])
         z, _, flag, _ = qp["fast"].solve(theta)
-        status = _DAQP_STATUS.get(int(flag), cp.SOLVER_ERROR)
+        status = DAQP_STATUS.get(int(flag), cp.SOLVER_ERROR)
         z = np.asarray(z, dtype=float)
         C = z[qp["fast"].slices[0]]
         du = -qp["K"] @ e

@@ -43,7 +43,7 @@ from typing import Sequence
 import numpy as np
 import pybullet
 
-from ..ewip.sim import ClientOwner, _Client
+from ..ewip.sim import ClientOwner, BulletClient
 from .params import EWIP2Params
 from .urdf import JOINT_NAMES, SIDES, build_urdf
 
@@ -181,7 +181,7 @@ class EWIP2Sim(ClientOwner):
         self._cid: int | None = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         if self._cid < 0:
             raise RuntimeError("could not connect to PyBullet (only one GUI client may exist at a time)")
-        c = _Client(self._cid)
+        c = BulletClient(self._cid)
         c.setGravity(0, 0, -side.gravity)
         # The planar EWIPSim's engine settings, so that the identity with it holds step for step.
         c.setPhysicsEngineParameter(fixedTimeStep=self.physics_dt, numSubSteps=0, numSolverIterations=50,

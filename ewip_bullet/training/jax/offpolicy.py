@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 from .common import RunningStats, mlp_apply, mlp_init, normalize
 from .common import distinct as _distinct
-from .ppo import LOG_TERMS, Tracker, _episode_record
+from .ppo import LOG_TERMS, Tracker, episode_record
 
 
 @dataclass(frozen=True)
@@ -262,7 +262,7 @@ class OffPolicy:
         action = jnp.where(warmup, jax.random.uniform(k_rand, action.shape, minval=-1.0, maxval=1.0), action)
         env_state, obs, reward, terminated, truncated, info = env.step(st.env, action)
         done = terminated | truncated
-        tracker, record = _episode_record(st.tracker, reward, info, done, terminated)
+        tracker, record = episode_record(st.tracker, reward, info, done, terminated)
         ret_stats, ret = st.ret_stats, st.ret
         if s.norm_reward:
             ret = ret * s.gamma + reward

@@ -73,7 +73,7 @@ class PPOState(NamedTuple):
     steps: Any        # env steps so far
 
 
-def _episode_record(tracker: Tracker, reward, info, done, terminated):
+def episode_record(tracker: Tracker, reward, info, done, terminated):
     """Add this step to the trackers; returns the new trackers and the record of episodes ending now."""
     import jax.numpy as jnp
 
@@ -156,7 +156,7 @@ class PPO:
             value = mlp_apply(st.critic, obs_n, s.activation)[:, 0]
             env_state, obs, reward, terminated, truncated, info = env.step(st.env, jnp.clip(action, -1.0, 1.0))
             done = terminated | truncated
-            tracker, record = _episode_record(st.tracker, reward, info, done, terminated)
+            tracker, record = episode_record(st.tracker, reward, info, done, terminated)
             ret_stats, ret = st.ret_stats, st.ret
             r = reward
             if s.norm_reward:
