@@ -4,6 +4,7 @@
     ewip eval --scenario all --seeds 5         # plus the robustness table
     ewip eval --duration 2 --no-video          # a quick look
     ewip eval --config eval/two_wheel.yaml     # the two-wheeled robot (robot: ewip2): results/two_wheel
+    ewip eval --config eval/two_wheel_terrain.yaml   # ... on terrain: results/two_wheel_terrain
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from pathlib import Path
 
 from .. import evaluation as ev
 from ..evaluation.jump import jump_metrics, write_jump_table
-from ..evaluation.two_wheel_config import MIN_DURATION, ROBOT as TWO_WHEEL, build_controllers, config_robot, \
-    load_two_wheel_config
+from ..evaluation.two_wheel_config import MIN_DURATION, ROBOT as TWO_WHEEL, TerrainEvalConfig, build_controllers, \
+    config_robot, load_two_wheel_config
 from ..media.replay import RenderPool
 from ..media.video import slugify, write_rollout_videos
 from ..pages.eval_page import PAGE_NAME, write_eval_page
@@ -45,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="evaluation YAML (default: eval/paper.yaml; "
                         "outside a checkout, the copy the package carries, with its policies)")
     parser.add_argument("--out", default=None, help="results folder (default: results/eval; a robot: ewip2 "
-                        "config: results/two_wheel)")
+                        "config: results/two_wheel, or results/two_wheel_terrain with terrains:)")
     parser.add_argument("--force", action="store_true",
                         help="replace the results already in --out (they are kept until the new ones are complete)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds of the trajectory")
@@ -127,7 +128,12 @@ def _load_two_wheel(args: argparse.Namespace):
     if args.duration is not None and args.duration < MIN_DURATION:
         raise ValueError(f"--duration must be at least {MIN_DURATION:g} s for {args.config}, got {args.duration:g}")
     config = load_two_wheel_config(args.config)
-    if args.engine is not None:
+    if isinstance(config, TerrainEvalConfig):
+        for flag, given in (("--engine", args.engine), ("--duration", args.duration)):
+            if given is not None:
+                raise ValueError(f"{flag} is not for a terrain evaluation ({args.config}: terrain is PyBullet's, "
+                                 f"and its runs are judged whole)")
+    elif args.engine is not None:
         config = dataclasses.replace(config, engine=args.engine)
     return config, build_controllers(config)
 
@@ -135,13 +141,14 @@ def _load_two_wheel(args: argparse.Namespace):
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     two_wheel = config_robot(args.config) == TWO_WHEEL
-    if args.out is None:
-        args.out = "results/two_wheel" if two_wheel else "results/eval"
     try:
         config, controllers = _load_two_wheel(args) if two_wheel else _load(args)
     except (FileNotFoundError, ValueError) as err:
         print(f"ewip eval: {err}", file=sys.stderr)
         return 2
+    if args.out is None:
+        args.out = ("results/eval" if not two_wheel else
+                    "results/two_wheel_terrain" if isinstance(config, TerrainEvalConfig) else "results/two_wheel")
     final, problem = _results_folder(args.out, args.force)
     if problem:
         print(f"ewip eval: {problem}", file=sys.stderr)
@@ -231,6 +238,11 @@ def _replace_folder(new: Path, final: Path) -> None:
 
 
 def _run_two_wheel(args, config, controllers, out: Path) -> int:
+    if isinstance(config, TerrainEvalConfig):
+        from ..evaluation import two_wheel_terrain  # on use, as two_wheel: the 3D model and the controllers
+
+        print(two_wheel_terrain.evaluate(config, controllers, out, args.config, video=not args.no_video, say=_say))
+        return 0
     from ..evaluation import two_wheel  # on use: it imports the 3D model and the controllers (sympy, CVXPY)
 
     print(two_wheel.evaluate(config, controllers, out, args.config, duration=args.duration,

@@ -381,10 +381,13 @@ class EWIP2VelocityEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("EWIP2VelocityEnv.render() called without a render_mode; pass render_mode='rgb_array'")
             return None
+        if self._renderer is not None and self._renderer.terrain is not self.terrain:   # a new episode's ground
+            self._renderer.close()
+            self._renderer = None
         if self._renderer is None:
             from ..robots.ewip2.render import ChaseRenderer  # lazy: only when a frame is asked for
 
-            self._renderer = ChaseRenderer(self.params)
+            self._renderer = ChaseRenderer(self.params, terrain=self.terrain)
         return self._renderer.render_state(self.core.state)
 
     def close(self) -> None:

@@ -17,7 +17,7 @@ from ..training.runfolder import code_commit
 from .eval_page import PAGE_NAME
 from .layout import definition_list, document, figures, fmt, section, table, video_grid, write_page
 
-__all__ = ["write_two_wheel_page", "PAGE_NAME"]
+__all__ = ["write_two_wheel_page", "write_terrain_page", "PAGE_NAME"]
 
 
 def write_two_wheel_page(folder: str | os.PathLike, config, config_path: str | os.PathLike,
@@ -61,3 +61,55 @@ def write_two_wheel_page(folder: str | os.PathLike, config, config_path: str | o
                 f"{'' if p is None else ' and a ' + p.shape.replace('_', ' ')} in {config.engine}; "
                 f"{config_path.name}; commit {commit[:12]}; {time.strftime('%Y-%m-%d %H:%M')}")
     return write_page(folder / PAGE_NAME, document(f"ewip eval: {config_path.stem}", subtitle, sections))
+
+
+def write_terrain_page(folder: str | os.PathLike, config, config_path: str | os.PathLike,
+                       summary: tuple[list[str], list[list[str]]], video: bool = True) -> Path:
+    """Write ``folder/index.html`` for a terrain evaluation (a :class:`~ewip_bullet.evaluation.two_wheel_config.
+    TerrainEvalConfig` read from ``config_path``): the summary table (``(header, cells)``), a video per terrain,
+    the figure and the configuration. Returns its path."""
+    folder, config_path = Path(folder), Path(config_path)
+    head, cells = summary
+    sections = [section("summary", "Summary", table(head, cells),
+                        f"Per controller and terrain over {config.seeds} seed(s): the success rate (mean) and the "
+                        "IQM of each error and of the energy, each with its 95 % stratified-bootstrap CI; every run "
+                        "is a row of runs.csv.")]
+    name = config.video_controller or config.controllers[0].name
+    videos = [(f"{name}: {t.name}", f"videos/{slugify(t.name).lower()}.mp4") for t in config.terrains
+              if (folder / "videos" / f"{slugify(t.name).lower()}.mp4").is_file()] if video else []
+    if videos:
+        sections.append(section("videos", "Videos", video_grid(None, videos),
+                                f"A chase camera behind {name} on seed 0 of each terrain."))
+    pngs = sorted(folder.glob("*.png"))
+    if pngs:
+        sections.append(section("figures", "Figures", figures(pngs, folder)))
+    commit = code_commit(Path(__file__))
+    c, s = config.commands, config.success
+    items = [("config file", str(config_path)), ("robot", config.robot),
+             ("engine", f"{config.engine}, physics step {config.physics_dt * 1e3:g} ms"),
+             ("commands", f"held out: CommandFamily(duration {c.duration:g} s, v_max {c.v_max:g} m/s, omega_max "
+                          f"{c.omega_max:g} rad/s, h_span {c.h_span:g} m), seeds {c.seed_base}+; on a step, "
+                          f"{c.step_speed:g} m/s for {c.step_duration:g} s"),
+             ("success", f"no fall and RMS v ≤ {s.rms_v:g} m/s, RMS ω ≤ {s.rms_omega:g} rad/s; on a step, on top "
+                         "0.2 m past the edge"),
+             ("commit", commit)]
+    text = config_path.read_text(encoding="utf-8") if config_path.is_file() else ""
+    source = (f"<details><summary>{html.escape(config_path.name)}</summary><pre>{html.escape(text)}</pre></details>"
+              if text else "")
+    terrains = [[t.name, t.kind, json.dumps({k: getattr(t, k) for k in _TERRAIN_FIELDS[t.kind]})]
+                for t in config.terrains]
+    specs = [[ct.name, ct.kind, ct.slope, "yes" if ct.jump else "", json.dumps(ct.options) if ct.options else ""]
+             for ct in config.controllers]
+    sections.append(section("configuration", "Configuration",
+                            definition_list(items) + "<h3>Terrains</h3>" + table(["terrain", "kind", "parameters"],
+                                                                                 terrains)
+                            + "<h3>Controllers</h3>" + table(["controller", "kind", "slope", "jump", "options"], specs)
+                            + source))
+    subtitle = (f"{len(config.controllers)} controllers on {len(config.terrains)} terrains, {config.seeds} seed(s) "
+                f"each, in {config.engine}; {config_path.name}; commit {commit[:12]}; {time.strftime('%Y-%m-%d %H:%M')}")
+    return write_page(folder / PAGE_NAME, document(f"ewip eval: {config_path.stem}", subtitle, sections))
+
+
+#: The parameters of each terrain kind (the others are unused).
+_TERRAIN_FIELDS = {"flat": (), "slope": ("angle_deg",), "side_slope": ("angle_deg",),
+                   "rough": ("amplitude", "wavelength"), "step": ("height", "distance")}

@@ -21,6 +21,7 @@ from .path import PurePursuit, cross_track_error, start_state
 from .params import EWIP2Params
 from .sim import STATE_NAMES, EWIP2Sim
 from .task import FALL_ANGLE
+from .terrain import put_on, start_state as terrain_start
 
 __all__ = ["ClosedLoopRun", "run", "run_suite", "run_path", "summary", "FALL_PITCH", "ENGINES"]
 
@@ -82,24 +83,29 @@ class ClosedLoopRun:
 
 def run(controller: VelocityController, duration: float, params: EWIP2Params | None = None,
         state0: np.ndarray | None = None, physics_dt: float = 1e-3, name: str = "run",
-        engine: str = "pybullet") -> ClosedLoopRun:
+        engine: str = "pybullet", terrain=None, stop=None) -> ClosedLoopRun:
     """Run ``controller`` (reset first) on the robot ``params`` (default: the one it was designed for; another tests
     its robustness) in ``engine`` (:data:`ENGINES`) for ``duration`` s from ``state0`` (default: upright at rest at
-    the first command's height)."""
+    the first command's height), on flat ground or on ``terrain`` (:mod:`.terrain`, PyBullet; the default start
+    then rests on it). ``stop(state)`` ends the run early at a control instant (that state not logged)."""
     params = controller.params if params is None else params
     n_sub = int(round(controller.control_dt / physics_dt))
     if n_sub < 1 or abs(n_sub * physics_dt - controller.control_dt) > 1e-9:
         raise ValueError(f"physics_dt {physics_dt!r} must divide control_dt {controller.control_dt!r}")
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if terrain is not None and engine != "pybullet":
+        raise ValueError(f"terrain is PyBullet's (engine='pybullet'), got engine={engine!r}")
     if engine == "mujoco":
         from .mujoco_sim import EWIP2MuJoCoSim as Sim  # only here: the MuJoCo backend imports mujoco
     else:
         Sim = EWIP2Sim
     with Sim(params, physics_dt=physics_dt) as sim:
+        if terrain is not None:
+            put_on(sim, terrain)
         if state0 is None:
             h = float(np.asarray(controller.commands(0.0, sim.rest_state()))[2])
-            state0 = sim.rest_state(h, h)
+            state0 = sim.rest_state(h, h) if terrain is None else terrain_start(terrain, params, h)
         controller.reset()  # (after the look at the first command: a path follower starts afresh)
         state = sim.reset(state0)
         t_log, states, commands, actions, times, cpu_times = [], [], [], [], [], []
@@ -108,6 +114,8 @@ def run(controller: VelocityController, duration: float, params: EWIP2Params | N
             t = k * controller.control_dt
             if abs(state[_I["theta"]]) > FALL_PITCH:
                 fell = True
+                break
+            if stop is not None and stop(state):
                 break
             start, start_cpu = time.perf_counter(), time.thread_time()
             action = controller.act(state, t)

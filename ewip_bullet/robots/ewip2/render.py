@@ -25,6 +25,7 @@ from ...media.render import GROUND_COLORS, SKY_HORIZON, SKY_TOP
 from ...media.video import FPS, VideoWriter, frame_indices, overlay_text
 from .params import EWIP2Params
 from .sim import STATE_DIM, STATE_NAMES, EWIP2Sim
+from .terrain import ground_height, put_on
 
 __all__ = ["ChaseCamera", "ChaseRenderer", "write_chase_video"]
 
@@ -48,10 +49,10 @@ class ChaseCamera:
             raise ValueError(f"ChaseCamera fov must be below 170 deg, got {fov!r}")
         self.distance, self.height, self.look_height, self.fov = map(float, (distance, height, look_height, fov))
 
-    def view(self, x: float, y: float, psi: float) -> list[float]:
-        """PyBullet's view matrix for a robot at (x, y) heading ψ."""
-        eye = [x - self.distance * math.cos(psi), y - self.distance * math.sin(psi), self.height]
-        return pybullet.computeViewMatrix(eye, [x, y, self.look_height], [0, 0, 1])
+    def view(self, x: float, y: float, psi: float, ground: float = 0.0) -> list[float]:
+        """PyBullet's view matrix for a robot at (x, y) heading ψ, on ground at height ``ground`` [m]."""
+        eye = [x - self.distance * math.cos(psi), y - self.distance * math.sin(psi), ground + self.height]
+        return pybullet.computeViewMatrix(eye, [x, y, ground + self.look_height], [0, 0, 1])
 
 
 class ChaseRenderer:
@@ -62,10 +63,12 @@ class ChaseRenderer:
         path_xy: optional waypoints ``(n, 2)`` [m] drawn on the ground as a polyline.
         width, height: frame size [px] (even: the videos are yuv420p).
         camera: a :class:`ChaseCamera`.
+        terrain: the ground (:mod:`.terrain`; default: flat), drawn in place of the checkered plane; the camera
+            keeps its height above the ground under the robot.
     """
 
     def __init__(self, params: EWIP2Params = EWIP2Params(), path_xy: np.ndarray | None = None,
-                 width: int = 640, height: int = 480, camera: ChaseCamera | None = None) -> None:
+                 width: int = 640, height: int = 480, camera: ChaseCamera | None = None, terrain=None) -> None:
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 16 or value % 2:
                 raise ValueError(f"{name} must be an even integer >= 16 [px], got {value!r}")
@@ -77,10 +80,14 @@ class ChaseRenderer:
         self._sim = EWIP2Sim(params)
         self._projection = pybullet.computeProjectionMatrixFOV(self.camera.fov, self.width / self.height, 0.02, 30.0)
         cid = self._sim.client_id
+        self.terrain = terrain
+        if terrain is not None:
+            put_on(self._sim, terrain)
         with tempfile.TemporaryDirectory(prefix="ewip2_render_") as tmp:
             texture = pybullet.loadTexture(_write_checker(tmp), physicsClientId=cid)
-        pybullet.changeVisualShape(self._sim.ground_id, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
-                                   physicsClientId=cid)
+        for body in getattr(self._sim, "terrain_ids", [self._sim.ground_id]):
+            pybullet.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
+                                       physicsClientId=cid)
         if path_xy is not None:
             _draw_path(cid, _check_path(path_xy))
         top, horizon = np.array(SKY_TOP, dtype=float), np.array(SKY_HORIZON, dtype=float)
@@ -92,8 +99,9 @@ class ChaseRenderer:
         s = _drawable(self.params, _check_state(state))
         self._sim.reset(s)
         x, y, psi = s[0], s[1], s[3]
+        ground = 0.0 if self.terrain is None else ground_height(self.terrain, x, y)
         _, _, rgba, depth, _ = pybullet.getCameraImage(
-            self.width, self.height, viewMatrix=self.camera.view(x, y, psi), projectionMatrix=self._projection,
+            self.width, self.height, viewMatrix=self.camera.view(x, y, psi, ground), projectionMatrix=self._projection,
             renderer=pybullet.ER_TINY_RENDERER, shadow=0, physicsClientId=self._sim.client_id)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[..., :3].copy()
         # TinyRenderer leaves the sky grey: paint the planar renderer's gradient where nothing was drawn.
@@ -114,9 +122,10 @@ class ChaseRenderer:
 def write_chase_video(path: str | os.PathLike, t: Sequence[float], states: np.ndarray,
                       params: EWIP2Params = EWIP2Params(), path_xy: np.ndarray | None = None,
                       label: str | None = None, fps: float = FPS, width: int = 640, height: int = 480,
-                      camera: ChaseCamera | None = None) -> int:
+                      camera: ChaseCamera | None = None, terrain=None) -> int:
     """Write a chase-camera MP4 of a recorded run (times ``t`` [s], states ``(n, 20)``), resampled to ``fps``
-    (frame k shows the sample nearest ``t[0] + k / fps``), with ``label`` and the time drawn on it.
+    (frame k shows the sample nearest ``t[0] + k / fps``), with ``label`` and the time drawn on it, on ``terrain``
+    (default: flat ground).
 
     Returns the number of frames written.
     """
@@ -129,7 +138,7 @@ def write_chase_video(path: str | os.PathLike, t: Sequence[float], states: np.nd
     if len(t) == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
         raise ValueError("t must be a non-empty, finite, non-decreasing sequence of times [s]")
     times, idx = frame_indices(t, fps)
-    with ChaseRenderer(params, path_xy, width, height, camera) as renderer, \
+    with ChaseRenderer(params, path_xy, width, height, camera, terrain) as renderer, \
             VideoWriter(path, fps=fps, width=width, height=height) as writer:
         for k, i in enumerate(idx):
             frame = renderer.render_state(states[i])

@@ -27,7 +27,7 @@ from .params import EWIP2Params
 from .sim import STATE_NAMES, EWIP2Sim
 from .terrain import Rough, SideSlope, Slope, Step, Terrain, put_on, start_state
 
-__all__ = ["drive", "StepJump", "SlopeCompensation", "IMUSlopeCompensation", "static_bounds", "measure_slopes", "measure_side_slopes", "measure_rough",
+__all__ = ["drive", "StepJump", "JumpingController", "SlopeCompensation", "IMUSlopeCompensation", "static_bounds", "measure_slopes", "measure_side_slopes", "measure_rough",
            "measure_step", "measure_all", "write_limits"]
 
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -111,6 +111,29 @@ class StepJump:
         return np.concatenate([action[:2], np.clip(force, -side.f_in_max, side.f_in_max)])
 
 
+class JumpingController:
+    """A velocity controller with :class:`StepJump` on top: the scripted jump at a step's edge ``edge_x`` [m]
+    (told, as :class:`SlopeCompensation` is told the slope), the controller's inputs otherwise."""
+
+    def __init__(self, controller, edge_x: float, **jump_options) -> None:
+        self.controller = controller
+        self.params, self.control_dt = controller.params, controller.control_dt
+        self.name = getattr(controller, "name", "velocity")
+        self._edge_x, self._options = float(edge_x), jump_options
+        self.jump = StepJump(edge_x, controller.params, **jump_options)
+
+    commands = property(lambda self: self.controller.commands,
+                        lambda self, source: setattr(self.controller, "commands", source))
+    last_command = property(lambda self: self.controller.last_command)
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.jump = StepJump(self._edge_x, self.params, **self._options)   # approaching again
+
+    def act(self, state: np.ndarray, t: float) -> np.ndarray:
+        return self.jump(state, t, self.controller.act(state, t))
+
+
 class SlopeCompensation:
     """A velocity controller told the slope: the lean and torques that hold the robot still on it, fed forward.
 
@@ -123,7 +146,21 @@ class SlopeCompensation:
 
     def __init__(self, controller: VelocityController, angle: float) -> None:
         self.controller, self.angle = controller, float(angle)
-        self.params, self.control_dt, self.commands = controller.params, controller.control_dt, controller.commands
+        self.params, self.control_dt = controller.params, controller.control_dt
+        self.name = getattr(controller, "name", "velocity")
+
+    @property
+    def commands(self):
+        """The wrapped controller's command source (setting it sets the wrapped controller's)."""
+        return self.controller.commands
+
+    @commands.setter
+    def commands(self, source) -> None:
+        self.controller.commands = source
+
+    @property
+    def last_command(self):
+        return self.controller.last_command
 
     def reset(self) -> None:
         self.controller.reset()
