@@ -73,3 +73,36 @@ def test_cli_collects_draws_and_refuses_to_overwrite(tmp_path, capsys):
         assert len(list(csv.DictReader(f))) == 2 * 3 * 3
     assert "P(better than a_sb3)" in capsys.readouterr().out
     assert curves_main(argv) == 2 and "--force" in capsys.readouterr().err
+
+
+def _velocity_study(root, variants, seeds=3, steps=(100, 200)):
+    """Fake runs of the two-wheeled velocity task: its evaluations.csv columns (robots/ewip2/learning.py)."""
+    from ewip_bullet.robots.ewip2.learning import EVAL_FIELDS
+
+    for variant, offset in variants.items():
+        for s in range(seeds):
+            run = root / variant / f"seed_{s}"
+            run.mkdir(parents=True)
+            (run / "run.json").write_text(json.dumps({"status": "finished"}))
+            with open(run / "evaluations.csv", "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(EVAL_FIELDS)
+                for k, t in enumerate(steps):
+                    w.writerow([t, 10 * k, 1.0 * k, offset + k + s, 800, 0, 0.3 / (1 + offset + k), 0.1, 0.01, 0])
+    return root
+
+
+def test_curves_of_the_velocity_task_use_its_columns(tmp_path):
+    root = _velocity_study(tmp_path / "study", {"ppo": 0.0, "sac": 5.0})
+    rows = cv.collect_evaluations(root)
+    assert cv.default_metrics(rows) == ["return", "rms_v", "success"]
+    table, out, fig = tmp_path / "evals.csv", tmp_path / "curves.csv", tmp_path / "curves.png"
+    assert curves_main([str(table), "--collect", str(root), "--pair", "ppo:sac", "--out", str(out),
+                        "--figure", str(fig), "--reps", "200"]) == 0
+    with open(out, newline="") as f:
+        assert {r["metric"] for r in csv.DictReader(f)} == {"return", "rms_v", "success"}
+    with pytest.raises(ValueError, match="the table's metrics are"):
+        cv.learning_curves(rows, ["tracking_rms_x"], reps=200)
+    _study(root, {"planar": 0.0}, seeds=1)   # another task's runs in the same folder
+    with pytest.raises(ValueError, match="one task"):
+        cv.collect_evaluations(root)

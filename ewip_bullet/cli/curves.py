@@ -8,12 +8,11 @@ from pathlib import Path
 
 from ..limits import MAX_BOOTSTRAP_REPS
 from ..statistics.curves import (
-    CURVE_FIELDS,
-    CURVE_METRICS,
     CURVE_STAT_FIELDS,
     SUMMARY_FIELDS,
     collect_evaluations,
     curve_summary,
+    default_metrics,
     learning_curves,
     plot_learning_curves,
     read_evaluations,
@@ -32,7 +31,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="read this 'ewip study' folder's finished runs' evaluations.csv into TABLE first")
     p.add_argument("--pair", action="append", required=True, metavar="BASE:VARIANT",
                    help="two variants drawn in one row of panels and compared (repeatable), e.g. ppo_eh_sb3:ppo_eh_jax")
-    p.add_argument("--metrics", nargs="+", default=list(CURVE_METRICS), choices=CURVE_FIELDS[5:])
+    p.add_argument("--metrics", nargs="+", default=None,
+                   help="evaluation columns to draw (default: return, the task's RMS tracking error, success)")
     p.add_argument("--out", required=True, help="the curves CSV (variant, metric, env steps, IQM, CI)")
     p.add_argument("--summary", default=None, help="also write the per-pair summary CSV here")
     p.add_argument("--figure", required=True, help="the figure (PNG)")
@@ -58,9 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.collect:
             rows = collect_evaluations(args.collect)
-            write_table(rows, Path(args.table), CURVE_FIELDS)
+            write_table(rows, Path(args.table), list(rows[0]))
             print(f"[curves] {len(rows)} evaluations of {len({(r['variant'], r['seed']) for r in rows})} runs -> {args.table}")
         rows = read_evaluations(args.table)
+        if args.metrics is None:
+            args.metrics = default_metrics(rows)
         wanted = {v for pair in pairs for v in pair}
         curves = learning_curves([r for r in rows if r["variant"] in wanted], args.metrics, reps=args.reps,
                                  window=args.window)

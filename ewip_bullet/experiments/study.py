@@ -67,7 +67,7 @@ ADDRESS_TIMEOUT_S = 10.0
 
 SUMMARY_FIELDS = ("variant", "seed", "config", "overrides", "status", "action", "env_steps", "episodes",
                   "minutes", "success", "rms_x_error", "final_x_error", "return", "first_success_steps",
-                  "best_success_rms_x_error", "mean_max_reward", "run_dir", "log")
+                  "best_success_rms_x_error", "mean_max_reward", "run_dir", "log", "rms_v_error")
 
 
 class StudyError(ValueError):
@@ -347,6 +347,8 @@ def summary_row(run: Run, result: dict[str, Any] | None) -> dict[str, Any]:
         "first_success_steps": first.get("env_steps"), "best_success_rms_x_error": best.get("tracking_rms_x"),
         "mean_max_reward": _float(summ.get("mean_max_reward")),
         "run_dir": display_path(run.run_dir), "log": display_path(run.log_path) if run.log_path.exists() else "",
+        # The two-wheeled velocity task's last evaluation: its RMS v error on the command suite.
+        "rms_v_error": _float(last.get("rms_v")),
     }
 
 

@@ -26,10 +26,16 @@ from ..media.plotting import pyplot, save_figure
 from ..experiments.study import DONE_STATUSES
 from .aggregate import interval_estimate, probability_of_improvement
 
-#: The columns of a collected evaluation table (one row per run × training evaluation).
+#: The columns of a collected evaluation table (one row per run × training evaluation) of the planar robot's
+#: runs; a velocity-task study's has its task's columns (``rms_v``, ``rms_omega``, ``rms_h``) in place of the
+#: x errors (:data:`ewip_bullet.training.runlog.VELOCITY_TASK`).
 CURVE_FIELDS = ("variant", "seed", "timesteps", "episodes", "wall_s", "return", "tracking_rms_x", "final_error_x",
                 "success", "fell")
-#: The metrics of a curve: evaluation columns. Higher is better for ``return`` and ``success``.
+#: The columns every evaluation table has, whatever its task.
+COMMON_FIELDS = ("variant", "seed", "timesteps", "episodes", "wall_s", "return", "success", "fell")
+#: Columns that are not metrics.
+_NOT_METRICS = ("variant", "seed", "timesteps", "episodes", "wall_s")
+#: The metrics of a curve by default: evaluation columns. Higher is better for ``return`` and ``success``.
 CURVE_METRICS = ("return", "tracking_rms_x", "success")
 CURVE_HIGHER_IS_BETTER = {"return", "success"}
 #: A 0/1 outcome is aggregated as a mean (its IQM would be 0 or 1); the other metrics as the IQM.
@@ -52,6 +58,7 @@ def collect_evaluations(study_dir: str | Path) -> list[dict[str, Any]]:
     if not study_dir.is_dir():
         raise FileNotFoundError(f"study folder not found: {study_dir}")
     rows: list[dict[str, Any]] = []
+    columns, first = None, None
     for meta in sorted(study_dir.glob("*/seed_*/run.json")):
         try:
             status = json.loads(meta.read_text()).get("status")
@@ -60,9 +67,14 @@ def collect_evaluations(study_dir: str | Path) -> list[dict[str, Any]]:
         if status not in DONE_STATUSES:
             continue
         variant, seed = meta.parent.parent.name, int(meta.parent.name[len("seed_"):])
-        _, table = read_table(meta.parent / "evaluations.csv", "evaluation table")
+        header, table = read_table(meta.parent / "evaluations.csv", "evaluation table")
+        if columns is None:
+            columns, first = list(header), meta.parent
+        elif list(header) != columns:   # another task's runs: their metrics are not comparable
+            raise ValueError(f"{meta.parent / 'evaluations.csv'} has the columns {list(header)}, {first} has "
+                             f"{columns}: one table holds the runs of one task")
         for _, r in table:
-            rows.append({"variant": variant, "seed": seed, **{k: r[k] for k in CURVE_FIELDS[2:]}})
+            rows.append({"variant": variant, "seed": seed, **{k: r[k] for k in columns}})
     if not rows:
         raise FileNotFoundError(f"no finished run with evaluations in {study_dir}: is it an 'ewip study' output folder?")
     return [_typed(r) for r in rows]
@@ -71,7 +83,7 @@ def collect_evaluations(study_dir: str | Path) -> list[dict[str, Any]]:
 def read_evaluations(path: str | Path) -> list[dict[str, Any]]:
     """A collected evaluation table read back (checked: every column there, numbers where numbers go)."""
     header, table = read_table(path, "evaluation table")
-    missing = set(CURVE_FIELDS) - set(header)
+    missing = set(COMMON_FIELDS) - set(header)
     if missing:
         raise ValueError(f"{path}: missing column(s) {sorted(missing)}")
     out = []
@@ -87,7 +99,7 @@ def read_evaluations(path: str | Path) -> list[dict[str, Any]]:
 
 def _typed(r: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"variant": str(r["variant"])}
-    for k in CURVE_FIELDS[1:]:
+    for k in (k for k in r if k != "variant"):
         v = float(r[k])
         if k in _INTS:
             if not v.is_integer():
@@ -97,6 +109,19 @@ def _typed(r: dict[str, Any]) -> dict[str, Any]:
             raise ValueError(f"{k} must be finite, got {r[k]!r}")
         out[k] = v
     return out
+
+
+def metric_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The metrics an evaluation table holds (its columns but the run's and the step's)."""
+    return [k for k in (rows[0] if rows else {}) if k not in _NOT_METRICS]
+
+
+def default_metrics(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The curves drawn by default: the return, the task's tracking error (the planar x error, the velocity
+    task's v error) and the success rate."""
+    columns = metric_columns(rows)
+    error = next((m for m in ("tracking_rms_x", "rms_v") if m in columns), None)
+    return ["return"] + ([error] if error else []) + ["success"]
 
 
 def _by_variant(rows: Sequence[dict[str, Any]]) -> dict[str, dict[int, dict[int, dict[str, Any]]]]:
@@ -132,9 +157,10 @@ def learning_curves(rows: Sequence[dict[str, Any]], metrics: Sequence[str] = CUR
     for ``success``) and its 95 % stratified-bootstrap CI (a seeds × 1 score matrix). ``window`` > 1 first
     replaces each seed's evaluation by its trailing mean over its last ``window`` evaluations (a training
     evaluation is one episode: the seed's own noise is smoothed before the seeds are aggregated)."""
-    bad = [m for m in metrics if m not in CURVE_FIELDS[5:]]
+    available = metric_columns(rows)
+    bad = [m for m in metrics if m not in available]
     if bad:
-        raise ValueError(f"unknown curve metric(s) {bad}; choose from {CURVE_FIELDS[5:]}")
+        raise ValueError(f"unknown curve metric(s) {bad}; the table's metrics are {available}")
     if not isinstance(window, int) or isinstance(window, bool) or window < 1:
         raise ValueError(f"window must be a whole number of evaluations >= 1, got {window!r}")
     out = []
@@ -193,7 +219,9 @@ def curve_summary(rows: Sequence[dict[str, Any]], pairs: Sequence[tuple[str, str
 
 
 _TITLES = {"return": "evaluation return (IQM)", "tracking_rms_x": "RMS x error [m] (IQM)",
-           "success": "success (mean)", "final_error_x": "final x error [m] (IQM)", "fell": "fell (mean)"}
+           "success": "success (mean)", "final_error_x": "final x error [m] (IQM)", "fell": "fell (mean)",
+           "rms_v": "RMS v error [m/s] (IQM)", "rms_omega": "RMS ω error [rad/s] (IQM)",
+           "rms_h": "RMS h error [m] (IQM)"}
 
 
 def plot_learning_curves(curves: Sequence[dict[str, Any]], path: str | Path, pairs: Sequence[tuple[str, str]],
@@ -219,7 +247,7 @@ def plot_learning_curves(curves: Sequence[dict[str, Any]], path: str | Path, pai
                          + (f", mean of last {window} evals" if int(window) > 1 else ""), fontsize=9)
             ax.set_xlabel("env steps")
             ax.grid(alpha=0.3)
-            if metric == "tracking_rms_x":
+            if metric == "tracking_rms_x" or metric.startswith("rms_"):
                 ax.set_yscale("log")
             ax.legend(fontsize=8)
     fig.tight_layout()
