@@ -166,11 +166,12 @@ def _plot(summary: Sequence[dict[str, Any]], path: Path) -> Path:
             hi = np.array([rows[t][f"{metric}_ci_high"] if t in rows else np.nan for t in terrains])
             ax.bar(x, point, width, yerr=np.vstack([point - lo, hi - point]), capsize=2, label=name)
     for ax, title in zip(axes, ("success rate (95 % CI)", "RMS v error [m/s], IQM (95 % CI)")):
-        ax.set_xticks(np.arange(len(terrains)), terrains, rotation=20)
+        ax.set_xticks(np.arange(len(terrains)), terrains, rotation=20, ha="right")
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].set_ylim(0, 1.05)
-    axes[0].legend(fontsize=8)
+    axes[0].set_ylim(0, 1.18)
+    axes[0].legend(fontsize=8, ncol=len(controllers), loc="upper center")
+    fig.tight_layout()
     save_figure(fig, path)
     return path
 
