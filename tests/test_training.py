@@ -58,7 +58,8 @@ def test_the_paper_and_tuned_configs_are_shipped():
 def test_shipped_configs_load(path):
     name = path.stem
     cfg = load_config(path)
-    assert cfg.env_id == ("EWIP-Jump-v0" if "jump" in name else "EWIP-EH-v0" if "_eh" in name else "EWIP-v0")
+    assert cfg.env_id == ("EWIP-Jump-v0" if "jump" in name else "EWIP2-Velocity-EH-v0" if "velocity" in name
+                          else "EWIP-EH-v0" if "_eh" in name else "EWIP-v0")
     # The paper's discount, except where a tracking config documents its own horizon (>= 1 s).
     if "tracking" in name and name != "ppo_eh_tracking":
         horizon = cfg.env_kwargs["control_dt"] / (1.0 - cfg.hyperparams["gamma"])

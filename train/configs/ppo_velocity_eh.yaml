@@ -6,6 +6,8 @@
 # noise (std 0.37 of the actuator limits: at std 1 a balancing robot falls in a few steps).
 ppo:
   env_id: EWIP2-Velocity-EH-v0
+  env_kwargs:
+    control_dt: 0.01              # the controllers' 100 Hz (the env's default)
   n_timesteps: 3000000
   learning_rate: 3.0e-4
   n_steps: 2048
