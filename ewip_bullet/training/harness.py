@@ -3,8 +3,8 @@
 A learner (:class:`Learner`: Stable-Baselines3 in :mod:`.sb3`, the jitted one in :mod:`.jax.trainer`)
 learns, saves its model and checkpoints, and gives its model as a controller; the harness owns the rest of
 a run: the run folder and ``run.json`` (:mod:`.runfolder`), ``--init-from``'s checks, when to evaluate and
-checkpoint, the evaluation on the paper trajectory (:func:`~.runlog.evaluate_paper`: the runner's episodes
-and the eval table's metrics) and ``evaluations.csv``, the best models (``best_model``, ``first_success``,
+checkpoint, the evaluation of the env's task (:func:`~.runlog.training_task`: the paper trajectory through the
+runner with the eval table's metrics, or the two-wheeled robot's command suite) and ``evaluations.csv``, the best models (``best_model``, ``first_success``,
 ``best_success``), the wall-clock limit, SIGTERM, the run's final status and the summary (:mod:`.summary`).
 """
 

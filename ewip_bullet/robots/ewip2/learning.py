@@ -14,7 +14,6 @@ the model-based controllers' targets.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Callable
 
 import gymnasium as gym
@@ -158,6 +157,3 @@ def success_key(res: dict[str, Any]) -> tuple[float, ...]:
     """The order of successful evaluations (best first): the forward-speed RMS, then the yaw rate's."""
     return (float(res["rms_v"]), float(res["rms_omega"]))
 
-
-def nan_free(value: float) -> float:
-    return value if math.isfinite(value) else math.inf
