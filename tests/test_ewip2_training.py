@@ -53,6 +53,16 @@ def test_the_training_evaluation_runs_the_whole_suite():
     assert all(np.isfinite(res[k]) for k in ("rms_v", "rms_omega", "rms_h"))
 
 
+def test_the_lqr_passes_the_training_evaluation():
+    """The evaluation's success is reachable: the LQR, acting through the env as a policy does, meets it."""
+    from ewip_bullet.robots.ewip2.control import LQRVelocityController
+
+    res = evaluate(LQRVelocityController(command_suite()["hold"], EWIP2Params()), "EWIP2-Velocity-EH-v0", {})
+    assert res["fell"] == 0 and res["success"] == 1
+    assert res["rms_v"] < 0.05 and res["rms_omega"] < 0.1 and res["rms_h"] < 0.01
+    assert res["length"] == 800
+
+
 def _config(tmp_path, body: str):
     path = tmp_path / "velocity.yaml"
     path.write_text(textwrap.dedent(body))
