@@ -39,7 +39,8 @@ class ClosedLoopRun:
     ``t`` (n,) [s], ``states`` (n, 20), ``commands`` (n, 3) (v, ω, h), ``actions`` (n, 4), ``act_times`` (n,) [s]
     (wall clock, ``time.perf_counter``) and ``act_cpu_times`` (n,) [s] (this thread's CPU, ``time.thread_time``:
     without the time the machine gave other processes), ``fell``: whether |θ| passed :data:`FALL_PITCH` (the run
-    stops at the first such instant).
+    stops at the first such instant); ``final_state`` (20,): the state the run ended in (after the last step, or
+    the one that fell or met ``stop``, which is not logged).
     """
 
     name: str
@@ -52,6 +53,7 @@ class ClosedLoopRun:
     fell: bool
     track_width: float
     control_dt: float
+    final_state: np.ndarray | None = None
 
     def achieved(self) -> np.ndarray:
         """(n, 3): the achieved v [m/s], ω [rad/s] and h (mean leg) [m] at each instant."""
@@ -128,7 +130,8 @@ def run(controller: VelocityController, duration: float, params: EWIP2Params | N
             sim.step(action, n_sub)
             state = sim.state()
     return ClosedLoopRun(name, np.array(t_log), np.array(states), np.array(commands, dtype=float), np.array(actions),
-                         np.array(times), np.array(cpu_times), fell, params.track_width, controller.control_dt)
+                         np.array(times), np.array(cpu_times), fell, params.track_width, controller.control_dt,
+                         np.array(state))
 
 
 def run_suite(controller: VelocityController, suite: dict | None = None, physics_dt: float = 1e-3,

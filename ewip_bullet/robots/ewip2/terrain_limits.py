@@ -7,8 +7,8 @@ sets. :func:`measure_all` regenerates ``docs/data/terrain_limits.csv`` (the limi
 
     nice -n 10 python -c "from ewip_bullet.robots.ewip2.terrain_limits import measure_all; measure_all('docs/data')"
 
-The runs use their own loop (:func:`drive`), the one of :func:`.closed_loop.run` on a terrain, with an optional
-override of the leg forces for the scripted jump (:class:`StepJump`).
+The runs are :func:`.closed_loop.run` on a terrain (:func:`drive`), with an optional override of the leg forces
+for the scripted jump (:class:`StepJump`).
 """
 
 from __future__ import annotations
@@ -20,14 +20,14 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .closed_loop import FALL_PITCH
+from .closed_loop import run
 from .commands import CommandSchedule
 from .control import LQRVelocityController, MPCVelocityController, VelocityController
 from .params import EWIP2Params
-from .sim import STATE_NAMES, EWIP2Sim
-from .terrain import Rough, SideSlope, Slope, Step, Terrain, put_on, start_state
+from .sim import STATE_NAMES
+from .terrain import Rough, SideSlope, Slope, Step, Terrain
 
-__all__ = ["drive", "StepJump", "JumpingController", "SlopeCompensation", "IMUSlopeCompensation", "static_bounds", "measure_slopes", "measure_side_slopes", "measure_rough",
+__all__ = ["drive", "OverriddenController", "StepJump", "JumpingController", "SlopeCompensation", "IMUSlopeCompensation", "static_bounds", "measure_slopes", "measure_side_slopes", "measure_rough",
            "measure_step", "measure_all", "write_limits"]
 
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -37,34 +37,40 @@ _CONTROLLERS = {"lqr": LQRVelocityController, "mpc": MPCVelocityController}
 def drive(terrain: Terrain, controller: VelocityController, duration: float,
           override: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None,
           stop: Callable[[np.ndarray], bool] | None = None, physics_dt: float = 1e-3) -> tuple[np.ndarray, bool]:
-    """Run ``controller`` on ``terrain`` from :func:`.terrain.start_state` at the first command's height.
+    """Run ``controller`` on ``terrain`` from :func:`.terrain.start_state` at the first command's height
+    (:func:`.closed_loop.run` on the terrain).
 
     ``override(state, t, action)`` may replace the controller's inputs (it is called after ``act``, so the
     controller's integrals keep running); ``stop(state)`` ends the run early. Returns the states at the control
-    instants (n, 20) and whether the robot fell (|θ| past :data:`.closed_loop.FALL_PITCH`).
+    instants (n, 20), the one that fell or met ``stop`` included, and whether the robot fell (|θ| past
+    :data:`.closed_loop.FALL_PITCH`).
     """
-    params = controller.params
-    n_sub = int(round(controller.control_dt / physics_dt))
-    controller.reset()
-    with EWIP2Sim(params, physics_dt=physics_dt) as sim:
-        put_on(sim, terrain)
-        h = float(np.asarray(controller.commands(0.0, sim.rest_state()))[2])
-        state = sim.reset(start_state(terrain, params, h))
-        states, fell = [], False
-        for k in range(int(round(duration / controller.control_dt))):
-            t = k * controller.control_dt
-            states.append(state)
-            if abs(state[_I["theta"]]) > FALL_PITCH:
-                fell = True
-                break
-            if stop is not None and stop(state):
-                break
-            action = controller.act(state, t)
-            if override is not None:
-                action = override(state, t, action)
-            sim.step(action, n_sub)
-            state = sim.state()
-    return np.array(states), fell
+    if override is not None:
+        controller = OverriddenController(controller, override)
+    result = run(controller, duration, physics_dt=physics_dt, terrain=terrain, stop=stop)
+    ended_early = len(result.t) < int(round(duration / controller.control_dt))
+    states = np.vstack([result.states, result.final_state]) if ended_early else result.states
+    return states, result.fell
+
+
+class OverriddenController:
+    """A velocity controller whose inputs ``override(state, t, action)`` may replace after each ``act`` (the
+    controller's own state keeps running); its commands, robot and period are the controller's."""
+
+    def __init__(self, controller, override: Callable[[np.ndarray, float, np.ndarray], np.ndarray]) -> None:
+        self.controller, self.override = controller, override
+        self.params, self.control_dt = controller.params, controller.control_dt
+        self.name = getattr(controller, "name", "velocity")
+
+    commands = property(lambda self: self.controller.commands,
+                        lambda self, source: setattr(self.controller, "commands", source))
+    last_command = property(lambda self: self.controller.last_command)
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def act(self, state: np.ndarray, t: float) -> np.ndarray:
+        return self.override(state, t, self.controller.act(state, t))
 
 
 class StepJump:
@@ -111,27 +117,18 @@ class StepJump:
         return np.concatenate([action[:2], np.clip(force, -side.f_in_max, side.f_in_max)])
 
 
-class JumpingController:
+class JumpingController(OverriddenController):
     """A velocity controller with :class:`StepJump` on top: the scripted jump at a step's edge ``edge_x`` [m]
-    (told, as :class:`SlopeCompensation` is told the slope), the controller's inputs otherwise."""
+    (told, as :class:`SlopeCompensation` is told the slope), the controller's inputs otherwise. A reset
+    approaches the edge afresh."""
 
     def __init__(self, controller, edge_x: float, **jump_options) -> None:
-        self.controller = controller
-        self.params, self.control_dt = controller.params, controller.control_dt
-        self.name = getattr(controller, "name", "velocity")
         self._edge_x, self._options = float(edge_x), jump_options
-        self.jump = StepJump(edge_x, controller.params, **jump_options)
-
-    commands = property(lambda self: self.controller.commands,
-                        lambda self, source: setattr(self.controller, "commands", source))
-    last_command = property(lambda self: self.controller.last_command)
+        super().__init__(controller, StepJump(edge_x, controller.params, **jump_options))
 
     def reset(self) -> None:
-        self.controller.reset()
-        self.jump = StepJump(self._edge_x, self.params, **self._options)   # approaching again
-
-    def act(self, state: np.ndarray, t: float) -> np.ndarray:
-        return self.jump(state, t, self.controller.act(state, t))
+        super().reset()
+        self.override = StepJump(self._edge_x, self.params, **self._options)
 
 
 class SlopeCompensation:
