@@ -8,6 +8,7 @@ physics_dt: 0.001
 controllers:
   - {name: LQR, kind: lqr}
   - {name: MPC, kind: mpc}
+  - {name: PPO-EH, kind: policy, options: {path: policies/ppo_velocity_eh}}   # one PPO seed (docs/two_wheel.md)
 suite: [hold, steps, ramps, turn_in_place, s_curve, height, combined]   # command_suite()'s families, 8 s each
 path: {shape: figure_eight, size: 1.0, points: 400, speed: 0.4, lookahead: 0.25, ramp_time: 1.0, laps: 1.0}
 video: {enabled: true, fps: 30, width: 640, height: 480}

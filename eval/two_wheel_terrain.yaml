@@ -11,6 +11,7 @@ controllers:
   - {name: LQR, kind: lqr}
   - {name: LQR+IMU, kind: lqr, slope: imu, jump: true}
   - {name: MPC+IMU, kind: mpc, slope: imu, jump: true}
+  - {name: PPO-EH, kind: policy, options: {path: policies/ppo_velocity_eh}}   # one PPO seed, trained on flat ground
 terrains:
   - {name: flat, kind: flat}
   - {name: slope up 10, kind: slope, angle_deg: 10}

@@ -129,3 +129,20 @@ def test_a_planar_policy_is_refused_by_the_two_wheeled_evaluation(tmp_path):
     cfg.write_text("robot: ewip2\ncontrollers:\n  - {name: P, kind: policy, options: {folder: x}}\npath: null\n")
     with pytest.raises(ValueError, match="unknown option"):
         load_two_wheel_config(cfg)
+
+
+def test_the_shipped_velocity_policy_follows_the_suite():
+    """policies/ppo_velocity_eh (one PPO seed, docs/two_wheel.md "Learning"): data only, from a committed tree,
+    and through the env on the whole command suite it does not fall."""
+    import json
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "policies" / "ppo_velocity_eh"
+    assert sorted(p.name for p in folder.iterdir()) == ["actor.safetensors", "policy.json", "policy.onnx"]
+    meta = json.loads((folder / "policy.json").read_text())
+    assert meta["env_id"] == "EWIP2-Velocity-EH-v0" and not meta["commit"].endswith("+dirty")
+    controller = load_policy(folder)
+    assert isinstance(controller, VelocityPolicy) and controller.observation_dim == 32
+    res = evaluate(controller, "EWIP2-Velocity-EH-v0", {})
+    assert res["fell"] == 0 and res["length"] == 800
+    assert res["rms_v"] < 0.15 and res["rms_omega"] < 0.15 and res["rms_h"] < 0.02

@@ -96,4 +96,4 @@ def test_the_shipped_config_loads_and_builds_its_controllers():
     assert (ROOT / "ewip_bullet" / "eval_configs" / "two_wheel.yaml").read_text() == \
         (ROOT / "eval" / "two_wheel.yaml").read_text()   # the packaged copy
     controllers = build_controllers(config)
-    assert [c.name for c in controllers] == [s.name for s in config.controllers] == ["LQR", "MPC"]
+    assert [c.name for c in controllers] == [s.name for s in config.controllers] == ["LQR", "MPC", "PPO-EH"]
