@@ -79,18 +79,19 @@ def markdown_cell(text: Any) -> str:
     return str(text).replace("|", "\\|")
 
 
-def write_metrics(rows: Sequence[dict[str, Any]], out: Path) -> str:
-    """Write ``metrics.csv`` and ``metrics.md`` into ``out``; returns the Markdown table."""
-    keys = [k for k, _, _ in METRIC_COLUMNS]
+def write_metrics(rows: Sequence[dict[str, Any]], out: Path, columns=METRIC_COLUMNS) -> str:
+    """Write ``metrics.csv`` and ``metrics.md`` into ``out`` under ``columns`` (key, header, format; NaN shown as
+    "—"); returns the Markdown table."""
+    keys = [k for k, _, _ in columns]
     with open(out / "metrics.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
         writer.writerows([{k: r[k] for k in keys} for r in rows])
-    head = "| " + " | ".join(markdown_cell(h) for _, h, _ in METRIC_COLUMNS) + " |"
-    lines = [head, "|" + "---|" * len(METRIC_COLUMNS)]
+    head = "| " + " | ".join(markdown_cell(h) for _, h, _ in columns) + " |"
+    lines = [head, "|" + "---|" * len(columns)]
     for r in rows:
         cells = []
-        for k, _, fmt in METRIC_COLUMNS:
+        for k, _, fmt in columns:
             v = r[k]
             cells.append("—" if isinstance(v, float) and math.isnan(v) else markdown_cell(fmt.format(v)))
         lines.append("| " + " | ".join(cells) + " |")

@@ -39,7 +39,7 @@ from ..robots.ewip2.commands import COMMAND_NAMES, command_suite
 from ..robots.ewip2.path import PurePursuit, figure_eight
 from ..robots.ewip2.render import write_chase_video
 from ..robots.ewip2.sim import ACTION_NAMES, STATE_NAMES
-from .metrics import markdown_cell
+from .metrics import write_metrics as write_metric_table
 from .two_wheel_config import MIN_DURATION, TwoWheelConfig
 
 __all__ = ["METRIC_COLUMNS", "LOG_COLUMNS", "PATH_RUN", "SUITE_ROW", "evaluate", "run_metrics", "suite_metrics",
@@ -100,20 +100,8 @@ def suite_metrics(controller: str, runs: Sequence[ClosedLoopRun]) -> dict[str, A
 
 
 def write_metrics(rows: Sequence[dict[str, Any]], out: Path) -> str:
-    """Write ``metrics.csv`` and ``metrics.md`` into ``out``; returns the Markdown table."""
-    keys = [k for k, _, _ in METRIC_COLUMNS]
-    with open(out / "metrics.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows([{k: r[k] for k in keys} for r in rows])
-    lines = ["| " + " | ".join(markdown_cell(h) for _, h, _ in METRIC_COLUMNS) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        cells = ["—" if isinstance(r[k], float) and math.isnan(r[k]) else markdown_cell(fmt.format(r[k]))
-                 for k, _, fmt in METRIC_COLUMNS]
-        lines.append("| " + " | ".join(cells) + " |")
-    table = "\n".join(lines)
-    (out / "metrics.md").write_text(table + "\n")
-    return table
+    """Write ``metrics.csv`` and ``metrics.md`` into ``out`` (:data:`METRIC_COLUMNS`); returns the Markdown table."""
+    return write_metric_table(rows, out, METRIC_COLUMNS)
 
 
 def write_log(run: ClosedLoopRun, path: Path) -> None:

@@ -340,7 +340,7 @@ def _make_scene(sim: EWIPSim) -> int:
     # The sim's ground is a collision-only plane, which TinyRenderer draws with a
     # default 1 m checker; give it a finer, calmer checker (its visual only).
     with tempfile.TemporaryDirectory(prefix="ewip_render_") as tmp:
-        texture_id = pybullet.loadTexture(_write_ground_texture(tmp), physicsClientId=cid)
+        texture_id = pybullet.loadTexture(write_ground_texture(tmp), physicsClientId=cid)
     pybullet.changeVisualShape(sim.ground_id, -1, textureUniqueId=texture_id, rgbaColor=[1, 1, 1, 1],
                                physicsClientId=cid)
     # The marker: a thin vertical post behind the robot with a flat foot on the ground.
@@ -359,7 +359,7 @@ def _make_scene(sim: EWIPSim) -> int:
         basePosition=[_FAR_AWAY, _MARKER_Y, 0], physicsClientId=cid)
 
 
-def _write_ground_texture(folder: str) -> str:
+def write_ground_texture(folder: str) -> str:
     """Write the ground's checker PNG into ``folder`` and return its path.
 
     The plane TinyRenderer draws repeats its texture every 2 m, so an 8×8 checker

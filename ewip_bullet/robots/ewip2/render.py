@@ -17,11 +17,10 @@ import os
 import tempfile
 from typing import Sequence
 
-import cv2
 import numpy as np
 import pybullet
 
-from ...media.render import GROUND_COLORS, SKY_HORIZON, SKY_TOP
+from ...media.render import SKY_HORIZON, SKY_TOP, write_ground_texture
 from ...media.video import FPS, VideoWriter, frame_indices, overlay_text
 from .params import EWIP2Params
 from .sim import STATE_DIM, STATE_NAMES, EWIP2Sim
@@ -84,7 +83,7 @@ class ChaseRenderer:
         if terrain is not None:
             put_on(self._sim, terrain)
         with tempfile.TemporaryDirectory(prefix="ewip2_render_") as tmp:
-            texture = pybullet.loadTexture(_write_checker(tmp), physicsClientId=cid)
+            texture = pybullet.loadTexture(write_ground_texture(tmp), physicsClientId=cid)
         for body in getattr(self._sim, "terrain_ids", [self._sim.ground_id]):
             pybullet.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
                                        physicsClientId=cid)
@@ -197,15 +196,3 @@ def _draw_path(cid: int, p: np.ndarray) -> None:
             rgbaColors=[list(PATH_RGBA)] * len(mids), physicsClientId=cid)
         pybullet.createMultiBody(baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=shape,
                                  physicsClientId=cid)
-
-
-def _write_checker(folder: str) -> str:
-    """The planar renderer's ground checker (its colours; 0.25 m squares on PyBullet's 2 m texture repeat)."""
-    n, tile = 8, 16
-    light, dark = (np.array(c, dtype=np.uint8)[::-1] for c in GROUND_COLORS)  # cv2 writes BGR
-    i, j = np.indices((n * tile, n * tile)) // tile
-    image = np.where(((i + j) % 2 == 0)[..., None], light, dark).astype(np.uint8)
-    path = os.path.join(folder, "checker.png")
-    if not cv2.imwrite(path, image):
-        raise RuntimeError(f"could not write the ground texture {path}")
-    return path
