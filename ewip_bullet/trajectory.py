@@ -89,17 +89,30 @@ class Trajectory:
         return np.stack([np.interp(ts, self._t, self._x), np.interp(ts, self._t, self._z)], axis=1)
 
 
-def waypoint_velocity(xp, t, times, x, z):
-    """``(ẋ_ref, ż_ref)`` ``(…, 2)`` at time(s) ``t`` of the piecewise-linear reference through the waypoints
-    ``(times, x, z)`` (1-D arrays): the slope of the segment ``t`` lies in, right-continuous, 0 from the last
-    waypoint on. Written over the array namespace ``xp``: :meth:`Trajectory.velocity` (numpy) and the JAX env
-    (one robot's bank waypoints; a held end point padded after them has slope 0) run this one definition."""
-    k = xp.clip(xp.searchsorted(times, t, side="right") - 1, 0, times.shape[-1] - 2)
+def waypoint_reference(xp, t, times, x, z):
+    """``(x_ref, z_ref)`` and ``(ẋ_ref, ż_ref)``, each ``(…, 2)``, at time(s) ``t`` of the piecewise-linear
+    reference through the waypoints ``(times, x, z)`` (1-D arrays), written over the array namespace ``xp``.
+    The position is ``np.interp``'s, to the bit (its formula: the segment's slope times the time into it, plus
+    the segment's start; held beyond the ends); the velocity is the slope of the segment ``t`` lies in,
+    right-continuous, 0 from the last waypoint on. The segment is found by counting the waypoints at or before
+    ``t`` (``searchsorted``'s right side): for one jitted robot's few waypoints, one vector compare. The JAX
+    env runs this; :meth:`Trajectory.velocity` runs its velocity."""
+    t = xp.asarray(t)
+    k = xp.clip(xp.sum(times <= t[..., None], axis=-1) - 1, 0, times.shape[-1] - 2)
     dt = times[k + 1] - times[k]
-    moving = (t >= times[0]) & (t < times[-1])
-    vx = xp.where(moving, (x[k + 1] - x[k]) / dt, 0.0)
-    vz = xp.where(moving, (z[k + 1] - z[k]) / dt, 0.0)
-    return xp.stack([vx, vz], axis=-1)
+    sx, sz = (x[k + 1] - x[k]) / dt, (z[k + 1] - z[k]) / dt
+    into = t - times[k]
+    before, after = t < times[0], t >= times[-1]
+    px = xp.where(after, x[-1], xp.where(before, x[0], sx * into + x[k]))
+    pz = xp.where(after, z[-1], xp.where(before, z[0], sz * into + z[k]))
+    moving = ~before & ~after
+    vx, vz = xp.where(moving, sx, 0.0), xp.where(moving, sz, 0.0)
+    return xp.stack([px, pz], axis=-1), xp.stack([vx, vz], axis=-1)
+
+
+def waypoint_velocity(xp, t, times, x, z):
+    """``(ẋ_ref, ż_ref)`` ``(…, 2)`` at time(s) ``t``: :func:`waypoint_reference`'s velocity."""
+    return waypoint_reference(xp, t, times, x, z)[1]
 
 
 def paper_trajectory(params: EWIPParams = EWIPParams(), hold: float = 3.0, move: float = 4.0,

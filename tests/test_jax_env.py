@@ -161,3 +161,22 @@ def test_reference_sampler_bank_pairs_robot_and_reference():
     for robot, ref in zip(env.bank_robots, env.bank_references[:16]):
         assert math.isclose(ref.z[0], robot.wheel_radius)
     assert all(r.name == "paper" for r in env.bank_references[16:])
+
+
+def test_waypoint_reference_is_np_interp_to_the_bit():
+    """The JAX env's reference is the numpy env's: np.interp's position and the segment's slope, bit for bit
+    in float64, at waypoints, between them and beyond both ends."""
+    from ewip_bullet.trajectory import waypoint_reference
+
+    times, x, z = np.array([0.0, 0.3, 1.1, 2.0]), np.array([0.0, 0.25, -0.4, 0.1]), np.array([0.1, 0.1, 0.12, 0.1])
+    t = np.concatenate([[-0.5, 2.0, 2.7], times, np.random.default_rng(0).uniform(0.0, 2.0, 200)])
+    with jax.enable_x64(True):
+        position, velocity = (np.asarray(a) for a in jax.vmap(
+            lambda s: waypoint_reference(jnp, s, jnp.asarray(times), jnp.asarray(x), jnp.asarray(z)))(jnp.asarray(t)))
+    np.testing.assert_array_equal(position, np.stack([np.interp(t, times, x), np.interp(t, times, z)], axis=1))
+    np_position, np_velocity = waypoint_reference(np, t, times, x, z)
+    np.testing.assert_array_equal(np_position, position)
+    np.testing.assert_array_equal(np_velocity, velocity)
+    k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    slope = (x[k + 1] - x[k]) / (times[k + 1] - times[k])
+    np.testing.assert_array_equal(velocity[:, 0], np.where((t >= 0.0) & (t < 2.0), slope, 0.0))

@@ -3,7 +3,7 @@
 :class:`JaxEWIPEnv` is the third backend of the one task, on the numpy envs' own definitions, each
 written once over an array namespace: the observation, the reward, the fall, the start and the validity
 rules (:mod:`ewip_bullet.task`); the reference (the waypoints' interpolation and
-:func:`~ewip_bullet.trajectory.waypoint_velocity`, at the control instants, held at
+:func:`~ewip_bullet.trajectory.waypoint_reference`, at the control instants, held at
 :func:`~ewip_bullet.task.control_steps`); the robot's constants, its rolling state and a control step's
 physics with the push and the joint clamps (:func:`~ewip_bullet.robots.ewip.analytic.robot_constants`,
 :func:`~ewip_bullet.robots.ewip.analytic.rolling_state`, :func:`~ewip_bullet.robots.ewip.analytic.integrate`,
@@ -57,7 +57,7 @@ from ..robots.ewip.analytic import compiled_model, integrate, robot_constants, r
 from ..robots.ewip.model import param_values
 from ..robots.ewip.params import EWIPParams
 from ..task import Observation, Reward
-from ..trajectory import Trajectory, paper_trajectory, waypoint_velocity
+from ..trajectory import Trajectory, paper_trajectory, waypoint_reference
 from .spec import EnvSpec
 
 __all__ = ["JaxEWIPEnv", "EnvState"]
@@ -159,9 +159,7 @@ class JaxEWIPEnv:
         import jax.numpy as jnp
 
         t = jnp.minimum(k, self._max_steps[ref]) * self.control_dt
-        ts, xs, zs = self._wp_t[ref], self._wp_x[ref], self._wp_z[ref]
-        reference = jnp.stack([jnp.interp(t, ts, xs), jnp.interp(t, ts, zs)])
-        return reference, waypoint_velocity(jnp, t, ts, xs, zs)
+        return waypoint_reference(jnp, t, self._wp_t[ref], self._wp_x[ref], self._wp_z[ref])
 
     def _ahead(self, ref, k):
         """The preview's x_ref values at step ``k`` (:meth:`Observation.preview_steps`, as the numpy env's)."""
@@ -170,7 +168,9 @@ class JaxEWIPEnv:
         if not self.observation_builder.preview:
             return None
         steps = self.observation_builder.preview_steps(k, self._max_steps[ref])
-        return jnp.interp(steps * self.control_dt, self._wp_t[ref], self._wp_x[ref])
+        position, _ = waypoint_reference(jnp, steps * self.control_dt, self._wp_t[ref], self._wp_x[ref],
+                                         self._wp_z[ref])
+        return position[..., 0]
 
     def _measure(self, key, state):
         import jax
@@ -184,9 +184,14 @@ class JaxEWIPEnv:
         import jax
         import jax.numpy as jnp
 
-        # One draw of every uniform the episode needs (threefry calls are what a CPU step pays for: one
-        # vector, not a split and a call per draw); the robot's key from then on is folded from ``key``.
-        r = jax.random.uniform(key, (10 if self.push is not None else 6,))
+        # One threefry call for the whole episode (a CPU step pays per call, and every robot draws its
+        # would-be next episode every step): the uniforms, then the robot's next key (and the start's noise
+        # key), as a split would derive keys from bits. 24-bit uniforms in [0, 1), exact in float32 and 64.
+        n_u = 10 if self.push is not None else 6
+        n_key, impl = jax.random.key_data(key).shape[-1], jax.random.key_impl(key)
+        bits = jax.random.bits(key, (n_u + n_key * (2 if self.noise_std is not None else 1),), jnp.uint32)
+        r = (bits[:n_u] >> 8).astype(jnp.result_type(float)) * 2.0 ** -24
+        next_key = jax.random.wrap_key_data(bits[n_u:n_u + n_key], impl=impl)
         n_robots = len(self.bank_robots)
         robot = jnp.minimum(jnp.floor(r[0] * n_robots).astype(jnp.int32), n_robots - 1)
         ref = robot
@@ -215,10 +220,10 @@ class JaxEWIPEnv:
         reference, _ = self._reference_at(ref, k)
         ahead = self._ahead(ref, k)
         obs = self.observation_builder.initial(state, reference, ahead)
-        obs_noisy = self.observation_builder.initial(self._measure(jax.random.fold_in(key, 2), state), reference,
-                                                     ahead) if self.noise_std is not None else obs
+        obs_noisy = obs if self.noise_std is None else self.observation_builder.initial(
+            self._measure(jax.random.wrap_key_data(bits[n_u + n_key:], impl=impl), state), reference, ahead)
         return EnvState(q, phi_offset, state, k, ref, robot, obs, obs_noisy, jnp.zeros(2), push_k, push_impulse,
-                        jax.random.fold_in(key, 1))
+                        next_key)
 
     def _step_one(self, s: EnvState, action, any_push):
         """One control step of one robot; ``any_push`` (not per robot) says whether some robot is pushed now:
