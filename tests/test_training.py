@@ -24,12 +24,15 @@ CONFIGS = ROOT / "train" / "configs"
 
 def _small(algo: str, **overrides) -> dict:
     """A tiny config on the real env: runs in seconds."""
-    if algo == "ddpg":
+    if algo in ("ddpg", "td3", "sac"):
         body = {"env_id": "EWIP-EH-v0", "env_kwargs": {"control_dt": 0.05}, "n_timesteps": 400,
-                "learning_rate_actor": 1e-5, "learning_rate_critic": 1e-4, "buffer_size": 10_000,
-                "learning_starts": 100, "batch_size": 32, "noise_type": "normal", "noise_std": 0.1,
+                "buffer_size": 10_000, "learning_starts": 100, "batch_size": 32,
                 "normalize": {"norm_obs": True, "norm_reward": False},
                 "policy_kwargs": {"net_arch": [32, 32]}, "eval_freq": 200, "checkpoint_freq": 200}
+        body.update({"learning_rate_actor": 1e-5, "learning_rate_critic": 1e-4} if algo == "ddpg" else
+                    {"learning_rate": 1e-4})
+        if algo != "sac":   # SAC explores with its own policy
+            body.update({"noise_type": "normal", "noise_std": 0.1})
     else:
         body = {"env_id": "EWIP-v0", "env_kwargs": {"control_dt": 0.05}, "n_timesteps": 256,
                 "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 1e-4,
@@ -66,7 +69,7 @@ def test_shipped_configs_load(path):
         assert cfg.hyperparams["gamma"] != 0.99 and 1.0 <= horizon <= 5.0
     else:
         assert cfg.hyperparams["gamma"] == 0.99
-    if cfg.algo in ("ddpg", "td3", "sac"):   # the off-policy family at the paper's DDPG period
+    if cfg.algo in ("ddpg", "td3", "sac") and "velocity" not in name:   # at the paper's DDPG period
         assert cfg.env_kwargs["control_dt"] == 0.05
         assert cfg.hyperparams["buffer_size"] == 1_000_000
     else:
@@ -91,8 +94,10 @@ def test_unknown_key_is_an_error_naming_it():
         parse_config(_small("ddpg", n_epochs=3))          # a PPO key in a DDPG config
     with pytest.raises(ConfigError, match="learning_rate_actor"):
         parse_config(_small("ppo", learning_rate_actor=1e-3))
-    with pytest.raises(ConfigError, match="sac"):
-        parse_config({"sac": {"env_id": "EWIP-v0", "n_timesteps": 10}})
+    with pytest.raises(ConfigError, match="noise_type is for DDPG/TD3"):
+        parse_config(_small("sac", noise_type="normal"))   # SAC explores with its own policy
+    with pytest.raises(ConfigError, match="a2c"):
+        parse_config({"a2c": {"env_id": "EWIP-v0", "n_timesteps": 10}})
     with pytest.raises(ConfigError, match="exactly one top-level key"):
         parse_config({"ddpg": {}, "ppo": {}})
     with pytest.raises(ConfigError, match="bogus"):
@@ -127,7 +132,7 @@ def test_split_lr_ddpg_sets_the_two_learning_rates():
 
 
 # --------------------------------------------------------------------- smoke runs
-@pytest.mark.parametrize("algo", ["ddpg", "ppo"])
+@pytest.mark.parametrize("algo", ["ddpg", "ppo", "sac", "td3"])
 def test_smoke_run_writes_logs_checkpoints_and_summary(tmp_path, algo):
     from ewip_bullet.training.trainer import train
 
@@ -152,7 +157,7 @@ def test_smoke_run_writes_logs_checkpoints_and_summary(tmp_path, algo):
     ck = json.loads((out / "checkpoints" / "latest.json").read_text())
     ckdir = out / "checkpoints" / ck["checkpoint"]
     assert (ckdir / "model.zip").exists() and (ckdir / "state.json").exists()
-    if algo == "ddpg":
+    if algo != "ppo":
         assert (ckdir / "replay_buffer.npz").exists() and (ckdir / "normalization.json").exists()
     # no pickle but model.zip: the statistics as data, and each saved model's actor as a data-only policy
     assert not list(out.rglob("*.pkl")) and (out / "final_model" / "policy.json").exists()
@@ -187,6 +192,28 @@ def test_exported_policy_builds_the_env_observation(tmp_path):
     for key in ("config", "seed", "steps", "episodes", "wall_clock_s", "commit"):
         assert key in meta
     env.close()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_sb3_off_policy_actor_exports_as_its_deterministic_action(tmp_path, algo):
+    """SB3's SAC (tanh of the squashed Gaussian's mean) and TD3 ship as data-only actors that act as
+    ``model.predict(deterministic=True)`` does, on observations the model never saw."""
+    from stable_baselines3 import SAC, TD3
+
+    from ewip_bullet.controllers import load_policy
+    from ewip_bullet.training.trainer import train
+
+    out = tmp_path / "run"
+    train(_write(tmp_path, _small(algo, n_timesteps=300)), seed=0, out=out, progress_bar=False, verbose=0)
+    model = {"sac": SAC, "td3": TD3}[algo].load(out / "final_model" / "model.zip", device="cpu")
+    ctrl = load_policy(out / "final_model")
+    assert json.loads((out / "final_model" / "policy.json").read_text())["actor"]["output"] == "tanh"
+    # Normalised observations, as both act on them (the statistics are the env's, outside the model).
+    obs = np.random.default_rng(0).normal(0.0, 2.0, (64, model.observation_space.shape[0])).astype(np.float32)
+    expected, _ = model.predict(obs, deterministic=True)
+    got, _ = ctrl.model.predict(obs)
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+    assert np.abs(expected).max() > 1e-3   # a live actor, not zeros
 
 
 def test_same_seed_same_run(tmp_path):

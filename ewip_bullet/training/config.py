@@ -1,7 +1,7 @@
 """Training configs: RL-Zoo-like YAML, one file per variant, keyed by algorithm.
 
-A config file holds exactly one top-level key, the algorithm (``ddpg`` or ``ppo``; with ``learner: jax``
-also ``td3`` and ``sac``), mapping to its settings::
+A config file holds exactly one top-level key, the algorithm (``ddpg``, ``td3``, ``sac`` or ``ppo``, for both
+learners), mapping to its settings::
 
     ddpg:
       env_id: EWIP-EH-v0
@@ -45,7 +45,8 @@ from ..envs.wrappers import check_wrapper_specs
 from ..limits import MAX_ROBOTS
 from .warm_start import parse_warm_start
 
-ALGORITHMS = ("ddpg", "ppo")
+#: What ``learner: sb3`` trains (SB3's classes; DDPG is :class:`~.ddpg.SplitLRDDPG`).
+ALGORITHMS = ("ddpg", "td3", "sac", "ppo")
 #: What ``learner: jax`` trains.
 JAX_ALGORITHMS = ("ddpg", "td3", "sac", "ppo")
 LEARNERS = ("sb3", "jax")
@@ -139,15 +140,15 @@ class ConfigError(ValueError):
 
 def algorithm_class(algo: str):
     """The SB3 class trained for ``algo`` (our split-learning-rate DDPG for ``ddpg``)."""
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
     if algo == "ddpg":
         from .ddpg import SplitLRDDPG   # SB3 loads torch: only an SB3 run needs it
 
         return SplitLRDDPG
-    if algo == "ppo":
-        from stable_baselines3 import PPO   # SB3 loads torch: only an SB3 run needs it
+    import stable_baselines3   # SB3 loads torch: only an SB3 run needs it
 
-        return PPO
-    raise ConfigError(f"unknown algorithm {algo!r}; choose from {', '.join(ALGORITHMS)}")
+    return {"td3": stable_baselines3.TD3, "sac": stable_baselines3.SAC, "ppo": stable_baselines3.PPO}[algo]
 
 
 def hyperparameter_keys(algo: str) -> set[str]:

@@ -150,10 +150,11 @@ def convert_sb3(src: str | Path, dest: str | Path, meta: dict[str, Any], trust_p
 
 
 def sb3_actor(model: Any) -> tuple[ActorSpec, dict[str, Any]]:
-    """The deterministic actor of an SB3 DDPG/TD3 or PPO/A2C model as ``(spec, state_dict)`` for
+    """The deterministic actor of an SB3 DDPG/TD3, SAC or PPO/A2C model as ``(spec, state_dict)`` for
     :func:`~ewip_bullet.controllers.policy.build_actor`.
 
-    DDPG/TD3: ``actor.mu`` = Linear/act/…/Linear/Tanh. PPO/A2C: ``mlp_extractor.policy_net`` then
+    DDPG/TD3: ``actor.mu`` = Linear/act/…/Linear/Tanh. SAC: ``actor.latent_pi`` then ``actor.mu``, squashed by
+    tanh (the squashed Gaussian's mode, SB3's deterministic action). PPO/A2C: ``mlp_extractor.policy_net`` then
     ``action_net``: the Gaussian mean (also with gSDE), which SB3's ``predict`` clips to [-1, 1]."""
     from torch import nn
 
@@ -163,7 +164,9 @@ def sb3_actor(model: Any) -> tuple[ActorSpec, dict[str, Any]]:
                                                                        "features_extractor", None)
     if type(extractor).__name__ != "FlattenExtractor":
         raise ValueError(f"only MLP policies on a flat observation are supported, got {type(extractor).__name__}")
-    if hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
+    if hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):
+        mods, output = list(policy.actor.latent_pi) + [policy.actor.mu], "tanh"
+    elif hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
         mods = list(policy.actor.mu)
         if not isinstance(mods[-1], nn.Tanh):
             raise ValueError("a DDPG/TD3 actor ending in Tanh was expected")

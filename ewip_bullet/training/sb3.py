@@ -81,15 +81,16 @@ def _model(cfg: TrainConfig, config_path: str | Path, seed: int, venv, ckpt: Pat
     algo_cls = algorithm_class(cfg.algo)
     if ckpt is not None:
         model = algo_cls.load(ckpt / "model.zip", env=venv, device="cpu", print_system_info=False)
-        if cfg.algo == "ddpg" and (ckpt / "replay_buffer.npz").exists():
+        if cfg.algo != "ppo" and (ckpt / "replay_buffer.npz").exists():
             load_replay_buffer(model.replay_buffer, ckpt / "replay_buffer.npz")
-        model.action_noise = action_noise(cfg, venv.action_space.shape[0])
+        if cfg.algo in ("ddpg", "td3"):
+            model.action_noise = action_noise(cfg, venv.action_space.shape[0])
         model._last_obs = None  # saved in the zip; the fresh envs must be reset instead
         return model
     hp = dict(cfg.hyperparams)
     if "policy_kwargs" in hp:
         hp["policy_kwargs"] = build_policy_kwargs(hp["policy_kwargs"])
-    extra = {"action_noise": action_noise(cfg, venv.action_space.shape[0])} if cfg.algo == "ddpg" else {}
+    extra = {"action_noise": action_noise(cfg, venv.action_space.shape[0])} if cfg.algo in ("ddpg", "td3") else {}
     try:
         return algo_cls(cfg.policy, venv, seed=int(seed), device="cpu", verbose=0, **extra, **hp)
     except (TypeError, ValueError, AssertionError) as err:  # SB3's own checks of the settings
@@ -130,9 +131,11 @@ def save_sb3_checkpoint(model, run_dir: Path, state: RunState, keep: int = 2) ->
 
 def _live_actor_linears(model) -> list:
     """The live ``nn.Linear`` layers of an SB3 model's deterministic actor (the layout of
-    :func:`~ewip_bullet.training.export.sb3_actor`); DDPG's target actor too."""
+    :func:`~ewip_bullet.training.export.sb3_actor`); DDPG's and TD3's target actor too."""
     policy = model.policy
-    if hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
+    if hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):   # SAC: no target actor
+        groups = [list(policy.actor.latent_pi) + [policy.actor.mu]]
+    elif hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
         groups = [list(policy.actor.mu), list(policy.actor_target.mu)]
     else:
         groups = [list(policy.mlp_extractor.policy_net) + [policy.action_net]]
