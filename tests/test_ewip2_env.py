@@ -147,6 +147,13 @@ def test_a_given_schedule_per_episode():
     ({"push": {"impulse": [2, 1]}}, "push impulse"),
     ({"error_history": -1}, "error_history"),
     ({"gravity": 9.81}, "unknown argument"),
+    ({"randomize": {"bob_mass": [1.2, 0.8]}}, "bob_mass"),
+    ({"randomize": {"track_width": [0.9, 1.1]}}, "unknown EWIPParams field"),
+    ({"randomize": {"tau_max": [0.9, 1.1]}}, "action's scale"),
+    ({"randomize": {"bob_radius": [1.0, 5.0]}}, "track_width must exceed"),
+    ({"randomize": [0.8, 1.2]}, "randomize must be a mapping"),
+    ({"sensor_noise": {"scale": -1}}, "scale"),
+    ({"sensor_noise": {"sigma": 1}}, "sigma"),
 ])
 def test_bad_arguments_are_refused_by_name(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -218,6 +225,52 @@ def test_a_terrain_per_episode_drawn_from_the_seed():
                           ({"terrain": "slope"}, "terrain spec")):
         with pytest.raises(ValueError, match=match):
             EWIP2VelocityEnv(**kwargs)
+
+
+def test_randomize_draws_a_robot_per_episode_into_the_simulation():
+    """``randomize`` draws each side's fields per episode from the seed, relative to the nominal robot, and the
+    PyBullet world is rebuilt with them: the body's mass in the engine is the drawn bobs'."""
+    import pybullet
+
+    env = EWIP2VelocityEnv(commands="hold", randomize={"bob_mass": [0.8, 1.2], "ground_friction": [0.7, 1.3]})
+    nominal = env.params.side
+    drawn = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        side = env.robot.side
+        assert 0.8 <= side.bob_mass / nominal.bob_mass <= 1.2 and 0.7 <= side.ground_friction / nominal.ground_friction <= 1.3
+        sim = env.sim
+        mass = pybullet.getDynamicsInfo(sim.robot_id, -1, physicsClientId=sim.client_id)[0]
+        friction = pybullet.getDynamicsInfo(sim.ground_id, -1, physicsClientId=sim.client_id)[1]
+        assert mass == pytest.approx(2 * side.bob_mass) and friction == pytest.approx(side.ground_friction)
+        drawn.append(side)
+    assert drawn[0] == drawn[2] and drawn[0] != drawn[1]
+    assert env.params.side == nominal   # the nominal robot is kept
+    infos, _, (term, _) = drive(env, seed=3, steps=200)   # the LQR (nominal model) balances the drawn robot
+    assert not term
+    env.close()
+
+
+def test_sensor_noise_is_the_planar_robots_per_side_and_feeds_the_observation():
+    from ewip_bullet.envs.disturbances import NOISE_STD
+
+    std = task.sensor_noise_std(NOISE_STD)
+    assert std[I["theta"]] == std[I["roll"]] == NOISE_STD[2] and std[I["l_r_dot"]] == NOISE_STD[9]
+    assert std[I["phi_l_dot"]] == NOISE_STD[8] and std[I["y"]] == NOISE_STD[0]
+    env = EWIP2VelocityEnv(commands="hold", sensor_noise={"scale": 2.0})
+    clean = EWIP2VelocityEnv(commands="hold")
+    obs, info = env.reset(seed=0)
+    obs0, info0 = clean.reset(seed=0)
+    errors, deviations = [], []
+    for _ in range(200):
+        obs, _, _, _, info = env.step(np.zeros(4))
+        errors.append(info["observed_state"] - info["state"])
+        # The observation is built from the measurement: its first entry, the IMU pitch, is the measured θ.
+        deviations.append(obs[0] - info["observed_state"][I["theta"]])
+    np.testing.assert_allclose(np.std(errors, axis=0), 2.0 * std, rtol=0.25)
+    assert np.abs(deviations).max() < 1e-6
+    env.close()
+    clean.close()
 
 
 def test_the_mujoco_backend_runs_the_same_task_and_frames_render():

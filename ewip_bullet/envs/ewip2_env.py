@@ -71,7 +71,8 @@ Every term is in ``info``: ``cost_v_error``, ``cost_omega_error``, ``cost_h_erro
 
 Upright at rest at the origin facing +x with nominal legs (on a terrain, resting on it:
 :func:`~ewip_bullet.robots.ewip2.terrain.start_state`), plus uniform θ ± 0.02 rad and θ̇ ± 0.05 rad/s (times
-``reset_noise_scale``). A drawn terrain is drawn first, then the core's draws (robot, commands, start, push). ``reset(options={"state": s})`` sets a 20-state (checked: finite, within the joint
+``reset_noise_scale``). A drawn terrain is drawn first, then the core's draws (robot, commands, start, push); a robot drawn by
+``randomize`` rebuilds the simulation when it differs from the last episode's. ``reset(options={"state": s})`` sets a 20-state (checked: finite, within the joint
 limits, speeds within :data:`~ewip_bullet.robots.ewip2.task.MAX_SPEED`); ``options={"commands": schedule}``
 sets this episode's command schedule.
 
@@ -104,6 +105,15 @@ argument                    default                       meaning
 ``push``                    ``None``                      ``{impulse: [lo, hi] N·s, time: [lo, hi] s,
                                                           probability: p}``: a push on the body along its
                                                           heading, either sign (PyBullet only)
+``randomize``               ``None``                      a robot per episode: each side's ``EWIPParams``
+                                                          fields drawn from relative ranges, as the planar
+                                                          ``robot_randomization`` (``{bob_mass: [0.8, 1.2],
+                                                          ground_friction: [0.7, 1.3]}``); the actuator
+                                                          limits, the action's scale, are not drawn
+``sensor_noise``            ``None``                      Gaussian noise on the measured 20-state each step:
+                                                          ``true`` or ``{scale: s, std: [10 values]}``, the
+                                                          planar robot's ``observation_noise`` per side
+                                                          (:func:`~ewip_bullet.robots.ewip2.task.sensor_noise_std`)
 ``terrain``                 ``None``                      the ground (PyBullet only): ``None`` (flat), a
                                                           :mod:`~ewip_bullet.robots.ewip2.terrain` spec
                                                           (``Slope(angle)``, ``Step(height, distance)``, …),
@@ -134,13 +144,16 @@ from ..robots.ewip2.commands import CommandFamily, CommandSchedule, check_comman
 from ..robots.ewip2.params import EWIP2Params
 from ..robots.ewip2.sim import EWIP2Sim, check_state
 from .core import TaskCore
-from .disturbances import Disturbances, pair
+from .disturbances import Disturbances, pair, read_observation_noise, read_robot_randomization
 
 __all__ = ["EWIP2VelocityEnv", "EWIP2Backend"]
 
 _BACKENDS = ("pybullet", "mujoco")
 _KWARGS = ("params", "commands", "control_dt", "physics_dt", "error_history", "reward", "start",
-           "reset_noise_scale", "max_abs_theta", "max_abs_roll", "push", "terrain", "backend")
+           "reset_noise_scale", "max_abs_theta", "max_abs_roll", "push", "randomize", "sensor_noise", "terrain",
+           "backend")
+#: The fields ``randomize`` may not draw: the actuator limits are the action's scale (fixed at construction).
+_FIXED_FIELDS = ("tau_max", "f_in_max")
 
 
 class EWIP2Backend:
@@ -243,6 +256,11 @@ class EWIP2VelocityEnv(gym.Env):
                 disturbances.push_time = pair(push["time"], "push time", positive=True)
             disturbances.push_probability = schema.number(push.get("probability", 1.0), "push probability",
                                                           lo=0.0, hi=1.0)
+        self._robot_draws = self._randomize_arg(kwargs.get("randomize"))
+        if kwargs.get("sensor_noise") is not None:
+            disturbances.noise_std = self._sensor_noise_arg(kwargs["sensor_noise"])
+        #: This episode's robot: ``params``, or with ``randomize`` the episode's draw.
+        self.robot = params
         self.terrain_spec = self._terrain_arg(kwargs.get("terrain"))
         self.terrain = None if isinstance(self.terrain_spec, dict) else self.terrain_spec
         side = params.side
@@ -265,11 +283,43 @@ class EWIP2VelocityEnv(gym.Env):
         if self.backend == "mujoco":
             from ..robots.ewip2.mujoco_sim import EWIP2MuJoCoSim  # mujoco is optional
 
-            return EWIP2MuJoCoSim(self.params, physics_dt=self.physics_dt)
-        sim = EWIP2Sim(self.params, physics_dt=self.physics_dt)
+            return EWIP2MuJoCoSim(self.robot, physics_dt=self.physics_dt)
+        sim = EWIP2Sim(self.robot, physics_dt=self.physics_dt)
         if self.terrain is not None:
             terrain.put_on(sim, self.terrain)
         return sim
+
+    def _randomize_arg(self, value) -> Disturbances | None:
+        """``randomize=`` read (each side's fields, relative ranges) into the draws of :meth:`Disturbances.draw_robot`."""
+        if value is None:
+            return None
+        if not isinstance(value, dict) or not value:
+            raise ValueError(f"randomize must be a mapping of EWIPParams fields to [lo, hi] factors, got {value!r}")
+        fixed = sorted(set(value) & set(_FIXED_FIELDS))
+        if fixed:
+            raise ValueError(f"randomize: {fixed} are the action's scale and stay the nominal robot's")
+        draws = Disturbances()
+        try:
+            read_robot_randomization(draws, self.params.side, relative=True, **value)
+            self.params.replace(side=self.params.side.replace(   # the largest draw builds a valid robot too
+                **{k: getattr(self.params.side, k) * hi for k, (_, hi) in draws.robot_ranges.items()}))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"randomize: {err}") from None
+        return draws
+
+    def _sensor_noise_arg(self, value) -> np.ndarray:
+        """``sensor_noise=`` read: the 20-state's standard deviations."""
+        if value is True:
+            value = {}
+        if not isinstance(value, dict):
+            raise ValueError(f"sensor_noise must be true or a mapping {{scale, std}}, got {value!r}")
+        schema.require_known_keys(value, {"scale", "std"}, "sensor_noise")
+        planar = Disturbances()
+        try:
+            read_observation_noise(planar, self.params.side, **value)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"sensor_noise: {err}") from None
+        return ewip2_task.sensor_noise_std(planar.noise_std)
 
     def _terrain_arg(self, value):
         """``terrain=`` read: None, a fixed spec, or ``{families, difficulty}`` to draw from per episode."""
@@ -341,7 +391,13 @@ class EWIP2VelocityEnv(gym.Env):
                                         self.terrain_spec["families"])
             terrain.put_on(self._sim, self.terrain)
         start = self.start.scaled(self.reset_noise_scale).on(self.terrain)
-        episode = core.draw(self.np_random, 0, self.params, start, fixed_start=fixed)
+        robot = self.params
+        if self._robot_draws is not None:   # the core's first draw, the robot (its own draws none)
+            side, _ = self._robot_draws.draw_robot(self.np_random, self.params.side)
+            robot = self.params.replace(side=side)
+        if robot != self.robot:   # another build: a new world at the next rebuild below
+            self.robot, self._broken = robot, True
+        episode = core.draw(self.np_random, 0, robot, start, fixed_start=fixed)
         if options.get("commands") is not None:   # this episode's: the family's draw is spent all the same
             episode = dataclasses.replace(episode, trajectory=options["commands"])
             core.set_reference(0, episode.trajectory)
@@ -381,13 +437,14 @@ class EWIP2VelocityEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("EWIP2VelocityEnv.render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        if self._renderer is not None and self._renderer.terrain is not self.terrain:   # a new episode's ground
+        if self._renderer is not None and (self._renderer.terrain is not self.terrain
+                                           or self._renderer.params != self.robot):   # a new ground or robot
             self._renderer.close()
             self._renderer = None
         if self._renderer is None:
             from ..robots.ewip2.render import ChaseRenderer  # lazy: only when a frame is asked for
 
-            self._renderer = ChaseRenderer(self.params, terrain=self.terrain)
+            self._renderer = ChaseRenderer(self.robot, terrain=self.terrain)
         return self._renderer.render_state(self.core.state)
 
     def close(self) -> None:

@@ -34,7 +34,7 @@ from .params import EWIP2Params
 from .sim import STATE_DIM, STATE_NAMES, rest_state
 from .terrain import start_state as terrain_start
 
-__all__ = ["FALL_ANGLE", "FALL_ROLL", "MAX_SPEED", "SENSOR_NAMES", "tracked", "fell", "diverged",
+__all__ = ["FALL_ANGLE", "FALL_ROLL", "MAX_SPEED", "SENSOR_NAMES", "sensor_noise_std", "tracked", "fell", "diverged",
            "VelocityObservation", "VelocityReward", "StartDistribution", "DEFAULT_START", "VelocityTracking"]
 
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -53,6 +53,18 @@ _ANGULAR = [_I[n] for n in ("psi_dot", "theta_dot", "roll_dot", "phi_l_dot", "ph
 SENSOR_NAMES = ("theta", "roll", "theta_dot", "roll_dot", "psi_dot", "phi_l_dot", "phi_r_dot", "l_l", "l_r",
                 "l_l_dot", "l_r_dot")
 _SENSORS = np.array([_I[n] for n in SENSOR_NAMES])
+#: Each entry of the 20-state measured as which entry of the planar robot's 10-state (x, z, θ, φ, l and
+#: their rates): each side's wheel and leg as the planar robot's, the yaw and roll as the IMU's pitch.
+_PLANAR_SENSOR = {"x": 0, "y": 0, "z": 1, "psi": 2, "theta": 2, "roll": 2, "phi_l": 3, "phi_r": 3, "l_l": 4,
+                  "l_r": 4}
+
+
+def sensor_noise_std(planar_std) -> np.ndarray:
+    """The 20-state's sensor-noise standard deviations from the planar robot's 10 (``NOISE_STD``'s order):
+    each side's wheel and leg measured as the planar robot's, the IMU's yaw and roll as its pitch."""
+    planar_std = np.asarray(planar_std, dtype=float)
+    index = [_PLANAR_SENSOR[n] for n in STATE_NAMES[:10]]
+    return np.concatenate([planar_std[index], planar_std[[i + 5 for i in index]]])
 
 
 def tracked(state: np.ndarray) -> np.ndarray:
