@@ -227,6 +227,33 @@ def test_a_terrain_per_episode_drawn_from_the_seed():
             EWIP2VelocityEnv(**kwargs)
 
 
+def test_a_terrain_curriculum_moves_the_difficulty_by_each_episodes_outcome():
+    """Harder after an episode run to its end within the speed error, easier after a fall, unchanged after one cut
+    short by a reset; the difficulty each ground was drawn at is in the reset's info."""
+    env = EWIP2VelocityEnv(commands="hold", terrain={"families": ["rough"], "difficulty": 0.3,
+                                                     "curriculum": {"step": 0.2}})
+    _, info = env.reset(seed=0)
+    assert info["terrain_difficulty"] == pytest.approx(0.3)
+    infos, _, (term, trunc) = drive(env, seed=None)   # the LQR holds still to the end: a success
+    assert trunc and not term
+    _, info = env.reset(seed=1)
+    assert info["terrain_difficulty"] == pytest.approx(0.5)
+    for _ in range(5):   # cut short: no outcome
+        env.step(np.zeros(4))
+    _, info = env.reset(seed=2)
+    assert info["terrain_difficulty"] == pytest.approx(0.5)
+    term = False
+    while not term:   # full wheel torque one way: a fall
+        _, _, term, trunc, _ = env.step(np.array([1.0, 1.0, 0.0, 0.0]))
+        assert not trunc
+    _, info = env.reset(seed=3)
+    assert info["terrain_difficulty"] == pytest.approx(0.3)
+    env.close()
+    for curriculum, match in (({"step": 0.0}, "step"), ({"rate": 1}, "rate"), ("yes", "curriculum")):
+        with pytest.raises(ValueError, match=match):
+            EWIP2VelocityEnv(terrain={"families": ["slope"], "curriculum": curriculum})
+
+
 def test_randomize_draws_a_robot_per_episode_into_the_simulation():
     """``randomize`` draws each side's fields per episode from the seed, relative to the nominal robot, and the
     PyBullet world is rebuilt with them: the body's mass in the engine is the drawn bobs'."""

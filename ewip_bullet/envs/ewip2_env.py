@@ -118,10 +118,20 @@ argument                    default                       meaning
                                                           :mod:`~ewip_bullet.robots.ewip2.terrain` spec
                                                           (``Slope(angle)``, ``Step(height, distance)``, …),
                                                           or ``{families: [slope, …], difficulty: d}`` to
-                                                          draw one per episode (:func:`terrain.draw`)
+                                                          draw one per episode (:func:`terrain.draw`); with
+                                                          ``curriculum: {step, rms_v}`` the difficulty starts
+                                                          at ``d`` and moves by ``step`` after each episode
+                                                          (below)
 ``backend``                 ``"pybullet"``                ``"pybullet"`` or ``"mujoco"``
 ``render_mode``             ``None``                      ``None`` or ``"rgb_array"`` (the chase camera)
 ==========================  ============================  ==================================================
+
+## Terrain curriculum
+
+As legged_gym's game-inspired curriculum, per env: after an episode that fell the next is drawn ``step`` easier
+(default 0.1), after one that ran to its end with an RMS speed error within ``rms_v`` (default 0.15 m/s, the
+terrain evaluation's success) ``step`` harder, within [0, 1]; an episode cut short by a reset changes nothing.
+``info["terrain_difficulty"]`` at each reset is the difficulty it was drawn at.
 
 ## Version History
 
@@ -131,6 +141,7 @@ argument                    default                       meaning
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -263,6 +274,9 @@ class EWIP2VelocityEnv(gym.Env):
         self.robot = params
         self.terrain_spec = self._terrain_arg(kwargs.get("terrain"))
         self.terrain = None if isinstance(self.terrain_spec, dict) else self.terrain_spec
+        #: The difficulty the next drawn terrain is drawn at (moved by a terrain curriculum).
+        self.difficulty = self.terrain_spec["difficulty"] if isinstance(self.terrain_spec, dict) else None
+        self._episode = {"steps": 0, "v_sq": 0.0, "fell": False, "ended": False}
         side = params.side
         self.action_scale = (side.tau_max, side.tau_max, side.f_in_max, side.f_in_max)
         self.core = TaskCore(None, definition=definition, trajectory=first, control_dt=self.control_dt,
@@ -328,18 +342,44 @@ class EWIP2VelocityEnv(gym.Env):
         if self.backend != "pybullet":
             raise ValueError("terrain: the terrains are PyBullet's (backend='pybullet')")
         if isinstance(value, dict):
-            schema.require_known_keys(value, {"families", "difficulty"}, "terrain")
+            schema.require_known_keys(value, {"families", "difficulty", "curriculum"}, "terrain")
             families = tuple(value.get("families", tuple(terrain.FAMILIES)))
             unknown = [f for f in families if f not in terrain.FAMILIES]
             if unknown or not families:
                 raise ValueError(f"terrain families must be a non-empty list of {sorted(terrain.FAMILIES)}, "
                                  f"got {list(families)!r}")
             difficulty = schema.number(value.get("difficulty", 1.0), "terrain difficulty", lo=0.0, hi=1.0)
-            return {"families": families, "difficulty": difficulty}
+            return {"families": families, "difficulty": difficulty,
+                    "curriculum": self._curriculum_arg(value.get("curriculum"))}
         if not isinstance(value, (terrain.Flat, terrain.Slope, terrain.SideSlope, terrain.Rough, terrain.Step)):
             raise ValueError(f"terrain must be None, a terrain spec (Flat, Slope, SideSlope, Rough, Step) or "
                              f"{{families, difficulty}}, got {value!r}")
         return value
+
+    @staticmethod
+    def _curriculum_arg(value) -> dict | None:
+        """``terrain.curriculum`` read: None/false, true (the defaults) or ``{step, rms_v}``."""
+        if value is None or value is False:
+            return None
+        if value is True:
+            value = {}
+        if not isinstance(value, dict):
+            raise ValueError(f"terrain curriculum must be true or a mapping {{step, rms_v}}, got {value!r}")
+        schema.require_known_keys(value, {"step", "rms_v"}, "terrain curriculum")
+        return {"step": schema.number(value.get("step", 0.1), "terrain curriculum step", lo=0.0, lo_open=True, hi=1.0),
+                "rms_v": schema.number(value.get("rms_v", 0.15), "terrain curriculum rms_v", lo=0.0, lo_open=True)}
+
+    def _advance_curriculum(self) -> None:
+        """Move the drawn terrain's difficulty by the last episode's outcome (the module docstring)."""
+        spec, last = self.terrain_spec, self._episode
+        if last["steps"] == 0 or not (last["fell"] or last["ended"]):
+            return   # no episode yet, or one cut short by a reset
+        rms_v = math.sqrt(last["v_sq"] / last["steps"])
+        step = spec["curriculum"]["step"]
+        if last["fell"]:
+            self.difficulty = max(0.0, self.difficulty - step)
+        elif rms_v <= spec["curriculum"]["rms_v"]:
+            self.difficulty = min(1.0, self.difficulty + step)
 
     def _check_schedule(self, schedule: CommandSchedule) -> None:
         for row in schedule.knots:   # every command one the robot can be given
@@ -387,8 +427,9 @@ class EWIP2VelocityEnv(gym.Env):
             self._check_schedule(schedule)
         core.noise_rng = self.np_random
         if isinstance(self.terrain_spec, dict):   # this episode's ground, drawn before the core's draws
-            self.terrain = terrain.draw(self.np_random, self.terrain_spec["difficulty"],
-                                        self.terrain_spec["families"])
+            if self.terrain_spec["curriculum"] is not None:
+                self._advance_curriculum()
+            self.terrain = terrain.draw(self.np_random, self.difficulty, self.terrain_spec["families"])
             terrain.put_on(self._sim, self.terrain)
         start = self.start.scaled(self.reset_noise_scale).on(self.terrain)
         robot = self.params
@@ -412,6 +453,9 @@ class EWIP2VelocityEnv(gym.Env):
                 for k, v in first.items()}
         info.update(reference=tuple(float(r) for r in first["reference"]), physics_error=False, model_invalid=False,
                     action_scale=self.action_scale)
+        if self.difficulty is not None:
+            info["terrain_difficulty"] = self.difficulty
+        self._episode = {"steps": 0, "v_sq": 0.0, "fell": False, "ended": False}
         return core.obs.astype(np.float32), info
 
     # -------------------------------------------------------------------- step
@@ -430,6 +474,11 @@ class EWIP2VelocityEnv(gym.Env):
         if info["physics_error"]:
             self._broken = True
         info["action_scale"] = self.action_scale
+        ep = self._episode   # what a terrain curriculum judges the episode by
+        ep["steps"] += 1
+        ep["v_sq"] += float(info["command_error_v"]) ** 2
+        ep["fell"] = ep["fell"] or bool(terminated)
+        ep["ended"] = ep["ended"] or bool(truncated)
         return self.core.obs.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
 
     # ------------------------------------------------------------------ render

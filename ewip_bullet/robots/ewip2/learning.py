@@ -107,14 +107,16 @@ TRAINING_ONLY = ("commands", "reset_noise_scale", "push", "randomize", "sensor_n
 
 def evaluate(controller: VelocityPolicy, env_id: str, env_kwargs: dict[str, Any], rounds: int = 1) -> dict[str, Any]:
     """The training evaluation: ``rounds`` passes over :func:`.commands.command_suite` in ``env_id`` with the
-    config's ``env_kwargs`` (the reward, the bounds, the terrain; not the training's disturbances: the nominal
-    robot, unpushed and measured without noise), the first from rest, the later ones from the env's start noise
+    config's ``env_kwargs`` (the reward, the bounds, the terrain at its configured difficulty; not the training's
+    disturbances: the nominal robot, unpushed and measured without noise, and no curriculum), the first from rest, the later ones from the env's start noise
     (seeds 1, 2, …). The controller acts on the env's own state each step.
 
     Returns ``return`` and ``length`` (per episode, means), ``fell`` (any episode ended early), ``rms_v``,
     ``rms_omega``, ``rms_h`` (over every step of every episode) and ``success`` (no fall and the RMS errors within
     :data:`SUCCESS_RMS`)."""
     kwargs = {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY}
+    if isinstance(kwargs.get("terrain"), dict):   # drawn terrains at the configured difficulty, not a curriculum's
+        kwargs["terrain"] = {k: v for k, v in kwargs["terrain"].items() if k != "curriculum"}
     env = gym.make(env_id, **kwargs)
     u = env.unwrapped
     suite = command_suite(u.params)
