@@ -78,8 +78,10 @@ def test_config_checks_types_values_and_the_backend():
         parse_config(_config("ddpg", policy_delay=2))
     with pytest.raises(ConfigError, match="ent_coef"):
         parse_config(_config("sac", ent_coef=0.1))
-    with pytest.raises(ConfigError, match="td3"):
-        parse_config({"td3": {"env_id": "EWIP-EH-v0", "n_timesteps": 10}})  # SB3 path: ddpg and ppo only
+    with pytest.raises(ConfigError, match="a2c"):
+        parse_config({"a2c": {"env_id": "EWIP-EH-v0", "n_timesteps": 10, "learner": "jax", "backend": "analytic"}})
+    sb3_td3 = parse_config({"td3": {"env_id": "EWIP-EH-v0", "n_timesteps": 10}})   # both learners train TD3
+    assert (sb3_td3.algo, sb3_td3.learner) == ("td3", "sb3")
 
 
 def _ewip(*args, cwd=ROOT):
