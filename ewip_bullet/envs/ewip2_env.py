@@ -276,6 +276,8 @@ class EWIP2VelocityEnv(gym.Env):
         self.terrain = None if isinstance(self.terrain_spec, dict) else self.terrain_spec
         #: The difficulty the next drawn terrain is drawn at (moved by a terrain curriculum).
         self.difficulty = self.terrain_spec["difficulty"] if isinstance(self.terrain_spec, dict) else None
+        # What a terrain curriculum judges an episode by (None without one: the step keeps no tally).
+        self._curriculum = self.terrain_spec["curriculum"] if isinstance(self.terrain_spec, dict) else None
         self._episode = {"steps": 0, "v_sq": 0.0, "fell": False, "ended": False}
         side = params.side
         self.action_scale = (side.tau_max, side.tau_max, side.f_in_max, side.f_in_max)
@@ -371,14 +373,14 @@ class EWIP2VelocityEnv(gym.Env):
 
     def _advance_curriculum(self) -> None:
         """Move the drawn terrain's difficulty by the last episode's outcome (the module docstring)."""
-        spec, last = self.terrain_spec, self._episode
+        last = self._episode
         if last["steps"] == 0 or not (last["fell"] or last["ended"]):
             return   # no episode yet, or one cut short by a reset
         rms_v = math.sqrt(last["v_sq"] / last["steps"])
-        step = spec["curriculum"]["step"]
+        step = self._curriculum["step"]
         if last["fell"]:
             self.difficulty = max(0.0, self.difficulty - step)
-        elif rms_v <= spec["curriculum"]["rms_v"]:
+        elif rms_v <= self._curriculum["rms_v"]:
             self.difficulty = min(1.0, self.difficulty + step)
 
     def _check_schedule(self, schedule: CommandSchedule) -> None:
@@ -427,7 +429,7 @@ class EWIP2VelocityEnv(gym.Env):
             self._check_schedule(schedule)
         core.noise_rng = self.np_random
         if isinstance(self.terrain_spec, dict):   # this episode's ground, drawn before the core's draws
-            if self.terrain_spec["curriculum"] is not None:
+            if self._curriculum is not None:
                 self._advance_curriculum()
             self.terrain = terrain.draw(self.np_random, self.difficulty, self.terrain_spec["families"])
             terrain.put_on(self._sim, self.terrain)
@@ -474,11 +476,12 @@ class EWIP2VelocityEnv(gym.Env):
         if info["physics_error"]:
             self._broken = True
         info["action_scale"] = self.action_scale
-        ep = self._episode   # what a terrain curriculum judges the episode by
-        ep["steps"] += 1
-        ep["v_sq"] += float(info["command_error_v"]) ** 2
-        ep["fell"] = ep["fell"] or bool(terminated)
-        ep["ended"] = ep["ended"] or bool(truncated)
+        if self._curriculum is not None:   # the episode's tally, for the curriculum's next draw
+            ep = self._episode
+            ep["steps"] += 1
+            ep["v_sq"] += float(info["command_error_v"]) ** 2
+            ep["fell"] = ep["fell"] or bool(terminated)
+            ep["ended"] = ep["ended"] or bool(truncated)
         return self.core.obs.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
 
     # ------------------------------------------------------------------ render
