@@ -108,8 +108,9 @@ TRAINING_ONLY = ("commands", "reset_noise_scale", "push", "randomize", "sensor_n
 def evaluate(controller: VelocityPolicy, env_id: str, env_kwargs: dict[str, Any], rounds: int = 1) -> dict[str, Any]:
     """The training evaluation: ``rounds`` passes over :func:`.commands.command_suite` in ``env_id`` with the
     config's ``env_kwargs`` (the reward, the bounds, the terrain at its configured difficulty; not the training's
-    disturbances: the nominal robot, unpushed and measured without noise, and no curriculum), the first from rest, the later ones from the env's start noise
-    (seeds 1, 2, …). The controller acts on the env's own state each step.
+    disturbances: the nominal robot, unpushed and measured without noise, and no curriculum), the first from
+    rest, the later ones from the env's start noise (seeds 1, 2, …). The controller acts on the env's own state
+    each step.
 
     Returns ``return`` and ``length`` (per episode, means), ``fell`` (any episode ended early), ``rms_v``,
     ``rms_omega``, ``rms_h`` (over every step of every episode) and ``success`` (no fall and the RMS errors within
