@@ -103,8 +103,43 @@ def test_ewip_train_on_the_velocity_task_ships_a_policy(tmp_path):
         load_policy(out / "final_model", params=EWIPParams())
 
 
+def test_the_jitted_learner_trains_the_velocity_task_on_the_analytic_model(tmp_path):
+    """learner: jax on the robot's JAX env (4 inputs, its reward terms), evaluated in PyBullet on the suite, ships a
+    velocity policy as the SB3 learner does."""
+    pytest.importorskip("jax")
+    path = _config(tmp_path, """\
+        ppo:
+          env_id: EWIP2-Velocity-EH-v0
+          learner: jax
+          backend: analytic
+          n_envs: 4
+          n_steps: 16
+          batch_size: 32
+          n_epochs: 1
+          n_timesteps: 128
+          eval_freq: 128
+          checkpoint_freq: 100000
+          env_kwargs: {randomize: {bob_mass: [0.9, 1.1]}, sensor_noise: true}
+          normalize: {norm_obs: true, norm_reward: false}
+          policy_kwargs: {net_arch: [16, 16], log_std_init: -1.5}
+        """)
+    out = tmp_path / "run"
+    train(path, seed=0, out=out, verbose=0)
+    with open(out / "evaluations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == EVAL_FIELDS and len(rows) == 1
+    with open(out / "episodes.csv", newline="") as f:
+        episodes = list(csv.DictReader(f))
+    assert episodes and "tracking_rms_v" in episodes[0] and "cost_h_error" in episodes[0]
+    assert all(np.isfinite(float(e["return"])) and int(e["length"]) >= 1 for e in episodes)
+    ctrl = load_policy(out / "final_model")
+    assert isinstance(ctrl, VelocityPolicy) and ctrl.observation_dim == 32 and ctrl.normalization is not None
+    assert closed_loop.run(ctrl, 0.1).actions.shape == (10, 4)
+
+
 @pytest.mark.parametrize("extra, message", [
-    (["learner: jax", "backend: analytic"], "learner: sb3 and backend: pybullet"),
+    (["learner: jax", "backend: pybullet"], "learner: sb3 and backend: pybullet, or learner: jax and backend: analytic"),
+    (["learner: jax", "backend: analytic", "env_kwargs: {push: {impulse: [0.01, 0.02]}}"], "push: the body push"),
     (["wrappers: [{observation_noise: {std: 0.01}}]"], "wrappers are the planar robot's"),
     (["env_kwargs: {error_history: -1}"], "error_history"),
     (["env_kwargs: {trajectory: [[0, 0, 0.3]]}"], "unknown argument"),

@@ -338,12 +338,20 @@ def _check_combinations(algo: str, s: RunSettings, hp: dict[str, Any], warm_star
 
 
 def _check_velocity_task(s: RunSettings, warm_start: Any, refuse) -> None:
-    """The two-wheeled velocity task's rules: Stable-Baselines3 in PyBullet (the jitted learner's JAX env is the
-    planar robot's), its disturbances as the env's own arguments (``push``, ``terrain``, ``reset_noise_scale``;
-    the wrappers are the planar robot's), and ``env_kwargs`` as the env checks them (one env built and closed)."""
-    if s.learner != "sb3" or s.backend != "pybullet":
-        refuse(f"{s.env_id} trains with learner: sb3 and backend: pybullet (the JAX env and the analytic model are "
-               f"the planar robot's)")
+    """The two-wheeled velocity task's rules: Stable-Baselines3 in PyBullet, or the jitted learner on the robot's
+    analytic model (:class:`~ewip_bullet.envs.jax_ewip2_env.JaxEWIP2Env`, flat ground: no push, no terrain), its
+    disturbances as the env's own arguments (``push``, ``terrain``, ``reset_noise_scale``; the wrappers are the
+    planar robot's), and ``env_kwargs`` as the env checks them (one env built and closed)."""
+    if (s.learner, s.backend) not in (("sb3", "pybullet"), ("jax", "analytic")):
+        refuse(f"{s.env_id} trains with learner: sb3 and backend: pybullet, or learner: jax and backend: analytic "
+               f"(the robot's JAX env); got learner: {s.learner}, backend: {s.backend}")
+    if s.learner == "jax":
+        from ..envs.jax_ewip2_env import REFUSED   # no jax import: the module imports it only to build an env
+
+        for name, why in REFUSED.items():
+            if s.env_kwargs.get(name) is not None:
+                refuse(f"env_kwargs: {name}: {why}; the JAX env is the analytic model on flat ground (train it with "
+                       f"learner: sb3, backend: pybullet)")
     if s.wrappers:
         refuse(f"wrappers are the planar robot's; {s.env_id} takes its disturbances as env_kwargs (push, terrain, "
                f"reset_noise_scale)")

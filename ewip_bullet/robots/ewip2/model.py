@@ -47,7 +47,7 @@ import sympy.physics.mechanics as me
 from .params import EWIP2Params
 from .sim import STATE_DIM
 
-__all__ = ["equations", "to_coordinates", "from_coordinates", "rolling_state", "derivatives", "simulate",
+__all__ = ["equations", "to_coordinates", "from_coordinates", "state_of", "coordinate_rates", "rolling_state", "derivatives", "simulate",
            "equilibrium_action", "linearize", "backend", "BACKENDS", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
 
 Q_NAMES = ("x", "y", "psi", "theta", "alpha_l", "alpha_r", "l_l", "l_r")
@@ -80,10 +80,12 @@ def equations() -> dict:
 
     Keys: ``kane`` (the ``KanesMethod``), ``q``, ``u`` (its dynamic symbols, u in Kane's order), ``params`` (the
     constants' symbols, in :func:`_param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
-    ``forcing_full(q, u, a, p)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; ``constraints(q, u, p)`` (3×1,
-    zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients on u: it is linear in u).
+    ``forcing_full(q, u, a, p, f_scrub)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; ``scrub_speed(q, u, p)``
+    and ``scrub_direction(q, p)`` (16×1, the forcing's coefficient of ``f_scrub``: it is linear in it);
+    ``constraints(q, u, p)`` (3×1, zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients
+    on u: it is linear in u). Those of ``sources`` are also generated for JAX (:func:`backend`).
 
-    One function of ~95 lines on purpose: the derivation is one chain of sympy objects (symbols, frames, points,
+    One function of ~100 lines on purpose: the derivation is one chain of sympy objects (symbols, frames, points,
     bodies, loads, constraints) built in order and read top to bottom, as a derivation on paper is; split, each
     part would take and return a dozen of them.
     """
@@ -162,10 +164,14 @@ def equations() -> dict:
     plain = dict(zip([*q, *u], [*q_s, *u_s]))
     constraint_vector = me.msubs(sp.Matrix(constraints), plain)
     # The one source of every backend (:func:`backend`): the dynamics as plain-symbol expressions and their arguments.
+    forcing = me.msubs(kane.forcing_full, plain)
     sources = {
         "mass_full": ([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
-        "forcing_full": ([q_s, u_s, inputs, consts, scrub_force], me.msubs(kane.forcing_full, plain)),
+        "forcing_full": ([q_s, u_s, inputs, consts, scrub_force], forcing),
         "scrub_speed": ([q_s, u_s, consts], me.msubs(scrub_speed, plain)),
+        # The forcing is linear in the scrub force: its coefficient, for an implicit step (:mod:`.analytic`).
+        "scrub_direction": ([q_s, consts], forcing.diff(scrub_force)),
+        "constraint_matrix": ([q_s, consts], constraint_vector.jacobian(u_s)),
     }
     compile_ = lambda args, expr: sp.lambdify(args, expr, "numpy", cse=True)  # noqa: E731
     return {
@@ -173,7 +179,6 @@ def equations() -> dict:
         "sources": sources,
         **{name: compile_(*source) for name, source in sources.items()},
         "constraints": compile_([q_s, u_s, consts], constraint_vector),
-        "constraint_matrix": compile_([q_s, consts], constraint_vector.jacobian(u_s)),
     }
 
 
@@ -222,15 +227,30 @@ def _param_values(params: EWIP2Params) -> tuple[float, ...]:
 
 def from_coordinates(q: Sequence[float], u: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:
     """The 20-state of :mod:`.sim` for coordinates ``q`` and speeds ``u`` (this module's orders)."""
-    x, y, psi, theta, alpha_l, alpha_r, l_l, l_r = (float(v) for v in q)
-    v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat = (float(v) for v in u)
-    w, diff = params.track_width, l_l - l_r
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([
-        x, y, params.side.wheel_radius, psi, theta, math.atan2(diff, w), theta + alpha_l, theta + alpha_r, l_l, l_r,
-        v * c - v_lat * s, v * s + v_lat * c, 0.0, omega, theta_dot, w * (l_l_dot - l_r_dot) / (w**2 + diff**2),
+    q, u = (np.asarray(v, dtype=float) for v in (q, u))
+    return state_of(np, q, u, params.track_width, params.side.wheel_radius)
+
+
+def state_of(xp, q, u, track_width, wheel_radius):
+    """:func:`from_coordinates` over an array namespace (``numpy`` or ``jax.numpy``; one robot's ``q``, ``u``)."""
+    x, y, psi, theta, alpha_l, alpha_r, l_l, l_r = (q[i] for i in range(8))
+    v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat = (u[i] for i in range(8))
+    w, diff = track_width, l_l - l_r
+    c, s = xp.cos(psi), xp.sin(psi)
+    zero = 0.0 * x
+    return xp.stack([
+        x, y, zero + wheel_radius, psi, theta, xp.arctan2(diff, w), theta + alpha_l, theta + alpha_r, l_l, l_r,
+        v * c - v_lat * s, v * s + v_lat * c, zero, omega, theta_dot, w * (l_l_dot - l_r_dot) / (w**2 + diff**2),
         theta_dot + alpha_l_dot, theta_dot + alpha_r_dot, l_l_dot, l_r_dot,
     ])
+
+
+def coordinate_rates(xp, q, u):
+    """``dq/dt`` from the speeds: the derivation's kinematic equations (:func:`equations`' ``kinematics``), over an
+    array namespace, for a step that updates the coordinates from new speeds (:mod:`.analytic`)."""
+    psi, v, v_lat = q[2], u[0], u[7]
+    c, s = xp.cos(psi), xp.sin(psi)
+    return xp.stack([v * c - v_lat * s, v * s + v_lat * c, u[1], u[2], u[5], u[6], u[3], u[4]])
 
 
 def to_coordinates(state: Sequence[float], params: EWIP2Params = EWIP2Params(),

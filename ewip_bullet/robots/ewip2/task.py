@@ -15,7 +15,8 @@ name                          definition
 :class:`VelocityTracking`     all of it as the core's :class:`~ewip_bullet.envs.core.TaskDefinition`
 ============================  =========================================================================
 
-They work on one robot (a ``(20,)`` state) or a batch (``(N, 20)``) in numpy.
+They work on one robot (a ``(20,)`` state) or a batch (``(N, 20)``), in numpy or ``jax.numpy`` (the JAX env,
+:mod:`ewip_bullet.envs.jax_ewip2_env`, runs these very definitions).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ... import schema
+from ...arrays import array_namespace
 from ...schema import require_known_keys
 from ...task import ObservationBuffer, control_step_at
 from .commands import CommandSchedule
@@ -67,6 +69,11 @@ def sensor_noise_std(planar_std) -> np.ndarray:
     return np.concatenate([planar_std[index], planar_std[[i + 5 for i in index]]])
 
 
+def _one_numpy(state) -> bool:
+    """One robot's numpy state: the definitions then take Python floats (~10x cheaper than arrays of one)."""
+    return type(state) is np.ndarray and state.ndim == 1
+
+
 def tracked(state: np.ndarray) -> np.ndarray:
     """``(v, omega, h)`` of each 20-state: the wheel midpoint's speed along the heading ψ [m/s], the yaw rate
     [rad/s] and the mean leg length [m] (:func:`ewip_bullet.robots.ewip2.control.measured`'s reading)."""
@@ -75,17 +82,19 @@ def tracked(state: np.ndarray) -> np.ndarray:
         psi = x[_I["psi"]]
         return np.array([x[_I["x_dot"]] * math.cos(psi) + x[_I["y_dot"]] * math.sin(psi), x[_I["psi_dot"]],
                          0.5 * (x[_I["l_l"]] + x[_I["l_r"]])])
+    xp = array_namespace(state)
     psi = state[..., _I["psi"]]
-    v = state[..., _I["x_dot"]] * np.cos(psi) + state[..., _I["y_dot"]] * np.sin(psi)
+    v = state[..., _I["x_dot"]] * xp.cos(psi) + state[..., _I["y_dot"]] * xp.sin(psi)
     h = 0.5 * (state[..., _I["l_l"]] + state[..., _I["l_r"]])
-    return np.stack([v, state[..., _I["psi_dot"]], h], axis=-1)
+    return xp.stack([v, state[..., _I["psi_dot"]], h], axis=-1)
 
 
 def fell(state, max_abs_theta: float = FALL_ANGLE, max_abs_roll: float = FALL_ROLL):
     """Whether each state has fallen: |θ| > ``max_abs_theta`` or |roll| > ``max_abs_roll``."""
-    if np.ndim(state) == 1:
+    if _one_numpy(state):
         return abs(state.item(_I["theta"])) > max_abs_theta or abs(state.item(_I["roll"])) > max_abs_roll
-    return (np.abs(state[..., _I["theta"]]) > max_abs_theta) | (np.abs(state[..., _I["roll"]]) > max_abs_roll)
+    xp = array_namespace(state)
+    return (xp.abs(state[..., _I["theta"]]) > max_abs_theta) | (xp.abs(state[..., _I["roll"]]) > max_abs_roll)
 
 
 def diverged(state):
@@ -94,12 +103,12 @@ def diverged(state):
         x = state.tolist()
         return not (all(map(math.isfinite, x)) and max(abs(x[i]) for i in _LINEAR) <= MAX_SPEED["linear"]
                     and max(abs(x[i]) for i in _ANGULAR) <= MAX_SPEED["angular"])
-    finite = np.isfinite(state).all(axis=-1)
+    xp = array_namespace(state)
+    finite = xp.isfinite(state).all(axis=-1)
     with np.errstate(invalid="ignore"):
-        linear = np.abs(state[..., _LINEAR]).max(axis=-1) <= MAX_SPEED["linear"]
-        angular = np.abs(state[..., _ANGULAR]).max(axis=-1) <= MAX_SPEED["angular"]
-    ok = finite & linear & angular
-    return not bool(ok) if np.ndim(state) == 1 else ~ok
+        linear = xp.abs(state[..., _LINEAR]).max(axis=-1) <= MAX_SPEED["linear"]
+        angular = xp.abs(state[..., _ANGULAR]).max(axis=-1) <= MAX_SPEED["angular"]
+    return ~(finite & linear & angular)
 
 
 class VelocityObservation(ObservationBuffer):
@@ -128,18 +137,18 @@ class VelocityObservation(ObservationBuffer):
         return None
 
     def _build(self, state, command, history):
-        return np.concatenate([state[..., _SENSORS], command, history], axis=-1)
+        return array_namespace(state).concatenate([state[..., _SENSORS], command, history], axis=-1)
 
     def initial(self, state, command, ahead=None):
         e = command - tracked(state)
-        return self._build(state, command, np.concatenate([e] * self.error_history, axis=-1)
+        return self._build(state, command, array_namespace(state).concatenate([e] * self.error_history, axis=-1)
                            if self.error_history else state[..., :0])
 
     def advance(self, previous, state, command, ahead=None):
         n = len(SENSOR_NAMES) + 3
         e = command - tracked(state)
-        history = np.concatenate([e, previous[..., n:self.dim - 3]], axis=-1) if self.error_history \
-            else state[..., :0]
+        history = array_namespace(state).concatenate([e, previous[..., n:self.dim - 3]], axis=-1) \
+            if self.error_history else state[..., :0]
         return self._build(state, command, history)
 
 
@@ -194,19 +203,20 @@ class VelocityReward:
     def __call__(self, state, action, command, did_fall):
         """``(reward, terms)`` of the step that led to ``state``; ``reward == reward_alive − cost_saturated +
         reward_penalty``."""
-        if np.ndim(state) == 1:   # one robot: the same reward on Python floats, as Gymnasium's one-env info has them
+        if _one_numpy(state):   # one robot: the same reward on Python floats, as Gymnasium's one-env info has them
             return self._one(state, action, command, did_fall)
+        xp = array_namespace(state)
         e = command - tracked(state)
-        costs = {"v_error": self.v_error_weight * np.abs(e[..., 0]),
-                 "omega_error": self.omega_error_weight * np.abs(e[..., 1]),
-                 "h_error": self.h_error_weight * np.abs(e[..., 2]),
-                 "roll": self.roll_weight * np.abs(state[..., _I["roll"]]),
+        costs = {"v_error": self.v_error_weight * xp.abs(e[..., 0]),
+                 "omega_error": self.omega_error_weight * xp.abs(e[..., 1]),
+                 "h_error": self.h_error_weight * xp.abs(e[..., 2]),
+                 "roll": self.roll_weight * xp.abs(state[..., _I["roll"]]),
                  "theta_dot": self.theta_dot_weight * state[..., _I["theta_dot"]] ** 2,
-                 "action": self.action_weight * np.abs(action).sum(axis=-1)}
+                 "action": self.action_weight * xp.abs(action).sum(axis=-1)}
         total = sum(costs.values())
         bonus = self.alive_bonus
-        saturated = bonus * np.tanh(total / bonus) if self.saturate_cost else total
-        penalty = np.where(did_fall, -self.fall_penalty, 0.0)
+        saturated = bonus * xp.tanh(total / bonus) if self.saturate_cost else total
+        penalty = xp.where(did_fall, -self.fall_penalty, 0.0)
         terms = {f"cost_{k}": v for k, v in costs.items()}
         terms.update(cost_total=total, cost_saturated=saturated, reward_alive=bonus + 0.0 * total,
                      reward_penalty=penalty)
@@ -289,14 +299,15 @@ class VelocityTracking:
     def outcome(self, state, prev_state, action, prev_action, reference, ref_velocity, model_invalid, broken):
         did_fall = fell(state, self.max_abs_theta, self.max_abs_roll)
         reward, terms = self.reward(state, action, reference, did_fall)
-        if np.ndim(state) == 1:
+        if _one_numpy(state):
             invalid = bool(model_invalid) and not broken
             if broken:
                 terms = {k: 0.0 for k in terms}
                 terms["reward_penalty"] = reward = -self.reward.fall_penalty
             return reward, bool(did_fall or invalid or broken), terms, invalid
-        invalid = np.asarray(model_invalid, dtype=bool) & ~broken
-        reward = np.where(broken, -self.reward.fall_penalty, reward)
-        terms = {k: np.where(broken, 0.0, v) for k, v in terms.items()}
-        terms["reward_penalty"] = np.where(broken, -self.reward.fall_penalty, terms["reward_penalty"])
+        xp = array_namespace(state)
+        invalid = xp.asarray(model_invalid, dtype=bool) & ~broken
+        reward = xp.where(broken, -self.reward.fall_penalty, reward)
+        terms = {k: xp.where(broken, 0.0, v) for k, v in terms.items()}
+        terms["reward_penalty"] = xp.where(broken, -self.reward.fall_penalty, terms["reward_penalty"])
         return reward, did_fall | invalid | broken, terms, invalid

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 from .common import RunningStats, mlp_apply, mlp_init, normalize
 from .common import distinct as _distinct
-from .ppo import LOG_TERMS, Tracker, episode_record
+from .ppo import env_action_dim, episode_record, new_tracker
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class OffPolicyState(NamedTuple):
     buffer: Buffer
     env: Any
     obs: Any
-    tracker: Tracker
+    tracker: Any          # ppo.Tracker
     key: Any
     steps: Any
     updates: Any
@@ -112,6 +112,10 @@ class OffPolicy:
     def steps_per_iteration(self) -> int:
         return self.env.num_envs
 
+    @property
+    def action_dim(self) -> int:
+        return env_action_dim(self.env)
+
     def init(self, key) -> OffPolicyState:
         import jax
         import jax.numpy as jnp
@@ -119,23 +123,24 @@ class OffPolicy:
         s, env = self.s, self.env
         dim, n = env.observation_dim, env.num_envs
         keys = jax.random.split(key, 4 + s.n_critics)
-        out = 4 if s.algo == "sac" else 2
+        n_act = self.action_dim
+        out = 2 * n_act if s.algo == "sac" else n_act
         actor = mlp_init(keys[0], (dim, *s.net_arch, out), orthogonal=False)
         if s.algo == "sac":
-            actor[-1]["b"] = actor[-1]["b"].at[2:].set(s.log_std_init)
-        critics = [mlp_init(keys[4 + i], (dim + 2, *s.net_arch, 1), orthogonal=False) for i in range(s.n_critics)]
+            actor[-1]["b"] = actor[-1]["b"].at[n_act:].set(s.log_std_init)
+        critics = [mlp_init(keys[4 + i], (dim + n_act, *s.net_arch, 1), orthogonal=False) for i in range(s.n_critics)]
         env_state, obs = env.reset(keys[1])
         c = self.capacity
-        buf = Buffer(jnp.zeros((c, dim), jnp.float32), jnp.zeros((c, 2), jnp.float32), jnp.zeros(c, jnp.float32),
+        buf = Buffer(jnp.zeros((c, dim), jnp.float32), jnp.zeros((c, n_act), jnp.float32), jnp.zeros(c, jnp.float32),
                      jnp.zeros((c, dim), jnp.float32), jnp.zeros(c, jnp.bool_), jnp.asarray(0, jnp.int32),
                      jnp.asarray(0, jnp.int32))
         log_alpha = jnp.log(jnp.asarray(s.ent_coef_init, jnp.float32))
-        tracker = Tracker(jnp.zeros(n), jnp.zeros(n, jnp.int32), jnp.zeros(n), jnp.zeros((n, len(LOG_TERMS))))
+        tracker = new_tracker(env)
         copy = lambda tree: jax.tree.map(jnp.copy, tree)  # noqa: E731  (targets are their own buffers)
         return _distinct(OffPolicyState(actor, critics, copy(actor), copy(critics), log_alpha, self.tx_actor.init(actor),
                               self.tx_critic.init(critics), self.tx_alpha.init(log_alpha),
                               RunningStats.create((dim,)), RunningStats.create(()), jnp.zeros(n), buf, env_state, obs,
-                              tracker, keys[2], jnp.asarray(0, jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((n, 2))))
+                              tracker, keys[2], jnp.asarray(0, jnp.int32), jnp.asarray(0, jnp.int32), jnp.zeros((n, n_act))))
 
     # ---------------------------------------------------------------- networks
     def _norm(self, stats, obs):
@@ -146,7 +151,8 @@ class OffPolicy:
         if self.s.algo != "sac":
             return st.actor
         last = st.actor[-1]
-        return [*st.actor[:-1], {"w": last["w"][:, :2], "b": last["b"][:2]}]
+        n_act = self.action_dim
+        return [*st.actor[:-1], {"w": last["w"][:, :n_act], "b": last["b"][:n_act]}]
 
     def policy_mean(self, actor_layers, obs_stats, obs):
         import jax.numpy as jnp
@@ -163,7 +169,8 @@ class OffPolicy:
         import jax.numpy as jnp
 
         out = mlp_apply(actor, obs, "relu")
-        mean, log_std = out[:, :2], jnp.clip(out[:, 2:], -20.0, 2.0)
+        n_act = self.action_dim
+        mean, log_std = out[:, :n_act], jnp.clip(out[:, n_act:], -20.0, 2.0)
         u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
         a = jnp.tanh(u)
         logp = jnp.sum(-0.5 * ((u - mean) / jnp.exp(log_std)) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
@@ -218,7 +225,7 @@ class OffPolicy:
             actor = optax.apply_updates(st.actor, u)
             log_alpha, opt_alpha = st.log_alpha, st.opt_alpha
             if s.algo == "sac":  # towards the target entropy −dim(action)
-                g_alpha = jax.grad(lambda la: -jnp.mean(la * jax.lax.stop_gradient(logp - 2.0)))(st.log_alpha)
+                g_alpha = jax.grad(lambda la: -jnp.mean(la * jax.lax.stop_gradient(logp - float(self.action_dim))))(st.log_alpha)
                 u_alpha, opt_alpha = self.tx_alpha.update(g_alpha, st.opt_alpha, st.log_alpha)
                 log_alpha = optax.apply_updates(st.log_alpha, u_alpha)
             polyak = lambda t, p: jax.tree.map(lambda a, b: (1 - s.tau) * a + s.tau * b, t, p)  # noqa: E731
@@ -262,7 +269,7 @@ class OffPolicy:
         action = jnp.where(warmup, jax.random.uniform(k_rand, action.shape, minval=-1.0, maxval=1.0), action)
         env_state, obs, reward, terminated, truncated, info = env.step(st.env, action)
         done = terminated | truncated
-        tracker, record = episode_record(st.tracker, reward, info, done, terminated)
+        tracker, record = episode_record(st.tracker, reward, info, done, terminated, env)
         ret_stats, ret = st.ret_stats, st.ret
         if s.norm_reward:
             ret = ret * s.gamma + reward

@@ -19,8 +19,25 @@ from ..runlog import REWARD_TERMS
 from .common import RunningStats, mlp_apply, mlp_init, normalize
 from .common import distinct as _distinct
 
-#: Reward terms whose episode sums are logged (``episodes.csv``): the SB3 learner's, one definition.
+#: Reward terms whose episode sums are logged (``episodes.csv``): the SB3 learner's, one definition (an env
+#: of another task names its own: ``env.reward_terms``, and its episode error ``env.episode_error``).
 LOG_TERMS = REWARD_TERMS
+
+
+def env_action_dim(env) -> int:
+    """The env's action size (the planar JAX env's is 2)."""
+    return int(getattr(env, "action_dim", 2))
+
+
+def env_log_terms(env) -> tuple[str, ...]:
+    return tuple(getattr(env, "reward_terms", LOG_TERMS))
+
+
+def new_tracker(env):
+    import jax.numpy as jnp
+
+    n = env.num_envs
+    return Tracker(jnp.zeros(n), jnp.zeros(n, jnp.int32), jnp.zeros(n), jnp.zeros((n, len(env_log_terms(env)))))
 
 
 @dataclass(frozen=True)
@@ -73,13 +90,15 @@ class PPOState(NamedTuple):
     steps: Any        # env steps so far
 
 
-def episode_record(tracker: Tracker, reward, info, done, terminated):
-    """Add this step to the trackers; returns the new trackers and the record of episodes ending now."""
+def episode_record(tracker: Tracker, reward, info, done, terminated, env=None):
+    """Add this step to the trackers; returns the new trackers and the record of episodes ending now (the
+    env's reward terms and episode error: the planar task's without ``env``)."""
     import jax.numpy as jnp
 
-    terms = jnp.stack([info[k] for k in LOG_TERMS], axis=-1)
-    t = Tracker(tracker.ret + reward, tracker.length + 1, tracker.sq_err + info["tracking_error_x"] ** 2,
-                tracker.terms + terms)
+    terms = jnp.stack([info[k] for k in env_log_terms(env)], axis=-1)
+    error = info[getattr(env, "episode_error", "tracking_error_x")]
+    error = jnp.where(jnp.isfinite(error), error, 0.0)   # a blown-up step has no error (its episode ends there)
+    t = Tracker(tracker.ret + reward, tracker.length + 1, tracker.sq_err + error ** 2, tracker.terms + terms)
     record = {"done": done, "terminated": terminated, "return": t.ret, "length": t.length,
               "rms_x": jnp.sqrt(t.sq_err / jnp.maximum(t.length, 1)), "terms": t.terms}
     keep = ~done
@@ -116,12 +135,13 @@ class PPO:
         s, env = self.s, self.env
         k_env, k_a, k_c, key = jax.random.split(key, 4)
         dim = env.observation_dim
-        actor = mlp_init(k_a, (dim, *s.pi_arch, 2), out_gain=0.01)
+        n_act = env_action_dim(env)
+        actor = mlp_init(k_a, (dim, *s.pi_arch, n_act), out_gain=0.01)
         critic = mlp_init(k_c, (dim, *s.vf_arch, 1), out_gain=1.0)
-        log_std = jnp.full(2, s.log_std_init)
+        log_std = jnp.full(n_act, s.log_std_init)
         env_state, obs = env.reset(k_env)
         n = env.num_envs
-        tracker = Tracker(jnp.zeros(n), jnp.zeros(n, jnp.int32), jnp.zeros(n), jnp.zeros((n, len(LOG_TERMS))))
+        tracker = new_tracker(env)
         return _distinct(PPOState(actor, log_std, critic, self.tx.init((actor, log_std, critic)), RunningStats.create((dim,)),
                         RunningStats.create(()), jnp.zeros(n), env_state, obs, tracker, key, jnp.asarray(0)))
 
@@ -156,7 +176,7 @@ class PPO:
             value = mlp_apply(st.critic, obs_n, s.activation)[:, 0]
             env_state, obs, reward, terminated, truncated, info = env.step(st.env, jnp.clip(action, -1.0, 1.0))
             done = terminated | truncated
-            tracker, record = episode_record(st.tracker, reward, info, done, terminated)
+            tracker, record = episode_record(st.tracker, reward, info, done, terminated, self.env)
             ret_stats, ret = st.ret_stats, st.ret
             r = reward
             if s.norm_reward:

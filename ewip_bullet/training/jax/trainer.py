@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 
 from ...controllers.policy import ActorSpec, Normalization, PolicyController, load_policy, save_policy
-from ...envs import ENV_IDS
+from ...envs import ENV_IDS, EWIP2_ENV_IDS
 from ..checkpoint import replace_folder, write_checkpoint
 from ..config import ConfigError, TrainConfig
 from ..env_factory import with_trajectory
 from ..harness import Run, RunOptions, normalization_mismatch
-from ..runlog import REWARD_TERMS
+from ..runlog import TrainingTask
 from ..runstate import RunState
 from .common import actor_state_dict, layers_from_state_dict
 from .settings import build_settings, make_learner
@@ -51,11 +51,16 @@ def use_compilation_cache() -> None:
 
 
 def make_jax_env(cfg: TrainConfig, bank_seed: int = 0):
-    """The training env of a config: :class:`~ewip_bullet.envs.jax_env.JaxEWIPEnv` with ``n_envs`` robots."""
-    from ...envs.jax_env import JaxEWIPEnv  # imports jax
-
-    kwargs = with_trajectory({**ENV_IDS[cfg.env_id], **cfg.env_kwargs})
+    """The training env of a config, with ``n_envs`` robots: :class:`~ewip_bullet.envs.jax_env.JaxEWIPEnv` (the
+    planar robot), or :class:`~ewip_bullet.envs.jax_ewip2_env.JaxEWIP2Env` (the two-wheeled robot's velocity task)."""
     try:
+        if cfg.env_id in EWIP2_ENV_IDS:
+            from ...envs.jax_ewip2_env import JaxEWIP2Env  # imports jax
+
+            return JaxEWIP2Env(cfg.n_envs, bank_seed=bank_seed, **{**EWIP2_ENV_IDS[cfg.env_id], **cfg.env_kwargs})
+        from ...envs.jax_env import JaxEWIPEnv  # imports jax
+
+        kwargs = with_trajectory({**ENV_IDS[cfg.env_id], **cfg.env_kwargs})
         return JaxEWIPEnv(cfg.n_envs, disturbances=cfg.wrappers, bank_seed=bank_seed, **kwargs)
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{cfg.source}: {cfg.algo}: env: {err}") from None
@@ -159,8 +164,9 @@ def actor_from(learner, st, ctrl: PolicyController, source: Path):
                           f"config's {[tuple(l['w'].shape) for l in want]}")
     layers = [{"w": jnp.asarray(l["w"]), "b": jnp.asarray(l["b"])} for l in src]
     if learner.algo == "sac":  # the mean head; the log-std head keeps its initialisation
-        last = st.actor[-1]
-        layers[-1] = {"w": last["w"].at[:, :2].set(layers[-1]["w"]), "b": last["b"].at[:2].set(layers[-1]["b"])}
+        last, n_act = st.actor[-1], learner.action_dim
+        layers[-1] = {"w": last["w"].at[:, :n_act].set(layers[-1]["w"]),
+                      "b": last["b"].at[:n_act].set(layers[-1]["b"])}
     st = st._replace(actor=layers)
     if hasattr(st, "actor_target") and learner.algo != "sac":
         st = st._replace(actor_target=[{k: jnp.copy(v) for k, v in l.items()} for l in layers])
@@ -174,8 +180,9 @@ def actor_from(learner, st, ctrl: PolicyController, source: Path):
 
 # ----------------------------------------------------------------------------- the run
 
-def _episode_rows(records: dict[str, Any], base_steps: int, n_envs: int, state: RunState) -> list[dict[str, Any]]:
-    """``episodes.csv`` rows of the episodes that ended in a chunk, in step order."""
+def _episode_rows(records: dict[str, Any], base_steps: int, n_envs: int, state: RunState,
+                  task: TrainingTask) -> list[dict[str, Any]]:
+    """``episodes.csv`` rows of the episodes that ended in a chunk, in step order (``task``'s columns)."""
     done = np.asarray(records["done"]).reshape(-1, n_envs)
     if not done.any():
         return []
@@ -187,8 +194,8 @@ def _episode_rows(records: dict[str, Any], base_steps: int, n_envs: int, state: 
         state.episodes += 1
         rows.append({"episode": state.episodes, "timesteps": base_steps + (int(t) + 1) * n_envs, "wall_s": wall,
                      "return": float(get["return"][t, i]), "length": int(get["length"][t, i]),
-                     "terminated": int(get["terminated"][t, i]), "tracking_rms_x": float(get["rms_x"][t, i]),
-                     **dict(zip(REWARD_TERMS, (float(v) for v in get["terms"][t, i])))})
+                     "terminated": int(get["terminated"][t, i]), task.episode_rms: float(get["rms_x"][t, i]),
+                     **dict(zip(task.reward_terms, (float(v) for v in get["terms"][t, i])))})
     return rows
 
 
@@ -218,7 +225,7 @@ class JaxLearner:
         steps = self.steps
         while steps < cfg.n_timesteps:
             self.st, records = run_chunk(self.st, chunk)
-            rows = _episode_rows(records, steps, cfg.n_envs, self.state)
+            rows = _episode_rows(records, steps, cfg.n_envs, self.state, run.task)
             steps = self.steps
             run.log_episodes(rows)
             if run.after_steps(steps):

@@ -1,0 +1,140 @@
+"""The two-wheeled robot's analytic physics step, written once over an array namespace (numpy or ``jax.numpy``):
+what the JAX velocity env (:mod:`ewip_bullet.envs.jax_ewip2_env`) integrates.
+
+The model is :mod:`.model`'s (Kane's equations: both wheels rolling without slip on flat ground, the legs' scrub
+against Coulomb friction). One robot's state is ``y = (q, u)``, 16 entries in :data:`.model.Q_NAMES` and
+:data:`.model.U_NAMES`' orders. A physics step of ``dt``, as the planar analytic backend's
+(:mod:`ewip_bullet.robots.ewip.analytic`) and PyBullet's own scheme, is semi-implicit Euler: the speeds first,
+then the coordinates with the new speeds. Three things are not plain Euler, and why:
+
+* **The scrub friction is taken implicitly.** The model smooths Coulomb's law over
+  :data:`.model.SCRUB_SPEED_SCALE` (1e-5 m/s), which an explicit step would follow only at ~1e-6 s. The forcing
+  is linear in the scrub force ``f`` (``scrub_direction``), so the end-of-step scrub speed is
+  ``s = s_free + k f`` with ``k < 0``; the step takes the ``f`` that stops the scrub, ``−s_free / k``, limited to
+  the sliding friction μ·N (:func:`.model._scrub_limit`): Coulomb's law, the limit of the model's tanh.
+* **The legs' stops** ([link_length_min, link_length_max]) are inelastic impulses on the leg's equation that land
+  it exactly on its limit, as the planar backend's (and Bullet's joint-limit constraint).
+* **The dependent speeds** (the wheels' rates and the sideways speed) are solved from the rolling constraints at
+  the new coordinates, so the constraints hold to rounding however long a run is.
+
+Inputs are ``(tau_l, tau_r, f_in_l, f_in_r)`` [N·m, N], clipped to the actuator limits as :mod:`.sim` does. The
+step also says where the model no longer describes the robot (``invalid``): a wheel whose rolling needs more
+friction than μ times its static load (half the weight), ``|τ − I_w φ̈| / R > μ m g / 2``, where PyBullet's wheel
+would slip.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+from . import model
+from .params import EWIP2Params
+
+__all__ = ["constants", "functions", "physics_step", "integrate", "state_of", "rolling_coordinates"]
+
+_N_IND = 5                 # independent speeds: v, omega, theta_dot, l_l_dot, l_r_dot
+_LEGS = ((6, 3), (7, 4))   # (q index, u index) of l_l and l_r
+
+
+def functions(module: str = "numpy") -> dict[str, Callable]:
+    """The model's compiled functions for ``module`` (``"numpy"`` or ``"jax"``): mass matrix, forcing, scrub."""
+    return model._compiled(module)
+
+
+def constants(params: EWIP2Params) -> dict[str, Any]:
+    """What a step needs of a robot: the model's parameter values and the limits, as floats."""
+    side = params.side
+    return {"values": model._param_values(params), "scrub_limit": model._scrub_limit(params, model.SCRUB_FRICTION),
+            "l_lo": side.link_length_min, "l_hi": side.link_length_max, "tau_max": side.tau_max,
+            "f_in_max": side.f_in_max, "radius": side.wheel_radius, "track": params.track_width,
+            "wheel_inertia": side.wheel_inertia,
+            "grip": side.ground_friction * params.total_mass * side.gravity / 2}
+
+
+def _dependent(xp, fns, q, u, values):
+    """``u`` with its dependent speeds solved from the rolling constraints at ``q`` (they are linear in u)."""
+    c = xp.asarray(fns["constraint_matrix"](q, values)).reshape(3, 8)
+    dep = xp.linalg.solve(c[:, _N_IND:], -(c[:, :_N_IND] @ u[:_N_IND]))
+    return xp.concatenate([u[:_N_IND], dep])
+
+
+def rolling_coordinates(xp, fns, values, q, u_independent):
+    """``y = (q, u)`` rolling without slip: the independent speeds given, the dependent ones solved at ``q``."""
+    u = xp.concatenate([u_independent, xp.zeros(3, dtype=u_independent.dtype)])
+    return xp.concatenate([q, _dependent(xp, fns, q, u, values)])
+
+
+def physics_step(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt: float):
+    """One physics step of one robot (``action`` already clipped): ``(y_next, invalid)`` (the module docstring)."""
+    q, u = y[:8], y[8:]
+    values = c["values"]
+    mass = xp.asarray(fns["mass_full"](q, u, values)).reshape(16, 16)
+    forcing = xp.ravel(xp.asarray(fns["forcing_full"](q, u, action, values, 0.0)))
+    scrub = xp.ravel(xp.asarray(fns["scrub_direction"](q, values)))
+    unit = xp.zeros((16, 2), dtype=forcing.dtype)
+    unit = unit.at[11, 0].set(1.0).at[12, 1].set(1.0) if xp is not np else _units(unit)
+    # One factorisation, four right-hand sides: the free rates, the scrub force's, each leg's stop's.
+    rates = xp.linalg.solve(mass, xp.concatenate([forcing[:, None], scrub[:, None], unit], axis=1))[8:]
+    u_free = u + dt * rates[:, 0]
+    s_free = fns["scrub_speed"](q, u_free, values)
+    k = fns["scrub_speed"](q, dt * rates[:, 1], values)   # the scrub speed per newton of scrub force (< 0)
+    safe_k = xp.where(k < 0.0, k, -1.0)
+    f = xp.where(k < 0.0, xp.clip(-s_free / safe_k, -c["scrub_limit"], c["scrub_limit"]), 0.0)
+    u_new = u_free + (dt * f) * rates[:, 1]
+    for j, (iq, iu) in enumerate(_LEGS):
+        pos, step = q[iq], dt * u_new[iu]
+        nxt = pos + step
+        gap = xp.where(nxt > c["l_hi"], (c["l_hi"] - pos) - step,
+                       xp.where(nxt < c["l_lo"], (c["l_lo"] - pos) - step, 0.0 * pos))
+        col = rates[:, 2 + j]
+        u_new = u_new + col * (gap / (dt * col[iu]))
+    accel = (u_new - u) / dt
+    q_new = q + dt * model.coordinate_rates(xp, q, u_new)
+    q_new = _clip_legs(xp, q_new, c)
+    u_new = _dependent(xp, fns, q_new, u_new, values)
+    # Each wheel's ground force along the heading from its spin equation, against μ times its static load.
+    torques = action[:2]
+    spin = accel[2] + accel[5:7]   # θ̈ + α̈: each wheel's spin acceleration about its axle
+    traction = (torques - c["wheel_inertia"] * spin) / c["radius"]
+    invalid = xp.any(xp.abs(traction) > c["grip"])
+    return xp.concatenate([q_new, u_new]), invalid
+
+
+def _units(unit: np.ndarray) -> np.ndarray:
+    unit = unit.copy()
+    unit[11, 0] = unit[12, 1] = 1.0
+    return unit
+
+
+def _clip_legs(xp, q, c):
+    legs = xp.clip(q[6:8], c["l_lo"], c["l_hi"])   # a stop lands on its limit up to rounding
+    return xp.concatenate([q[:6], legs])
+
+
+def integrate(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt: float, n_substeps: int):
+    """A control step: ``action`` (physical) clipped to the actuator limits and held for ``n_substeps`` physics
+    steps of :func:`physics_step`; ``(y, invalid)`` with ``invalid`` or-ed over the steps."""
+    limits = xp.stack([0.0 * action[0] + c["tau_max"], 0.0 * action[0] + c["tau_max"],
+                       0.0 * action[0] + c["f_in_max"], 0.0 * action[0] + c["f_in_max"]])
+    a = xp.clip(action, -limits, limits)
+    if xp is np:
+        invalid = False
+        for _ in range(n_substeps):
+            y, bad = physics_step(xp, fns, c, y, a, dt)
+            invalid = invalid or bool(bad)
+        return y, invalid
+    import jax
+
+    def body(_, carry):
+        y, invalid = carry
+        y, bad = physics_step(xp, fns, c, y, a, dt)
+        return y, invalid | bad
+
+    return jax.lax.fori_loop(0, n_substeps, body, (y, xp.bool_(False)))
+
+
+def state_of(xp, y, c):
+    """The 20-state of :mod:`.sim` for ``y`` (:func:`.model.state_of`)."""
+    return model.state_of(xp, y[:8], y[8:], c["track"], c["radius"])
