@@ -39,7 +39,8 @@ _LEGS = ((6, 3), (7, 4))   # (q index, u index) of l_l and l_r
 
 
 def functions(module: str = "numpy") -> dict[str, Callable]:
-    """The model's compiled functions for ``module`` (``"numpy"`` or ``"jax"``): mass matrix, forcing, scrub."""
+    """The model's compiled functions for ``module`` (``"numpy"`` or ``"jax"``): the speeds' mass matrix and forcing,
+    the scrub's speed and direction, the rolling constraints' matrix."""
     return model._compiled(module)
 
 
@@ -70,13 +71,13 @@ def physics_step(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt:
     """One physics step of one robot (``action`` already clipped): ``(y_next, invalid)`` (the module docstring)."""
     q, u = y[:8], y[8:]
     values = c["values"]
-    mass = xp.asarray(fns["mass_full"](q, u, values)).reshape(16, 16)
-    forcing = xp.ravel(xp.asarray(fns["forcing_full"](q, u, action, values, 0.0)))
+    mass = xp.asarray(fns["mass_speeds"](q, u, values)).reshape(8, 8)
+    forcing = xp.ravel(xp.asarray(fns["forcing_speeds"](q, u, action, values, 0.0)))
     scrub = xp.ravel(xp.asarray(fns["scrub_direction"](q, values)))
-    unit = xp.zeros((16, 2), dtype=forcing.dtype)
-    unit = unit.at[11, 0].set(1.0).at[12, 1].set(1.0) if xp is not np else _units(unit)
+    unit = xp.zeros((8, 2), dtype=forcing.dtype)
+    unit = unit.at[3, 0].set(1.0).at[4, 1].set(1.0) if xp is not np else _units(unit)
     # One factorisation, four right-hand sides: the free rates, the scrub force's, each leg's stop's.
-    rates = xp.linalg.solve(mass, xp.concatenate([forcing[:, None], scrub[:, None], unit], axis=1))[8:]
+    rates = xp.linalg.solve(mass, xp.concatenate([forcing[:, None], scrub[:, None], unit], axis=1))
     u_free = u + dt * rates[:, 0]
     s_free = fns["scrub_speed"](q, u_free, values)
     k = fns["scrub_speed"](q, dt * rates[:, 1], values)   # the scrub speed per newton of scrub force (< 0)
@@ -104,7 +105,7 @@ def physics_step(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt:
 
 def _units(unit: np.ndarray) -> np.ndarray:
     unit = unit.copy()
-    unit[11, 0] = unit[12, 1] = 1.0
+    unit[3, 0] = unit[4, 1] = 1.0   # the legs' rows: l_l_dot, l_r_dot
     return unit
 
 

@@ -80,8 +80,10 @@ def equations() -> dict:
 
     Keys: ``kane`` (the ``KanesMethod``), ``q``, ``u`` (its dynamic symbols, u in Kane's order), ``params`` (the
     constants' symbols, in :func:`_param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
-    ``forcing_full(q, u, a, p, f_scrub)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; ``scrub_speed(q, u, p)``
-    and ``scrub_direction(q, p)`` (16×1, the forcing's coefficient of ``f_scrub``: it is linear in it);
+    ``forcing_full(q, u, a, p, f_scrub)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; their speeds' rows
+    ``mass_speeds`` (8×8) and ``forcing_speeds`` (8×1), as the full matrix is block-diagonal with the identity for
+    the coordinates; ``scrub_speed(q, u, p)`` and ``scrub_direction(q, p)`` (8×1, the speeds' forcing's
+    coefficient of ``f_scrub``: it is linear in it);
     ``constraints(q, u, p)`` (3×1, zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients
     on u: it is linear in u). Those of ``sources`` are also generated for JAX (:func:`backend`).
 
@@ -169,8 +171,11 @@ def equations() -> dict:
         "mass_full": ([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)),
         "forcing_full": ([q_s, u_s, inputs, consts, scrub_force], forcing),
         "scrub_speed": ([q_s, u_s, consts], me.msubs(scrub_speed, plain)),
-        # The forcing is linear in the scrub force: its coefficient, for an implicit step (:mod:`.analytic`).
-        "scrub_direction": ([q_s, consts], forcing.diff(scrub_force)),
+        # The speeds' rows alone (the full matrix is block-diagonal, the coordinates' block the identity) and the
+        # forcing's coefficient of the scrub force (it is linear in it), for an implicit step (:mod:`.analytic`).
+        "mass_speeds": ([q_s, u_s, consts], me.msubs(kane.mass_matrix_full, plain)[8:, 8:]),
+        "forcing_speeds": ([q_s, u_s, inputs, consts, scrub_force], forcing[8:, :]),
+        "scrub_direction": ([q_s, consts], forcing[8:, :].diff(scrub_force)),
         "constraint_matrix": ([q_s, consts], constraint_vector.jacobian(u_s)),
     }
     compile_ = lambda args, expr: sp.lambdify(args, expr, "numpy", cse=True)  # noqa: E731
