@@ -8,7 +8,7 @@
 #   - domain randomization as sac_velocity_eh_fast (robots' bobs and friction, sensor noise; no push);
 #   - log_std_init -1.5 (std 0.22, 0.11 N*m), as the planar ppo_eh_tuned_fast: below the ~0.25 N*m from rest
 #     that slips a wheel, which ends an analytic episode (the twin's -1.0 would end most within a few steps);
-#   - 10 M env steps, evaluated every 500 k.
+#   - 5 M env steps (the SB3 twin plateaued from 1.8 M), evaluated every 500 k.
 extends: ppo_velocity_eh.yaml
 ppo:
   learner: jax
@@ -16,7 +16,7 @@ ppo:
   n_envs: 64
   n_steps: 32
   batch_size: 256
-  n_timesteps: 10000000
+  n_timesteps: 5000000
   env_kwargs:
     control_dt: 0.01
     randomize: {bob_mass: [0.8, 1.2], ground_friction: [0.7, 1.3]}
