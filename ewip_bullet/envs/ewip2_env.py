@@ -267,7 +267,8 @@ class EWIP2VelocityEnv(gym.Env):
                 disturbances.push_time = pair(push["time"], "push time", positive=True)
             disturbances.push_probability = schema.number(push.get("probability", 1.0), "push probability",
                                                           lo=0.0, hi=1.0)
-        self._robot_draws = self._randomize_arg(kwargs.get("randomize"))
+        #: ``randomize``'s draws (:meth:`~ewip_bullet.envs.disturbances.Disturbances.draw_robot`), or None.
+        self.robot_draws = self._randomize_arg(kwargs.get("randomize"))
         if kwargs.get("sensor_noise") is not None:
             disturbances.noise_std = self._sensor_noise_arg(kwargs["sensor_noise"])
         #: This episode's robot: ``params``, or with ``randomize`` the episode's draw.
@@ -435,8 +436,8 @@ class EWIP2VelocityEnv(gym.Env):
             terrain.put_on(self._sim, self.terrain)
         start = self.start.scaled(self.reset_noise_scale).on(self.terrain)
         robot = self.params
-        if self._robot_draws is not None:   # the core's first draw, the robot (its own draws none)
-            side, _ = self._robot_draws.draw_robot(self.np_random, self.params.side)
+        if self.robot_draws is not None:   # the core's first draw, the robot (its own draws none)
+            side, _ = self.robot_draws.draw_robot(self.np_random, self.params.side)
             robot = self.params.replace(side=side)
         if robot != self.robot:   # another build: a new world at the next rebuild below
             self.robot, self._broken = robot, True

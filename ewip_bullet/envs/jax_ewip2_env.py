@@ -114,7 +114,7 @@ class JaxEWIP2Env:
         d = env.core.disturbances
         self.noise_std = None if d.noise_std is None else jnp.asarray(d.noise_std)
         family = d.family if isinstance(d.family, CommandFamily) else None
-        draws = env._robot_draws
+        draws = env.robot_draws
         rng = np.random.default_rng(bank_seed)
         n_bank = bank_size if (draws is not None or family is not None) else 1
         robots, schedules = [], []

@@ -11,7 +11,7 @@ then the coordinates with the new speeds. Three things are not plain Euler, and 
   :data:`.model.SCRUB_SPEED_SCALE` (1e-5 m/s), which an explicit step would follow only at ~1e-6 s. The forcing
   is linear in the scrub force ``f`` (``scrub_direction``), so the end-of-step scrub speed is
   ``s = s_free + k f`` with ``k < 0``; the step takes the ``f`` that stops the scrub, ``−s_free / k``, limited to
-  the sliding friction μ·N (:func:`.model._scrub_limit`): Coulomb's law, the limit of the model's tanh.
+  the sliding friction μ·N (:func:`.model.scrub_limit`): Coulomb's law, the limit of the model's tanh.
 * **The legs' stops** ([link_length_min, link_length_max]) are inelastic impulses on the leg's equation that land
   it exactly on its limit, as the planar backend's (and Bullet's joint-limit constraint).
 * **The dependent speeds** (the wheels' rates and the sideways speed) are solved from the rolling constraints at
@@ -41,13 +41,13 @@ _LEGS = ((6, 3), (7, 4))   # (q index, u index) of l_l and l_r
 def functions(module: str = "numpy") -> dict[str, Callable]:
     """The model's compiled functions for ``module`` (``"numpy"`` or ``"jax"``): the speeds' mass matrix and forcing,
     the scrub's speed and direction, the rolling constraints' matrix."""
-    return model._compiled(module)
+    return model.compiled(module)
 
 
 def constants(params: EWIP2Params) -> dict[str, Any]:
     """What a step needs of a robot: the model's parameter values and the limits, as floats."""
     side = params.side
-    return {"values": model._param_values(params), "scrub_limit": model._scrub_limit(params, model.SCRUB_FRICTION),
+    return {"values": model.param_values(params), "scrub_limit": model.scrub_limit(params),
             "l_lo": side.link_length_min, "l_hi": side.link_length_max, "tau_max": side.tau_max,
             "f_in_max": side.f_in_max, "radius": side.wheel_radius, "track": params.track_width,
             "wheel_inertia": side.wheel_inertia,

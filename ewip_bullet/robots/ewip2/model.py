@@ -47,7 +47,8 @@ import sympy.physics.mechanics as me
 from .params import EWIP2Params
 from .sim import STATE_DIM
 
-__all__ = ["equations", "to_coordinates", "from_coordinates", "state_of", "coordinate_rates", "rolling_state", "derivatives", "simulate",
+__all__ = ["equations", "compiled", "param_values", "scrub_limit", "to_coordinates", "from_coordinates", "state_of",
+           "coordinate_rates", "rolling_state", "derivatives", "simulate",
            "equilibrium_action", "linearize", "backend", "BACKENDS", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
 
 Q_NAMES = ("x", "y", "psi", "theta", "alpha_l", "alpha_r", "l_l", "l_r")
@@ -79,7 +80,7 @@ def equations() -> dict:
     """Derive the equations of motion once; returns the sympy objects and their compiled functions.
 
     Keys: ``kane`` (the ``KanesMethod``), ``q``, ``u`` (its dynamic symbols, u in Kane's order), ``params`` (the
-    constants' symbols, in :func:`_param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
+    constants' symbols, in :func:`param_values`'s order), ``inputs``; compiled ``mass_full(q, u, p)`` (16×16),
     ``forcing_full(q, u, a, p, f_scrub)`` (16×1): ``mass_full · d(q, u)/dt = forcing_full``; their speeds' rows
     ``mass_speeds`` (8×8) and ``forcing_speeds`` (8×1), as the full matrix is block-diagonal with the identity for
     the coordinates; ``scrub_speed(q, u, p)`` and ``scrub_direction(q, p)`` (8×1, the speeds' forcing's
@@ -191,7 +192,8 @@ BACKENDS = ("numpy", "jax")
 
 
 @lru_cache(maxsize=len(BACKENDS))
-def _compiled(module: str) -> dict[str, Callable]:
+def compiled(module: str) -> dict[str, Callable]:
+    """The derivation's ``sources`` compiled for ``module`` (``"numpy"`` or ``"jax"``), once per process."""
     eq = equations()
     if module == "numpy":
         return {name: eq[name] for name in eq["sources"]}  # compiled with the derivation already
@@ -213,7 +215,7 @@ def backend(module: str = "numpy", params: EWIP2Params = EWIP2Params(),
         import jax.numpy as xp
     else:
         xp = np
-    fns, values, limit = _compiled(module), _param_values(params), _scrub_limit(params, scrub_friction)
+    fns, values, limit = compiled(module), param_values(params), scrub_limit(params, scrub_friction)
 
     def rates(y, action):
         q, u = y[:8], y[8:]
@@ -224,7 +226,8 @@ def backend(module: str = "numpy", params: EWIP2Params = EWIP2Params(),
     return rates
 
 
-def _param_values(params: EWIP2Params) -> tuple[float, ...]:
+def param_values(params: EWIP2Params) -> tuple[float, ...]:
+    """The robot's constants in the order of :func:`equations`' ``params`` (the compiled functions' last argument)."""
     p = params.side
     return (p.bob_mass, p.rod_mass, p.wheel_mass, p.wheel_radius, p.wheel_inertia, params.wheel_diametral_inertia,
             p.bob_inertia, p.rod_inertia, params.rod_axial_inertia, p.rod_length, params.track_width, p.gravity)
@@ -280,7 +283,7 @@ def to_coordinates(state: Sequence[float], params: EWIP2Params = EWIP2Params(),
         if abs(s[i] - implied[i]) > tolerance:
             raise ValueError(f"state {name}={s[i]!r} is not the {implied[i]!r} both wheels on the ground give: the "
                              f"model holds only that ({VALIDITY})")
-    residual = np.asarray(equations()["constraints"](q, u, _param_values(params)), dtype=float).ravel()
+    residual = np.asarray(equations()["constraints"](q, u, param_values(params)), dtype=float).ravel()
     for value, what in zip(residual, ("the left wheel slips along the heading", "the right wheel slips along the "
                                       "heading", "the wheels slip sideways")):
         if abs(value) > tolerance:
@@ -300,7 +303,7 @@ def rolling_state(params: EWIP2Params = EWIP2Params(), *, x: float = 0.0, y: flo
     q = np.array([x, y, psi, theta, phi_l - theta, phi_r - theta, l_l, l_r], dtype=float)
     u = np.array([v, omega, theta_dot, l_l_dot, l_r_dot, 0.0, 0.0, 0.0])
     # The constraints are linear in u: solve them for the dependent speeds.
-    matrix = np.asarray(equations()["constraint_matrix"](q, _param_values(params)), dtype=float)
+    matrix = np.asarray(equations()["constraint_matrix"](q, param_values(params)), dtype=float)
     u[_N_INDEPENDENT:] = np.linalg.solve(matrix[:, _N_INDEPENDENT:], -matrix[:, :_N_INDEPENDENT] @ u[:_N_INDEPENDENT])
     return from_coordinates(q, u, params)
 
@@ -342,7 +345,7 @@ def linearize(params: EWIP2Params = EWIP2Params(), height: float | None = None) 
             and side.link_length_min <= height <= side.link_length_max):
         raise ValueError(f"height must lie in [{side.link_length_min}, {side.link_length_max}] m (the legs' travel), "
                          f"got {height!r}")
-    eq, values = equations(), _param_values(params)
+    eq, values = equations(), param_values(params)
     q0, u0, a0 = np.array([0, 0, 0, 0, 0, 0, height, height], dtype=float), np.zeros(8), equilibrium_action(params)
     mass = np.asarray(eq["mass_full"](q0, u0, values), dtype=float)
     # At rest d(q, u)/dt = 0, so its derivative is M⁻¹ times the forcing's (the M-derivative term drops out).
@@ -369,8 +372,9 @@ def _rates(y: np.ndarray, action: np.ndarray, values: tuple[float, ...], scrub_l
     return np.linalg.solve(eq["mass_full"](q, u, values), np.ravel(eq["forcing_full"](q, u, action, values, friction)))
 
 
-def _scrub_limit(params: EWIP2Params, scrub_friction: float) -> float:
-    # Each contact's sliding friction: μ N (times the fraction asked for), N the static half of the weight.
+def scrub_limit(params: EWIP2Params, scrub_friction: float = SCRUB_FRICTION) -> float:
+    """Each contact's sliding friction against the scrub [N]: μ N (times the fraction ``scrub_friction``), N the
+    static half of the weight."""
     if not (np.isfinite(scrub_friction) and scrub_friction >= 0):
         raise ValueError(f"scrub_friction must be a finite fraction >= 0 of the ground's friction, got {scrub_friction!r}")
     return scrub_friction * params.side.ground_friction * params.total_mass * params.side.gravity / 2
@@ -388,8 +392,8 @@ def derivatives(state: Sequence[float], action: Sequence[float], params: EWIP2Pa
     """``d(q, u)/dt`` (16 entries, this module's orders) at a 20-state; ``action`` used as given (no clipping);
     ``scrub_friction`` as :data:`SCRUB_FRICTION` (0: the scrub slides freely)."""
     q, u = to_coordinates(state, params)
-    return _rates(np.concatenate([q, u]), _check_action(action), _param_values(params),
-                  _scrub_limit(params, scrub_friction))
+    return _rates(np.concatenate([q, u]), _check_action(action), param_values(params),
+                  scrub_limit(params, scrub_friction))
 
 
 def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[float]] | Sequence[float],
@@ -405,7 +409,7 @@ def simulate(state0: Sequence[float], action_fn: Callable[[float], Sequence[floa
     from scipy.integrate import solve_ivp
 
     q, u = to_coordinates(state0, params)
-    values, limit = _param_values(params), _scrub_limit(params, scrub_friction)
+    values, limit = param_values(params), scrub_limit(params, scrub_friction)
     constant = None if callable(action_fn) else _check_action(action_fn)
     edges = sorted({0.0, float(duration), *[b for b in breakpoints if 0.0 < b < duration]})
     t_eval = np.linspace(0.0, duration, 501) if t_eval is None else np.asarray(t_eval, dtype=float)
