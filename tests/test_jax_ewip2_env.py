@@ -1,6 +1,6 @@
 """The two-wheeled robot's analytic step and its JAX velocity env: the step against the model's DOP853
-integration, the env against PyBullet under the LQR, its observation and reward against the numpy
-definitions, its autoreset, its slips and what it refuses."""
+integration, the env against PyBullet under the LQR (on level ground and on a slope), its observation and
+reward against the numpy definitions, its autoreset, its slips, its inclines and what it refuses."""
 
 from __future__ import annotations
 
@@ -109,10 +109,64 @@ def test_the_env_draws_its_banks_as_the_numpy_env_reads_them():
     assert len(set(masses)) == 8 and all(0.8 * P.side.bob_mass <= m <= 1.2 * P.side.bob_mass for m in masses)
     assert len({c.duration for c in env.bank_commands}) >= 1 and env.observation_dim == 32
     assert env.noise_std is not None and env.noise_std.shape == (20,)
+    inclines = JaxEWIP2Env(64, terrain={"families": ["slope", "side_slope"], "difficulty": 0.5})
+    drawn = np.degrees(np.asarray(inclines.reset(jax.random.key(3))[0].incline))
+    assert np.all((drawn == 0).any(axis=1)) and np.abs(drawn).max() <= 5.0   # one axis each, within 0.5 · 10°
+    assert (drawn[:, 0] != 0).sum() > 10 and (drawn[:, 1] != 0).sum() > 10 and (drawn < 0).any()
+
+
+def test_the_incline_frame_turns_a_state_as_pybullets_base_does():
+    from ewip_bullet.robots.ewip2.sim import base_from_state, state_from_base
+
+    q = np.array([0.1, 0.2, 0.3, 0.1, -0.2, 0.3, 0.36, 0.4])
+    fns, c = analytic.functions("numpy"), analytic.constants(P)
+    y = analytic.rolling_coordinates(np, fns, c["values"], q, np.array([0.2, 0.3, 0.1, 0.05, -0.02]))
+    plane = analytic.state_of(np, y, c)
+    np.testing.assert_array_equal(analytic.world_state(np, plane, np.eye(3)), plane)
+    for incline in ((0.17, 0.0), (0.0, -0.17)):
+        turn = analytic.incline_rotation(np, *incline)
+        position, rot, v_base, omega, joints = base_from_state(plane)
+        want = state_from_base(turn @ position, turn @ rot, turn @ v_base, turn @ omega, joints)
+        np.testing.assert_allclose(analytic.world_state(np, plane, turn), want, atol=1e-12)
+
+
+def test_on_a_slope_the_env_follows_pybullet_on_that_slope():
+    """The LQR with the IMU's slope estimate, up a 10° slope along the suite's ramps: the JAX env (the model in the
+    incline's frame, float64) and the PyBullet env on that slope, from the same start, within 1e-4 in pose and
+    in return over 3 s (measured over 8 s: 1.8e-5, returns 184.37 in both)."""
+    import math
+
+    from ewip_bullet.envs.ewip2_env import EWIP2VelocityEnv
+    from ewip_bullet.robots.ewip2 import terrain
+    from ewip_bullet.robots.ewip2.commands import command_suite
+    from ewip_bullet.robots.ewip2.control import LQRVelocityController
+    from ewip_bullet.robots.ewip2.terrain_limits import IMUSlopeCompensation
+
+    schedule, slope = command_suite(P)["ramps"], terrain.Slope(math.radians(10.0))
+    with jax.enable_x64(True):
+        env = JaxEWIP2Env(1, commands=schedule, reset_noise_scale=0.0, terrain=slope)
+        s, _ = env.reset(jax.random.key(0))
+        step = jax.jit(env.step)
+        bullet = EWIP2VelocityEnv(commands=schedule, reset_noise_scale=0.0, terrain=slope)
+        state = np.asarray(s.state[0])
+        assert state[4] == pytest.approx(0.0, abs=1e-12)   # the legs upright in the world, as terrain.start_state
+        _, info = bullet.reset(seed=0, options={"state": state})
+        mine, theirs = (IMUSlopeCompensation(LQRVelocityController(schedule, P)) for _ in range(2))
+        scale, returns, worst = np.asarray(env.action_scale), [0.0, 0.0], 0.0
+        for k in range(300):
+            s, _, r, terminated, truncated, _ = step(s, jnp.asarray(mine.act(state, k * 0.01) / scale)[None])
+            _, r_bullet, _, _, info = bullet.step(theirs.act(info["state"], info["time"]) / scale)
+            state = np.asarray(s.state[0])
+            returns = [returns[0] + float(r[0]), returns[1] + r_bullet]
+            worst = max(worst, float(np.abs(state - info["state"])[POSE].max()))
+            assert not (bool(terminated[0]) or bool(truncated[0]))
+        bullet.close()
+    assert worst < 1e-4 and returns[0] == pytest.approx(returns[1], abs=1e-3)
 
 
 @pytest.mark.parametrize("kwargs, message", [({"push": {"impulse": [0.01, 0.02]}}, "push"),
-                                             ({"terrain": {"families": ["slope"]}}, "terrain"),
+                                             ({"terrain": {"families": ["slope", "rough"]}}, "planes only"),
+                                             ({"terrain": {"families": ["slope"], "curriculum": True}}, "curriculum"),
                                              ({"error_history": -1}, "error_history")])
 def test_the_env_refuses_what_it_cannot_simulate(kwargs, message):
     with pytest.raises(ValueError, match=message):

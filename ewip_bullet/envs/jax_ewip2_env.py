@@ -19,7 +19,12 @@ argument                   here
 ``sensor_noise``           Gaussian noise on the measured 20-state each step, as the numpy env's
 ``reset_noise_scale``,     as the numpy env's (uniform θ, θ̇ about the rest on nominal legs)
 ``start``
-``push``, ``terrain``      refused: the body push and the terrains are PyBullet's
+``terrain``                a ``Slope`` or ``SideSlope``, or ``{families, difficulty}`` of ``slope`` and
+                           ``side_slope``: an incline per episode, drawn as :func:`.terrain.draw` draws
+                           it (``|angle|`` uniform in [0, difficulty · 10°], either sign); the model on
+                           the incline's frame, its state turned into the world's. Rough ground, a step
+                           and a curriculum: refused
+``push``                   refused: the body push is PyBullet's
 =========================  ==========================================================================
 
 What the model holds and where it stops holding (flat ground, both wheels down, a wheel's traction against μ
@@ -50,15 +55,17 @@ __all__ = ["JaxEWIP2Env", "EnvState2", "REFUSED"]
 
 _THETA, _THETA_DOT = STATE_NAMES.index("theta"), STATE_NAMES.index("theta_dot")
 #: The velocity env's arguments this env refuses, and why.
-REFUSED = {"push": "the body push is PyBullet's", "terrain": "the terrains are PyBullet's",
-           "backend": "the JAX env runs the analytic model"}
+REFUSED = {"push": "the body push is PyBullet's", "backend": "the JAX env runs the analytic model"}
+#: The terrains the model holds: planes (the model is written in the incline's frame: :mod:`.analytic`).
+INCLINES = ("slope", "side_slope")
 
 
 class EnvState2(NamedTuple):
     """The robots' state (a pytree): one robot's leaves, stacked with a leading axis of N by the vmaps."""
 
-    y: Any              # (16,): the model's coordinates and speeds
-    state: Any          # (20,): the last (finite) 20-state
+    y: Any              # (16,): the model's coordinates and speeds, in the incline's frame
+    state: Any          # (20,): the last (finite) 20-state, in the world's (as PyBullet reports it)
+    incline: Any        # (2,): the episode's ground slope (a_x, a_y) [rad]
     k: Any              # () int: control steps since the episode's start
     ref: Any            # () int: index into the command bank
     robot: Any          # () int: index into the robot bank
@@ -113,6 +120,7 @@ class JaxEWIP2Env:
         self._start_spread = (start.theta, start.theta_dot)
         d = env.core.disturbances
         self.noise_std = None if d.noise_std is None else jnp.asarray(d.noise_std)
+        self._read_terrain(env.terrain_spec)
         family = d.family if isinstance(d.family, CommandFamily) else None
         draws = env.robot_draws
         rng = np.random.default_rng(bank_seed)
@@ -138,11 +146,71 @@ class JaxEWIP2Env:
         self._bank_values = jnp.asarray([c["values"] for c in consts])
         self._bank_c = {k: jnp.asarray([c[k] for c in consts]) for k in consts[0] if k != "values"}
 
+    def _read_terrain(self, spec) -> None:
+        """The numpy env's ``terrain`` (read and checked by it) as this env's inclines: a fixed one (or level
+        ground), or the families' draw per episode (:data:`INCLINES` only)."""
+        from ..robots.ewip2 import terrain
+
+        #: Level ground (None), a fixed ``(a_x, a_y)``, or ``{"families": (...), "difficulty": d}``.
+        self.terrain = None
+        if spec is None or isinstance(spec, terrain.Flat):
+            return
+        if isinstance(spec, dict):
+            if spec["curriculum"] is not None:
+                raise ValueError("JaxEWIP2Env: terrain curriculum: the JAX env draws its inclines at one difficulty "
+                                 "(train a curriculum with learner: sb3, backend: pybullet)")
+            bad = [f for f in spec["families"] if f not in INCLINES]
+            if bad:
+                raise ValueError(f"JaxEWIP2Env: terrain families {bad}: the analytic model holds planes only "
+                                 f"({', '.join(INCLINES)}); rough ground and the step are PyBullet's")
+            self.terrain = {"families": tuple(spec["families"]), "difficulty": float(spec["difficulty"])}
+            return
+        if isinstance(spec, terrain.Slope):
+            self.terrain = (spec.angle, 0.0)
+        elif isinstance(spec, terrain.SideSlope):
+            self.terrain = (0.0, spec.angle)
+        else:
+            raise ValueError(f"JaxEWIP2Env: terrain {type(spec).__name__}: the analytic model holds planes only "
+                             f"(Flat, Slope, SideSlope); rough ground and the step are PyBullet's")
+
+    def _draw_incline(self, key):
+        """The episode's ground slope ``(a_x, a_y)``: :meth:`_read_terrain`'s fixed one, or a family's draw."""
+        import jax
+        import jax.numpy as jnp
+
+        from ..robots.ewip2.terrain import MAX_SLOPE
+
+        if not isinstance(self.terrain, dict):
+            return jnp.asarray(self.terrain or (0.0, 0.0), dtype=jnp.result_type(float))
+        families = self.terrain["families"]
+        r = jax.random.uniform(key, (3,))
+        family = jnp.minimum(jnp.floor(r[0] * len(families)).astype(jnp.int32), len(families) - 1)
+        angle = jnp.where(r[1] < 0.5, 1.0, -1.0) * r[2] * self.terrain["difficulty"] * MAX_SLOPE
+        axis = jnp.asarray([INCLINES.index(f) for f in families])[family]   # 0: along x, 1: along y
+        return jnp.where(axis == 0, jnp.stack([angle, 0.0 * angle]), jnp.stack([0.0 * angle, angle]))
+
     # ------------------------------------------------------------ one robot
-    def _constants(self, robot):
+    def _constants(self, robot, incline):
+        """Robot ``robot``'s constants on ``incline``: gravity's components in the incline's frame, and the normal
+        loads (the grip, the scrub's friction) scaled as :func:`.analytic.constants` scales them."""
+        import jax.numpy as jnp
+
         c = {k: v[robot] for k, v in self._bank_c.items()}
-        c["values"] = tuple(self._bank_values[robot][i] for i in range(self._bank_values.shape[1]))
+        values = [self._bank_values[robot][i] for i in range(self._bank_values.shape[1])]
+        g = values[11]   # level ground: gravity's magnitude, into the ground
+        cx, sx, cy, sy = jnp.cos(incline[0]), jnp.sin(incline[0]), jnp.cos(incline[1]), jnp.sin(incline[1])
+        values[11:14] = [g * cx * cy, -g * sx, -g * cx * sy]
+        c["values"] = tuple(values)
+        c["grip"], c["scrub_limit"] = c["grip"] * cx * cy, c["scrub_limit"] * cx * cy
         return c
+
+    def _world(self, y, c, incline):
+        import jax.numpy as jnp
+
+        plane = analytic.state_of(jnp, y, c)
+        if self.terrain is None:
+            return plane
+        return analytic.world_state(jnp, plane, analytic.incline_rotation(jnp, incline[0], incline[1]))
 
     def _measure(self, key, state):
         import jax
@@ -154,32 +222,35 @@ class JaxEWIP2Env:
         import jax
         import jax.numpy as jnp
 
-        key, k_pick, k_start, k_noise = jax.random.split(key, 4)
+        key, k_pick, k_start, k_noise, k_ground = jax.random.split(key, 5)
         n_bank = len(self.bank_robots)
         robot = jax.random.randint(k_pick, (), 0, n_bank)
-        c = self._constants(robot)
+        incline = self._draw_incline(k_ground)
+        c = self._constants(robot, incline)
         u = jax.random.uniform(k_start, (2,), minval=-1.0, maxval=1.0)
         theta, theta_dot = u[0] * self._start_spread[0], u[1] * self._start_spread[1]
         zero = 0.0 * theta
         nominal = zero + self.params.side.link_length_nominal
-        # At rest on nominal legs, the wheels not turning (φ = 0, so each wheel joint α = −θ), pitched θ at θ̇.
-        q = jnp.stack([zero, zero, zero, theta, -theta, -theta, nominal, nominal])
+        # At rest on nominal legs square to the ground, the legs upright in the world (as :func:`.terrain.start_state`:
+        # pitched a_x in the incline's frame), then pitched θ at θ̇; the wheels not turning (each wheel joint α = −θ).
+        pitch = theta + incline[0]
+        q = jnp.stack([zero, zero, zero, pitch, -pitch, -pitch, nominal, nominal])
         y = analytic.rolling_coordinates(jnp, self._fns, c["values"], q, jnp.stack([zero, zero, theta_dot, zero, zero]))
-        state = analytic.state_of(jnp, y, c)
+        state = self._world(y, c, incline)
         command = self._commands[robot, 0]
         obs = self.observation_builder.initial(state, command)
         obs_noisy = obs if self.noise_std is None else self.observation_builder.initial(
             self._measure(k_noise, state), command)
-        return EnvState2(y, state, jnp.int32(0), robot, robot, obs, obs_noisy, key)
+        return EnvState2(y, state, incline, jnp.int32(0), robot, robot, obs, obs_noisy, key)
 
     def _step_one(self, s: EnvState2, action):
         import jax
         import jax.numpy as jnp
 
         a = jnp.clip(action.astype(s.state.dtype), -1.0, 1.0)
-        c = self._constants(s.robot)
+        c = self._constants(s.robot, s.incline)
         y, invalid = analytic.integrate(jnp, self._fns, c, s.y, a * self._scale, self.physics_dt, self.n_substeps)
-        state = analytic.state_of(jnp, y, c)
+        state = self._world(y, c, s.incline)
         definition = self.definition
         broken = definition.diverged(state)
         state = jnp.where(broken, s.state, state)
@@ -202,7 +273,7 @@ class JaxEWIP2Env:
         info = {**terms, **{name: jnp.where(broken, jnp.nan, error[j]) for j, name in enumerate(definition.error_names)},
                 "state": state, "model_invalid": invalid, "physics_error": broken,
                 "final_obs": obs_noisy.astype(jnp.float32)}
-        stepped = EnvState2(y, state, k, s.ref, s.robot, obs, obs_noisy, key)
+        stepped = EnvState2(y, state, s.incline, k, s.ref, s.robot, obs, obs_noisy, key)
         # The autoreset (same step): a robot whose episode ended starts its next, drawn from its own key.
         done = terminated | truncated
         fresh = self._new_episode(k_reset)

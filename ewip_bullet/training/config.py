@@ -350,7 +350,7 @@ def _check_velocity_task(s: RunSettings, warm_start: Any, refuse) -> None:
 
         for name, why in REFUSED.items():
             if s.env_kwargs.get(name) is not None:
-                refuse(f"env_kwargs: {name}: {why}; the JAX env is the analytic model on flat ground (train it with "
+                refuse(f"env_kwargs: {name}: {why}; the JAX env is the analytic model on planes (train it with "
                        f"learner: sb3, backend: pybullet)")
     if s.wrappers:
         refuse(f"wrappers are the planar robot's; {s.env_id} takes its disturbances as env_kwargs (push, terrain, "

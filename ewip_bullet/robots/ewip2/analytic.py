@@ -32,7 +32,8 @@ import numpy as np
 from . import model
 from .params import EWIP2Params
 
-__all__ = ["constants", "functions", "physics_step", "integrate", "state_of", "rolling_coordinates"]
+__all__ = ["constants", "functions", "physics_step", "integrate", "state_of", "rolling_coordinates", "incline_rotation",
+           "world_state"]
 
 _N_IND = 5                 # independent speeds: v, omega, theta_dot, l_l_dot, l_r_dot
 _LEGS = ((6, 3), (7, 4))   # (q index, u index) of l_l and l_r
@@ -44,14 +45,18 @@ def functions(module: str = "numpy") -> dict[str, Callable]:
     return model.compiled(module)
 
 
-def constants(params: EWIP2Params) -> dict[str, Any]:
-    """What a step needs of a robot: the model's parameter values and the limits, as floats."""
+def constants(params: EWIP2Params, incline: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any]:
+    """What a step needs of a robot: the model's parameter values (on ``incline``, :func:`.model.param_values`)
+    and the limits, as floats. On an incline the normal loads, and so the grip and the scrub's friction, are
+    the level ground's times cos a_x cos a_y."""
     side = params.side
-    return {"values": model.param_values(params), "scrub_limit": model.scrub_limit(params),
+    values = model.param_values(params, incline)
+    load = values[11] / side.gravity   # the normal component of gravity, relative
+    return {"values": values, "scrub_limit": model.scrub_limit(params) * load,
             "l_lo": side.link_length_min, "l_hi": side.link_length_max, "tau_max": side.tau_max,
             "f_in_max": side.f_in_max, "radius": side.wheel_radius, "track": params.track_width,
             "wheel_inertia": side.wheel_inertia,
-            "grip": side.ground_friction * params.total_mass * side.gravity / 2}
+            "grip": side.ground_friction * params.total_mass * side.gravity / 2 * load}
 
 
 def _dependent(xp, fns, q, u, values):
@@ -137,5 +142,49 @@ def integrate(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt: fl
 
 
 def state_of(xp, y, c):
-    """The 20-state of :mod:`.sim` for ``y`` (:func:`.model.state_of`)."""
+    """The 20-state of :mod:`.sim` for ``y`` (:func:`.model.state_of`), in the ground's frame."""
     return model.state_of(xp, y[:8], y[8:], c["track"], c["radius"])
+
+
+# ----------------------------------------------------------------------------- an incline
+
+def incline_rotation(xp, a_x, a_y):
+    """The incline's frame in the world's, ``Ry(−a_x) · Rx(a_y)`` (:func:`.model.param_values`' ``incline``): a
+    slope rising by ``a_x`` toward +x, by ``a_y`` toward +y, through the origin."""
+    cx, sx, cy, sy = xp.cos(a_x), xp.sin(a_x), xp.cos(a_y), xp.sin(a_y)
+    zero = 0.0 * a_x
+    ry = xp.stack([xp.stack([cx, zero, -sx]), xp.stack([zero, zero + 1.0, zero]), xp.stack([sx, zero, cx])])
+    rx = xp.stack([xp.stack([zero + 1.0, zero, zero]), xp.stack([zero, cy, -sy]), xp.stack([zero, sy, cy])])
+    return ry @ rx
+
+
+def _euler(xp, psi, theta, roll):
+    """``Rz(psi) · Ry(theta) · Rx(roll)`` (:func:`.sim.euler_matrix`, over an array namespace)."""
+    cp, sp, ct, st, cr, sr = xp.cos(psi), xp.sin(psi), xp.cos(theta), xp.sin(theta), xp.cos(roll), xp.sin(roll)
+    return xp.stack([xp.stack([cp * ct, cp * st * sr - sp * cr, cp * st * cr + sp * sr]),
+                     xp.stack([sp * ct, sp * st * sr + cp * cr, sp * st * cr - cp * sr]),
+                     xp.stack([-st, ct * sr, ct * cr])])
+
+
+def world_state(xp, s, rotation):
+    """A 20-state in the incline's frame (``s``, the model's) as the world's (what PyBullet's robot on that incline
+    reports, :func:`.sim.state_from_base`): positions and velocities turned by ``rotation``
+    (:func:`incline_rotation`), the body's orientation composed with it and its Euler angles and rates read back;
+    the wheel joints' angles and the legs are the frame's own."""
+    psi, theta, roll, psi_d, theta_d, roll_d = s[3], s[4], s[5], s[13], s[14], s[15]
+    body = rotation @ _euler(xp, psi, theta, roll)
+    # The angular velocity from the Euler rates (:func:`.sim._euler_rates_to_omega`), then turned.
+    w_x, w_y, w_z = roll_d * xp.cos(theta), theta_d, psi_d - roll_d * xp.sin(theta)
+    cp, sp = xp.cos(psi), xp.sin(psi)
+    omega = rotation @ xp.stack([cp * w_x - sp * w_y, sp * w_x + cp * w_y, w_z])
+    psi_w = xp.arctan2(body[1, 0], body[0, 0])
+    theta_w = xp.arcsin(xp.clip(-body[2, 0], -1.0, 1.0))
+    roll_w = xp.arctan2(body[2, 1], body[2, 2])
+    cw, sw = xp.cos(psi_w), xp.sin(psi_w)
+    o_x, o_y = cw * omega[0] + sw * omega[1], -sw * omega[0] + cw * omega[1]
+    roll_dw = o_x / xp.cos(theta_w)
+    theta_dw, psi_dw = o_y, omega[2] + roll_dw * xp.sin(theta_w)
+    position, velocity = rotation @ s[0:3], rotation @ s[10:13]
+    alpha, alpha_d = s[6:8] - theta, s[16:18] - theta_d
+    return xp.concatenate([position, xp.stack([psi_w, theta_w, roll_w]), theta_w + alpha, s[8:10],
+                           velocity, xp.stack([psi_dw, theta_dw, roll_dw]), theta_dw + alpha_d, s[18:20]])

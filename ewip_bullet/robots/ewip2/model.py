@@ -97,8 +97,10 @@ def equations() -> dict:
     u = me.dynamicsymbols(" ".join(U_NAMES))
     x, y, psi, theta, alpha_l, alpha_r, l_l, l_r = q
     v, omega, theta_dot, l_l_dot, l_r_dot, alpha_l_dot, alpha_r_dot, v_lat = u
-    consts = sp.symbols("m_b m_r m_w R I_w I_wd I_b I_r I_ra L w g", positive=True)
-    m_b, m_r, m_w, R, I_w, I_wd, I_b, I_r, I_ra, L, w, g = consts
+    # g is gravity's component into the ground; g_x, g_y its components along the ground (zero on level ground;
+    # on an incline, in the incline's own frame N, they carry the slope: :func:`param_values`).
+    consts = (*sp.symbols("m_b m_r m_w R I_w I_wd I_b I_r I_ra L w g", positive=True), *sp.symbols("g_x g_y", real=True))
+    m_b, m_r, m_w, R, I_w, I_wd, I_b, I_r, I_ra, L, w, g, g_x, g_y = consts
     inputs = sp.symbols("tau_l tau_r f_in_l f_in_r", real=True)
     scrub_force = sp.Symbol("f_scrub", real=True)
 
@@ -110,6 +112,7 @@ def equations() -> dict:
     # Frames: yaw, then pitch, then the roll both wheels on the ground give (Rz·Ry·Rx, as sim.py's).
     roll = sp.atan((l_l - l_r) / w)
     N = me.ReferenceFrame("N")
+    gravity = g_x * N.x + g_y * N.y - g * N.z   # per unit mass
     A = N.orientnew("A", "Axis", [psi, N.z])
     A.set_ang_vel(N, omega * N.z)
     P = A.orientnew("P", "Axis", [theta, A.y])
@@ -132,7 +135,7 @@ def equations() -> dict:
     centre = attach("body", mid, mean_leg * B.z)
     bodies = [me.RigidBody("body", centre, B, 2 * m_b,
                            (me.inertia(B, 2 * (I_b + m_b * w**2 / 4), 2 * I_b, 2 * (I_b + m_b * w**2 / 4)), centre))]
-    loads = [(centre, -2 * m_b * g * N.z)]
+    loads = [(centre, 2 * m_b * gravity)]
     contact_velocity = []
     sides = (("l", 1, l_l, alpha_l, alpha_l_dot, inputs[0], inputs[2]),
              ("r", -1, l_r, alpha_r, alpha_r_dot, inputs[1], inputs[3]))
@@ -144,7 +147,7 @@ def equations() -> dict:
         W.set_ang_vel(B, alpha_dot * B.y)
         bodies += [me.RigidBody(f"rod_{side}", rod_centre, B, m_r, (me.inertia(B, I_r, I_r, I_ra), rod_centre)),
                    me.RigidBody(f"wheel_{side}", wheel_centre, W, m_w, (me.inertia(W, I_wd, I_w, I_wd), wheel_centre))]
-        loads += [(rod_centre, -m_r * g * N.z), (wheel_centre, -m_w * g * N.z),
+        loads += [(rod_centre, m_r * gravity), (wheel_centre, m_w * gravity),
                   (W, tau * B.y), (B, -tau * B.y),            # the motor between wheel and body
                   (rod_centre, -f_in * B.z), (joint, f_in * B.z)]  # the leg force, > 0 extending
         contact = wheel_centre.locatenew(f"contact_{side}", -R * N.z)  # the wheel's material point on the ground
@@ -226,11 +229,20 @@ def backend(module: str = "numpy", params: EWIP2Params = EWIP2Params(),
     return rates
 
 
-def param_values(params: EWIP2Params) -> tuple[float, ...]:
-    """The robot's constants in the order of :func:`equations`' ``params`` (the compiled functions' last argument)."""
+def param_values(params: EWIP2Params, incline: tuple[float, float] = (0.0, 0.0)) -> tuple[float, ...]:
+    """The robot's constants in the order of :func:`equations`' ``params`` (the compiled functions' last argument).
+
+    ``incline``: the ground's slope ``(a_x, a_y)`` [rad], > 0 rising toward +x / +y: the incline's frame is the
+    world's turned by ``Ry(−a_x) · Rx(a_y)``, and the model is written in it (x, y along the ground, z normal to
+    it), where gravity has the components ``g·(−sin a_x, −cos a_x sin a_y, −cos a_x cos a_y)``: ``g_x, g_y`` along
+    the ground and ``g`` (its magnitude into the ground) the last. Level ground (the default) gives ``(0, 0, g)``.
+    """
     p = params.side
+    a_x, a_y = (float(a) for a in incline)
+    g = p.gravity
     return (p.bob_mass, p.rod_mass, p.wheel_mass, p.wheel_radius, p.wheel_inertia, params.wheel_diametral_inertia,
-            p.bob_inertia, p.rod_inertia, params.rod_axial_inertia, p.rod_length, params.track_width, p.gravity)
+            p.bob_inertia, p.rod_inertia, params.rod_axial_inertia, p.rod_length, params.track_width,
+            g * math.cos(a_x) * math.cos(a_y), -g * math.sin(a_x), -g * math.cos(a_x) * math.sin(a_y))
 
 
 def from_coordinates(q: Sequence[float], u: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:
