@@ -55,7 +55,7 @@ def test_the_env_follows_pybullet_under_the_lqr_runs_the_numpy_definitions_and_r
     """The LQR on the suite's S-curve (speed, turn and roll together): the JAX env (float64) and the PyBullet env
     agree within 1e-3 in pose (1e-2 in rates) over 3 s; each step's observation, reward and terms are the numpy
     definitions' of the JAX env's own state. Then, unbalanced, the robot falls: the episode ends with the fall
-    penalty (or a slip of the falling wheels ends it) and the next starts in the same step (one compiled step for both parts)."""
+    penalty (a slip of the falling wheels too) and the next starts in the same step (one compiled step for both parts)."""
     from ewip_bullet.envs.ewip2_env import EWIP2VelocityEnv
     from ewip_bullet.robots.ewip2.commands import command_suite
     from ewip_bullet.robots.ewip2.control import LQRVelocityController
@@ -95,12 +95,9 @@ def test_the_env_follows_pybullet_under_the_lqr_runs_the_numpy_definitions_and_r
             if bool(terminated[0]):
                 break
         assert bool(terminated[0]) and int(s.k[0]) == 0
-        # A fall (the fall penalty), or first a slip of the falling robot's wheels (measured: at θ = -0.56 rad;
-        # the episode ends where the model stops holding, without a penalty).
-        if fell(np.asarray(jinfo["state"][0])):
-            assert float(jinfo["reward_penalty"][0]) == -VelocityReward().fall_penalty
-        else:
-            assert bool(jinfo["model_invalid"][0]) and float(jinfo["reward_penalty"][0]) == 0.0
+        # A fall, or first a slip of the falling robot's wheels (measured: at θ = -0.56 rad): the fall penalty.
+        assert fell(np.asarray(jinfo["state"][0])) or bool(jinfo["model_invalid"][0])
+        assert float(jinfo["reward_penalty"][0]) == -VelocityReward().fall_penalty
         np.testing.assert_allclose(np.asarray(jinfo["final_obs"][0]), last, rtol=1e-6, atol=1e-6)  # the fall's step
         np.testing.assert_allclose(np.asarray(obs[0]), builder.reset(np.asarray(s.state[0]),
                                                                      np.asarray(schedule(0.0))), atol=1e-9)

@@ -297,12 +297,16 @@ class VelocityTracking:
     diverged = staticmethod(diverged)
 
     def outcome(self, state, prev_state, action, prev_action, reference, ref_velocity, model_invalid, broken):
-        """``(reward, terminated, terms, invalid)``: a fall or a blown-up state ends the episode with the fall
-        penalty; an invalid model (the analytic model's slip, :mod:`.analytic`; never in PyBullet or MuJoCo) ends
-        it without one, so that no policy learns traction the engines do not have. (Unlike the planar task's rule:
-        with the penalty, PPO on the JAX env learned to run rather than brake, 1.28 against 0.31 m/s RMS speed
-        error at 1 M steps, seed 0; docs/two_wheel.md.)"""
+        """``(reward, terminated, terms, invalid)``: a fall, a blown-up state or an invalid model (the analytic
+        model's slip, :mod:`.analytic`; never in PyBullet or MuJoCo) ends the episode, each with the fall penalty,
+        as the planar task's rules (:func:`ewip_bullet.task.step_outcome`): no policy learns traction the engines
+        do not have, nor a slip as an exit cheaper than a fall (without the penalty, PPO on the JAX env ended
+        nine in ten episodes by a slip within ~1 s; docs/two_wheel.md)."""
         did_fall = fell(state, self.max_abs_theta, self.max_abs_roll)
+        if not _one_numpy(state):
+            did_fall = did_fall | (array_namespace(state).asarray(model_invalid, dtype=bool) & ~broken)
+        elif model_invalid and not broken:
+            did_fall = True
         reward, terms = self.reward(state, action, reference, did_fall)
         if _one_numpy(state):
             invalid = bool(model_invalid) and not broken
