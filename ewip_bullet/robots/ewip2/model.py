@@ -88,7 +88,7 @@ def equations() -> dict:
     ``constraints(q, u, p)`` (3×1, zero on admissible motion) and ``constraint_matrix(q, p)`` (3×8, its coefficients
     on u: it is linear in u). Those of ``sources`` are also generated for JAX (:func:`backend`).
 
-    One function of ~100 lines on purpose: the derivation is one chain of sympy objects (symbols, frames, points,
+    One function of ~110 lines on purpose: the derivation is one chain of sympy objects (symbols, frames, points,
     bodies, loads, constraints) built in order and read top to bottom, as a derivation on paper is; split, each
     part would take and return a dozen of them.
     """
