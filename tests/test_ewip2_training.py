@@ -104,8 +104,8 @@ def test_ewip_train_on_the_velocity_task_ships_a_policy(tmp_path):
 
 
 def test_the_jitted_learner_trains_the_velocity_task_on_the_analytic_model(tmp_path):
-    """learner: jax on the robot's JAX env (4 inputs, its reward terms), evaluated in PyBullet on the suite, ships a
-    velocity policy as the SB3 learner does."""
+    """learner: jax on the robot's JAX env (4 inputs, its reward terms, an incline drawn per episode), evaluated in
+    PyBullet on the suite (on inclines drawn as the config's), ships a velocity policy as the SB3 learner does."""
     pytest.importorskip("jax")
     path = _config(tmp_path, """\
         ppo:
@@ -119,7 +119,8 @@ def test_the_jitted_learner_trains_the_velocity_task_on_the_analytic_model(tmp_p
           n_timesteps: 128
           eval_freq: 128
           checkpoint_freq: 100000
-          env_kwargs: {randomize: {bob_mass: [0.9, 1.1]}, sensor_noise: true}
+          env_kwargs: {randomize: {bob_mass: [0.9, 1.1]}, sensor_noise: true,
+                       terrain: {families: [slope, side_slope], difficulty: 0.5}}
           normalize: {norm_obs: true, norm_reward: false}
           policy_kwargs: {net_arch: [16, 16], log_std_init: -1.5}
         """)
