@@ -353,6 +353,9 @@ class Observation(ObservationBuffer):
 
 #: The reward terms reported in ``info`` (each also ``cost_<term>``).
 COST_TERMS = ("theta", "theta_dot", "action", "x_error", "z_error", "velocity_error", "action_rate")
+#: The ``info`` reward terms whose episode sums a training run logs (``episodes.csv``), for either learner.
+LOGGED_REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
+                       "cost_velocity_error", "cost_total", "reward_alive", "reward_penalty")
 #: ``"default"``: the env's reading of eq. 30–32 (absolute values, a velocity-tracking error,
 #: saturated); ``"paper"``: eq. 30–32 as printed (signed terms, raw velocities, unsaturated).
 REWARD_KINDS = ("default", "paper", "quadratic")

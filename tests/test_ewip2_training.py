@@ -69,8 +69,21 @@ def _config(tmp_path, body: str):
     return path
 
 
+def _train(tmp_path, body: str):
+    """Train the config ``body`` into ``tmp_path / "run"``: the run folder, its ``episodes.csv`` rows and header,
+    once its one training evaluation is checked to have the velocity task's columns."""
+    out = tmp_path / "run"
+    train(_config(tmp_path, body), seed=0, out=out, verbose=0)
+    with open(out / "evaluations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == EVAL_FIELDS and len(rows) == 1
+    with open(out / "episodes.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        return out, list(reader), reader.fieldnames
+
+
 def test_ewip_train_on_the_velocity_task_ships_a_policy(tmp_path):
-    path = _config(tmp_path, """\
+    out, _, header = _train(tmp_path, """\
         ppo:
           env_id: EWIP2-Velocity-EH-v0
           n_timesteps: 512
@@ -80,13 +93,6 @@ def test_ewip_train_on_the_velocity_task_ships_a_policy(tmp_path):
           checkpoint_freq: 100000
           normalize: {norm_obs: true, norm_reward: false}
         """)
-    out = tmp_path / "run"
-    train(path, seed=0, out=out, verbose=0)
-    with open(out / "evaluations.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert tuple(rows[0]) == EVAL_FIELDS and len(rows) == 1
-    with open(out / "episodes.csv", newline="") as f:
-        header = next(csv.reader(f))
     assert "tracking_rms_v" in header and "cost_v_error" in header and "tracking_rms_x" not in header
 
     torch_ctrl = load_policy(out / "final_model")
@@ -107,7 +113,7 @@ def test_the_jitted_learner_trains_the_velocity_task_on_the_analytic_model(tmp_p
     """learner: jax on the robot's JAX env (4 inputs, its reward terms, an incline drawn per episode), evaluated in
     PyBullet on the suite (on inclines drawn as the config's), ships a velocity policy as the SB3 learner does."""
     pytest.importorskip("jax")
-    path = _config(tmp_path, """\
+    out, episodes, _ = _train(tmp_path, """\
         ppo:
           env_id: EWIP2-Velocity-EH-v0
           learner: jax
@@ -124,13 +130,6 @@ def test_the_jitted_learner_trains_the_velocity_task_on_the_analytic_model(tmp_p
           normalize: {norm_obs: true, norm_reward: false}
           policy_kwargs: {net_arch: [16, 16], log_std_init: -1.5}
         """)
-    out = tmp_path / "run"
-    train(path, seed=0, out=out, verbose=0)
-    with open(out / "evaluations.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    assert tuple(rows[0]) == EVAL_FIELDS and len(rows) == 1
-    with open(out / "episodes.csv", newline="") as f:
-        episodes = list(csv.DictReader(f))
     assert episodes and "tracking_rms_v" in episodes[0] and "cost_h_error" in episodes[0]
     assert all(np.isfinite(float(e["return"])) and int(e["length"]) >= 1 for e in episodes)
     ctrl = load_policy(out / "final_model")

@@ -43,6 +43,18 @@ def test_the_step_converges_to_the_models_integration(action):
     assert np.abs(residual).max() < 1e-12
 
 
+def test_the_steps_coordinate_rates_are_the_derivations_kinematics():
+    """The step moves the coordinates by :func:`model.coordinate_rates`, written out beside the derivation: they
+    are the derivation's own ``dq/dt`` (its kinematic rows) at any state."""
+    rng = np.random.default_rng(4)
+    rates = model.backend("numpy", P)
+    for _ in range(5):
+        q = np.concatenate([rng.normal(size=6), rng.uniform(0.3, 0.45, size=2)])
+        u = rng.normal(size=8)
+        np.testing.assert_allclose(model.coordinate_rates(np, q, u), rates(np.concatenate([q, u]), np.zeros(4))[:8],
+                                   rtol=1e-12, atol=1e-12)
+
+
 def test_a_leg_stops_on_its_limit_and_a_slip_is_flagged():
     state, y, invalid = _run([0.0, 0.0, P.side.f_in_max, 0.6 * P.side.f_in_max], 0.4, 1e-3)
     assert state[8] == P.side.link_length_max and abs(y[11]) < 1e-12 and state[9] < P.side.link_length_max

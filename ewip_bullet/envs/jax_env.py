@@ -98,6 +98,11 @@ class JaxEWIPEnv:
         bank_seed: the numpy seed of those draws.
     """
 
+    #: The reward terms in ``info`` whose episode sums a run logs, and the error whose RMS it keeps.
+    reward_terms = task.LOGGED_REWARD_TERMS
+    episode_error = "tracking_error_x"
+    action_dim = 2
+
     def __init__(self, num_envs: int = 1, spec: EnvSpec | None = None, *, bank_size: int = 1024, bank_seed: int = 0,
                  **kwargs: Any) -> None:
         import jax.numpy as jnp

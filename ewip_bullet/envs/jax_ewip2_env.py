@@ -45,7 +45,7 @@ import numpy as np
 
 from .. import schema
 from ..limits import MAX_BANK, MAX_ROBOTS
-from ..robots.ewip2 import analytic
+from ..robots.ewip2 import analytic, model
 from ..robots.ewip2.commands import CommandFamily
 from ..robots.ewip2.learning import REWARD_TERMS
 from ..robots.ewip2.sim import STATE_NAMES
@@ -197,11 +197,13 @@ class JaxEWIP2Env:
 
         c = {k: v[robot] for k, v in self._bank_c.items()}
         values = [self._bank_values[robot][i] for i in range(self._bank_values.shape[1])]
-        g = values[11]   # level ground: gravity's magnitude, into the ground
-        cx, sx, cy, sy = jnp.cos(incline[0]), jnp.sin(incline[0]), jnp.cos(incline[1]), jnp.sin(incline[1])
-        values[11:14] = [g * cx * cy, -g * sx, -g * cx * sy]
+        if self.terrain is not None:   # the bank's are level ground's
+            k = model.GRAVITY_INDEX
+            g = values[k]
+            values[k:] = model.incline_gravity(jnp, g, incline[0], incline[1])
+            load = values[k] / g
+            c["grip"], c["scrub_limit"] = c["grip"] * load, c["scrub_limit"] * load
         c["values"] = tuple(values)
-        c["grip"], c["scrub_limit"] = c["grip"] * cx * cy, c["scrub_limit"] * cx * cy
         return c
 
     def _world(self, y, c, incline):

@@ -17,13 +17,12 @@ from ..envs import ENV_IDS, EWIP2_ENV_IDS, JUMP_ENV_ID, JUMP_ENV_KWARGS
 from ..evaluation.metrics import metrics
 from ..robots.ewip2 import learning as velocity
 from ..runner import run_episode
-from ..task import SUCCESS_TOLERANCE, control_steps, is_success
+from ..task import LOGGED_REWARD_TERMS, SUCCESS_TOLERANCE, control_steps, is_success
 from ..trajectory import PAPER_TRAJECTORY
 from .env_factory import make_eval_env
 
 #: Reward terms the env reports in ``info`` each step; episode sums are logged.
-REWARD_TERMS = ("cost_theta", "cost_theta_dot", "cost_action", "cost_x_error", "cost_z_error",
-                "cost_velocity_error", "cost_total", "reward_alive", "reward_penalty")
+REWARD_TERMS = LOGGED_REWARD_TERMS
 
 EPISODE_FIELDS = ("episode", "timesteps", "wall_s", "return", "length", "terminated", "tracking_rms_x",
                   *REWARD_TERMS)

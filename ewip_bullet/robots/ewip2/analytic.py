@@ -37,6 +37,9 @@ __all__ = ["constants", "functions", "physics_step", "integrate", "state_of", "r
 
 _N_IND = 5                 # independent speeds: v, omega, theta_dot, l_l_dot, l_r_dot
 _LEGS = ((6, 3), (7, 4))   # (q index, u index) of l_l and l_r
+# A unit generalized force on each leg's equation (the speeds' rows of l_l_dot, l_r_dot): the stops' directions.
+_LEG_FORCES = np.zeros((8, 2))
+_LEG_FORCES[3, 0] = _LEG_FORCES[4, 1] = 1.0
 
 
 def functions(module: str = "numpy") -> dict[str, Callable]:
@@ -51,7 +54,7 @@ def constants(params: EWIP2Params, incline: tuple[float, float] = (0.0, 0.0)) ->
     the level ground's times cos a_x cos a_y."""
     side = params.side
     values = model.param_values(params, incline)
-    load = values[11] / side.gravity   # the normal component of gravity, relative
+    load = values[model.GRAVITY_INDEX] / side.gravity   # gravity's component into the ground, relative
     return {"values": values, "scrub_limit": model.scrub_limit(params) * load,
             "l_lo": side.link_length_min, "l_hi": side.link_length_max, "tau_max": side.tau_max,
             "f_in_max": side.f_in_max, "radius": side.wheel_radius, "track": params.track_width,
@@ -79,8 +82,7 @@ def physics_step(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt:
     mass = xp.asarray(fns["mass_speeds"](q, u, values)).reshape(8, 8)
     forcing = xp.ravel(xp.asarray(fns["forcing_speeds"](q, u, action, values, 0.0)))
     scrub = xp.ravel(xp.asarray(fns["scrub_direction"](q, values)))
-    unit = xp.zeros((8, 2), dtype=forcing.dtype)
-    unit = unit.at[3, 0].set(1.0).at[4, 1].set(1.0) if xp is not np else _units(unit)
+    unit = xp.asarray(_LEG_FORCES, dtype=forcing.dtype)
     # One factorisation, four right-hand sides: the free rates, the scrub force's, each leg's stop's.
     rates = xp.linalg.solve(mass, xp.concatenate([forcing[:, None], scrub[:, None], unit], axis=1))
     u_free = u + dt * rates[:, 0]
@@ -108,12 +110,6 @@ def physics_step(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt:
     return xp.concatenate([q_new, u_new]), invalid
 
 
-def _units(unit: np.ndarray) -> np.ndarray:
-    unit = unit.copy()
-    unit[3, 0] = unit[4, 1] = 1.0   # the legs' rows: l_l_dot, l_r_dot
-    return unit
-
-
 def _clip_legs(xp, q, c):
     legs = xp.clip(q[6:8], c["l_lo"], c["l_hi"])   # a stop lands on its limit up to rounding
     return xp.concatenate([q[:6], legs])
@@ -122,8 +118,7 @@ def _clip_legs(xp, q, c):
 def integrate(xp, fns: dict[str, Callable], c: dict[str, Any], y, action, dt: float, n_substeps: int):
     """A control step: ``action`` (physical) clipped to the actuator limits and held for ``n_substeps`` physics
     steps of :func:`physics_step`; ``(y, invalid)`` with ``invalid`` or-ed over the steps."""
-    limits = xp.stack([0.0 * action[0] + c["tau_max"], 0.0 * action[0] + c["tau_max"],
-                       0.0 * action[0] + c["f_in_max"], 0.0 * action[0] + c["f_in_max"]])
+    limits = xp.stack([c["tau_max"], c["tau_max"], c["f_in_max"], c["f_in_max"]])
     a = xp.clip(action, -limits, limits)
     if xp is np:
         invalid = False

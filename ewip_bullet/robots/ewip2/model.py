@@ -47,7 +47,7 @@ import sympy.physics.mechanics as me
 from .params import EWIP2Params
 from .sim import STATE_DIM
 
-__all__ = ["equations", "compiled", "param_values", "scrub_limit", "to_coordinates", "from_coordinates", "state_of",
+__all__ = ["equations", "compiled", "param_values", "incline_gravity", "GRAVITY_INDEX", "scrub_limit", "to_coordinates", "from_coordinates", "state_of",
            "coordinate_rates", "rolling_state", "derivatives", "simulate",
            "equilibrium_action", "linearize", "backend", "BACKENDS", "Q_NAMES", "U_NAMES", "LINEAR_STATE_NAMES", "VALIDITY"]
 
@@ -238,11 +238,19 @@ def param_values(params: EWIP2Params, incline: tuple[float, float] = (0.0, 0.0))
     the ground and ``g`` (its magnitude into the ground) the last. Level ground (the default) gives ``(0, 0, g)``.
     """
     p = params.side
-    a_x, a_y = (float(a) for a in incline)
-    g = p.gravity
     return (p.bob_mass, p.rod_mass, p.wheel_mass, p.wheel_radius, p.wheel_inertia, params.wheel_diametral_inertia,
             p.bob_inertia, p.rod_inertia, params.rod_axial_inertia, p.rod_length, params.track_width,
-            g * math.cos(a_x) * math.cos(a_y), -g * math.sin(a_x), -g * math.cos(a_x) * math.sin(a_y))
+            *incline_gravity(math, p.gravity, *(float(a) for a in incline)))
+
+
+#: Where :func:`param_values`' gravity constants ``(g, g_x, g_y)`` start.
+GRAVITY_INDEX = 11
+
+
+def incline_gravity(xp, g, a_x, a_y):
+    """Gravity ``g`` on the incline ``(a_x, a_y)`` as the model's constants ``(g, g_x, g_y)``: its magnitude into the
+    ground and its components along it (:func:`param_values`), over ``math`` or an array namespace."""
+    return g * xp.cos(a_x) * xp.cos(a_y), -g * xp.sin(a_x), -g * xp.cos(a_x) * xp.sin(a_y)
 
 
 def from_coordinates(q: Sequence[float], u: Sequence[float], params: EWIP2Params = EWIP2Params()) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 from .common import RunningStats, mlp_apply, mlp_init, normalize
 from .common import distinct as _distinct
-from .ppo import env_action_dim, episode_record, new_tracker
+from .ppo import episode_record, new_tracker
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class OffPolicy:
 
     @property
     def action_dim(self) -> int:
-        return env_action_dim(self.env)
+        return self.env.action_dim
 
     def init(self, key) -> OffPolicyState:
         import jax

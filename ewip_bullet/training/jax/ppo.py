@@ -15,29 +15,15 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-from ..runlog import REWARD_TERMS
 from .common import RunningStats, mlp_apply, mlp_init, normalize
 from .common import distinct as _distinct
 
-#: Reward terms whose episode sums are logged (``episodes.csv``): the SB3 learner's, one definition (an env
-#: of another task names its own: ``env.reward_terms``, and its episode error ``env.episode_error``).
-LOG_TERMS = REWARD_TERMS
-
-
-def env_action_dim(env) -> int:
-    """The env's action size (the planar JAX env's is 2)."""
-    return int(getattr(env, "action_dim", 2))
-
-
-def env_log_terms(env) -> tuple[str, ...]:
-    return tuple(getattr(env, "reward_terms", LOG_TERMS))
-
-
 def new_tracker(env):
+    """Zeroed trackers for ``env``'s robots: the env names the reward terms it logs (``env.reward_terms``)."""
     import jax.numpy as jnp
 
     n = env.num_envs
-    return Tracker(jnp.zeros(n), jnp.zeros(n, jnp.int32), jnp.zeros(n), jnp.zeros((n, len(env_log_terms(env)))))
+    return Tracker(jnp.zeros(n), jnp.zeros(n, jnp.int32), jnp.zeros(n), jnp.zeros((n, len(env.reward_terms))))
 
 
 @dataclass(frozen=True)
@@ -72,7 +58,7 @@ class Tracker(NamedTuple):
     ret: Any
     length: Any
     sq_err: Any
-    terms: Any  # (N, len(LOG_TERMS))
+    terms: Any  # (N, len(env.reward_terms))
 
 
 class PPOState(NamedTuple):
@@ -90,13 +76,13 @@ class PPOState(NamedTuple):
     steps: Any        # env steps so far
 
 
-def episode_record(tracker: Tracker, reward, info, done, terminated, env=None):
-    """Add this step to the trackers; returns the new trackers and the record of episodes ending now (the
-    env's reward terms and episode error: the planar task's without ``env``)."""
+def episode_record(tracker: Tracker, reward, info, done, terminated, env):
+    """Add this step to the trackers; returns the new trackers and the record of episodes ending now (``env``'s
+    reward terms and episode error, ``env.reward_terms`` and ``env.episode_error``)."""
     import jax.numpy as jnp
 
-    terms = jnp.stack([info[k] for k in env_log_terms(env)], axis=-1)
-    error = info[getattr(env, "episode_error", "tracking_error_x")]
+    terms = jnp.stack([info[k] for k in env.reward_terms], axis=-1)
+    error = info[env.episode_error]
     error = jnp.where(jnp.isfinite(error), error, 0.0)   # a blown-up step has no error (its episode ends there)
     t = Tracker(tracker.ret + reward, tracker.length + 1, tracker.sq_err + error ** 2, tracker.terms + terms)
     record = {"done": done, "terminated": terminated, "return": t.ret, "length": t.length,
@@ -135,7 +121,7 @@ class PPO:
         s, env = self.s, self.env
         k_env, k_a, k_c, key = jax.random.split(key, 4)
         dim = env.observation_dim
-        n_act = env_action_dim(env)
+        n_act = env.action_dim
         actor = mlp_init(k_a, (dim, *s.pi_arch, n_act), out_gain=0.01)
         critic = mlp_init(k_c, (dim, *s.vf_arch, 1), out_gain=1.0)
         log_std = jnp.full(n_act, s.log_std_init)
